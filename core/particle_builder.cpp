@@ -1,0 +1,165 @@
+#include "core/particle_builder.hpp"
+#include <cmath>
+#include <string>
+
+namespace ipg {
+namespace {
+
+bool inside_shape(const ShapeSource& s, const Vec3d& p) {
+  const double dx = p[0] - s.center[0], dy = p[1] - s.center[1], dz = p[2] - s.center[2];
+  switch (s.kind) {
+  case ShapeKind::Box:
+    return std::abs(dx) <= s.half_size[0] && std::abs(dy) <= s.half_size[1] &&
+           std::abs(dz) <= s.half_size[2];
+  case ShapeKind::Sphere:
+    return dx * dx + dy * dy + dz * dz <= s.radius * s.radius;
+  case ShapeKind::Cylinder: {
+    const double d[3] = {dx, dy, dz};
+    const double along = d[s.axis];
+    const double r2 = dx * dx + dy * dy + dz * dz - along * along;
+    return std::abs(along) <= s.half_height && r2 <= s.radius * s.radius;
+  }
+  }
+  return false;
+}
+
+// Half extents of the shape's bounding box.
+Vec3d shape_extent(const ShapeSource& s) {
+  switch (s.kind) {
+  case ShapeKind::Box:
+    return s.half_size;
+  case ShapeKind::Sphere:
+    return {s.radius, s.radius, s.radius};
+  case ShapeKind::Cylinder: {
+    Vec3d e{s.radius, s.radius, s.radius};
+    e[s.axis] = s.half_height;
+    return e;
+  }
+  }
+  return s.half_size;
+}
+
+struct HostParticle {
+  Vec3d x, v;
+  double volume, spacing;
+  int material;
+};
+
+} // namespace
+
+ParticleSet build_particles(const SceneDescription& scene) {
+  const double h = scene.h();
+  const double lo = h, hi = scene.grid_lim - h;
+  std::vector<HostParticle> host;
+  for (int mat = 0; mat < static_cast<int>(scene.materials.size()); ++mat) {
+    for (std::size_t si = 0; si < scene.shapes.size(); ++si) {
+      const ShapeSource& shape = scene.shapes[si];
+      if (shape.material != mat) continue;
+      const double spacing = h / shape.particles_per_cell;
+      const Vec3d extent = shape_extent(shape);
+      int count[3];
+      for (int d = 0; d < 3; ++d) count[d] = static_cast<int>(std::floor(2.0 * extent[d] / spacing + 1e-9));
+      for (int i = 0; i < count[0]; ++i)
+        for (int j = 0; j < count[1]; ++j)
+          for (int k = 0; k < count[2]; ++k) {
+            const int idx[3] = {i, j, k};
+            Vec3d p;
+            for (int d = 0; d < 3; ++d)
+              p[d] = shape.center[d] - extent[d] + (idx[d] + 0.5) * spacing +
+                     0.5 * (2.0 * extent[d] - count[d] * spacing);
+            if (!inside_shape(shape, p)) continue;
+            for (int d = 0; d < 3; ++d)
+              if (!(p[d] >= lo && p[d] <= hi))
+                throw SceneError("particles[" + std::to_string(si) + "]",
+                                 "shape reaches outside the grid's interior [h, grid_lim - h] = [" +
+                                     std::to_string(lo) + ", " + std::to_string(hi) +
+                                     "] where the B-spline stencil fits");
+            host.push_back({p, shape.velocity, spacing * spacing * spacing, spacing, mat});
+          }
+    }
+  }
+  if (host.empty()) throw SceneError("particles", "the scene has no particles");
+
+  ParticleSet set;
+  Particles& particles = set.particles;
+  const int n = static_cast<int>(host.size());
+  particles.allocate(n);
+  auto x = Kokkos::create_mirror_view(particles.x);
+  auto v = Kokkos::create_mirror_view(particles.v);
+  auto f = Kokkos::create_mirror_view(particles.F);
+  auto vol = Kokkos::create_mirror_view(particles.volume0);
+  auto mass = Kokkos::create_mirror_view(particles.mass);
+  auto mu = Kokkos::create_mirror_view(particles.mu);
+  auto lambda = Kokkos::create_mirror_view(particles.lambda);
+  auto material = Kokkos::create_mirror_view(particles.material);
+  auto cov0 = Kokkos::create_mirror_view(particles.cov0);
+  auto opacity = Kokkos::create_mirror_view(particles.opacity);
+  auto colour = Kokkos::create_mirror_view(particles.colour);
+  for (int p = 0; p < n; ++p) {
+    const HostParticle& hp = host[p];
+    MaterialParams params = scene.materials[hp.material];
+    double density = params.density;
+    for (const MaterialRegion& region : scene.material_regions) {
+      bool inside = true;
+      for (int d = 0; d < 3; ++d)
+        inside = inside && std::abs(hp.x[d] - region.center[d]) <= region.half_size[d];
+      if (inside) { // later regions win, as in PhysGaussian
+        params.E = region.E;
+        params.nu = region.nu;
+        density = region.density;
+      }
+    }
+    for (int d = 0; d < 3; ++d) {
+      x(p, d) = hp.x[d];
+      v(p, d) = hp.v[d];
+      for (int e = 0; e < 3; ++e) {
+        f(p, d, e) = d == e ? 1.0 : 0.0;
+        // Primitive-shape particles stand for isotropic Gaussians of half the spacing.
+        cov0(p, d, e) = d == e ? 0.25 * hp.spacing * hp.spacing : 0.0;
+      }
+    }
+    vol(p) = hp.volume;
+    mass(p) = density * hp.volume;
+    mu(p) = params.mu();
+    lambda(p) = params.lambda();
+    material(p) = hp.material;
+    opacity(p) = 1.0f;
+    // A colour per material, so that renders tell materials apart.
+    const float palette[4][3] = {{0.85f, 0.3f, 0.35f}, {0.3f, 0.6f, 0.9f}, {0.4f, 0.8f, 0.4f}, {0.9f, 0.8f, 0.3f}};
+    for (int c = 0; c < 3; ++c) colour(p, c) = palette[hp.material % 4][c];
+  }
+  Kokkos::deep_copy(particles.x, x);
+  Kokkos::deep_copy(particles.v, v);
+  Kokkos::deep_copy(particles.F, f);
+  Kokkos::deep_copy(particles.volume0, vol);
+  Kokkos::deep_copy(particles.mass, mass);
+  Kokkos::deep_copy(particles.mu, mu);
+  Kokkos::deep_copy(particles.lambda, lambda);
+  Kokkos::deep_copy(particles.material, material);
+  Kokkos::deep_copy(particles.cov0, cov0);
+  Kokkos::deep_copy(particles.opacity, opacity);
+  Kokkos::deep_copy(particles.colour, colour);
+
+  // Contiguous material ranges and each one's fastest wave speed (for CFL).
+  int begin = 0;
+  while (begin < n) {
+    int end = begin;
+    double c_max = 0;
+    while (end < n && host[end].material == host[begin].material) {
+      const double rho = mass(end) / vol(end);
+      c_max = std::max(c_max, std::sqrt((lambda(end) + 2.0 * mu(end)) / rho));
+      ++end;
+    }
+    MaterialRange range;
+    range.material = host[begin].material;
+    range.model = scene.materials[range.material].elastic_model;
+    range.begin = begin;
+    range.end = end;
+    range.max_wave_speed = c_max;
+    set.materials.push_back(range);
+    begin = end;
+  }
+  return set;
+}
+
+} // namespace ipg

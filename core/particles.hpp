@@ -1,0 +1,41 @@
+#pragma once
+// Particles (one per Gaussian) as a structure of Kokkos Views.
+#include "core/types.hpp"
+#include <string>
+#include <vector>
+
+namespace ipg {
+
+enum class ElasticModel;
+
+struct Particles {
+  int count = 0;
+  int colour_coefficients = 3; // SH coefficients per particle (3 = RGB DC term only)
+  DeviceView<double* [3]> x, v, a; // position, velocity, acceleration (Newmark)
+  DeviceView<double* [3][3]> C;    // APIC affine velocity matrix
+  DeviceView<double* [3][3]> F;    // elastic deformation gradient
+  DeviceView<double*> plastic;     // plastic state slot (per model; unused by elastic)
+  DeviceView<double*> volume0, mass;
+  DeviceView<double*> mu, lambda;  // Lame parameters (regions may override per particle)
+  DeviceView<int*> material;
+  DeviceView<double* [3][3]> cov0; // Gaussian rest covariance
+  DeviceView<float*> opacity;
+  DeviceView<float**> colour;      // count x colour_coefficients
+  DeviceView<double* [3]> external_force; // per-step particle forces (impulses)
+  // Prescribed motion (enforce_particle_translation): flag and velocity, per step.
+  DeviceView<int*> prescribed;
+  DeviceView<double* [3]> prescribed_velocity;
+
+  void allocate(int n, int n_colour = 3);
+};
+
+// Particles [begin, end) share one material (particles are built material by
+// material), so kernels are dispatched once per material, outside the particle loop.
+struct MaterialRange {
+  int material = 0;
+  ElasticModel model;
+  int begin = 0, end = 0;
+  double max_wave_speed = 0; // sqrt((lambda + 2 mu) / rho), for the CFL estimate
+};
+
+} // namespace ipg

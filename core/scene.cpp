@@ -1,0 +1,267 @@
+// Checks on a SceneDescription that do not depend on where it came from (JSON file or
+// C++ driver). Key paths in the messages use the JSON names, so a user can find the
+// offending entry in the scene file.
+#include "core/scene.hpp"
+
+#include <climits>
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+namespace ipg {
+
+int SceneDescription::steps_per_frame() const {
+  const double steps = std::round(frame_dt / substep_dt);
+  if (!(steps >= 1.0)) return 1; // also catches NaN from invalid dt
+  if (steps >= static_cast<double>(INT_MAX)) return INT_MAX;
+  return static_cast<int>(steps);
+}
+
+namespace {
+
+// Keeps a one-line check per rule below.
+void require(bool ok, const std::string& key, const std::string& message) {
+  if (!ok) throw SceneError(key, message);
+}
+
+std::string format_number(double value) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), "%.6g", value);
+  return buffer;
+}
+
+void require_finite(double value, const std::string& key) {
+  require(std::isfinite(value), key, "must be a finite number, got " + format_number(value));
+}
+
+void require_finite(const Vec3d& value, const std::string& key) {
+  for (int axis = 0; axis < 3; ++axis) require_finite(value[axis], key + "[" + std::to_string(axis) + "]");
+}
+
+void require_positive(double value, const std::string& key) {
+  require_finite(value, key);
+  require(value > 0.0, key, "must be > 0, got " + format_number(value));
+}
+
+void require_positive(const Vec3d& value, const std::string& key) {
+  for (int axis = 0; axis < 3; ++axis) require_positive(value[axis], key + "[" + std::to_string(axis) + "]");
+}
+
+void require_poisson_ratio(double nu, const std::string& key) {
+  require_finite(nu, key);
+  require(nu >= 0.0, key, "Poisson ratio must be >= 0, got " + format_number(nu));
+  require(nu < 0.5, key,
+          "Poisson ratio must be < 0.5, got " + format_number(nu) +
+              " (nu = 0.5 is incompressible: lambda is infinite, which this solver does not support)");
+}
+
+void require_time_window(double start, double end, const std::string& prefix) {
+  require_finite(start, prefix + "start_time");
+  require_finite(end, prefix + "end_time");
+  require(start <= end, prefix + "end_time",
+          "end_time (" + format_number(end) + ") is before start_time (" + format_number(start) + ")");
+}
+
+void require_one_of(const std::string& value, std::initializer_list<const char*> allowed,
+                    const std::string& key) {
+  std::string names;
+  for (const char* name : allowed) {
+    if (value == name) return;
+    names += names.empty() ? name : std::string(", ") + name;
+  }
+  throw SceneError(key, "unknown value '" + value + "'; valid: " + names);
+}
+
+// JSON key of field `field` of scene.materials[index]: index 0 is the top-level
+// material, the others come from the "materials" list (shifted by one).
+std::string material_key(std::size_t index, const std::string& field) {
+  if (index == 0) return field;
+  return "materials[" + std::to_string(index - 1) + "]." + field;
+}
+
+void validate_material(const MaterialParams& material, std::size_t index) {
+  const std::string& name = material.name;
+  if (name != "jelly") {
+    const bool known = name == "metal" || name == "sand" || name == "foam" || name == "snow" ||
+                       name == "plasticine" || name == "fluid";
+    if (known)
+      throw SceneError(material_key(index, "material"),
+                       "material '" + name + "' is not implemented yet; only jelly (elastic) is supported");
+    throw SceneError(material_key(index, "material"),
+                     "unknown material '" + name +
+                         "'; valid: jelly, metal, sand, foam, snow, plasticine, fluid");
+  }
+  require_positive(material.E, material_key(index, "E"));
+  require_poisson_ratio(material.nu, material_key(index, "nu"));
+  require_positive(material.density, material_key(index, "density"));
+  require_finite(material.yield_stress, material_key(index, "yield_stress"));
+  require_finite(material.hardening, material_key(index, "hardening"));
+  require_finite(material.xi, material_key(index, "xi"));
+  require_finite(material.friction_angle, material_key(index, "friction_angle"));
+  require_finite(material.plastic_viscosity, material_key(index, "plastic_viscosity"));
+  require_finite(material.softening, material_key(index, "softening"));
+}
+
+void validate_region(const MaterialRegion& region, const std::string& prefix) {
+  require_finite(region.center, prefix + "point");
+  require_positive(region.half_size, prefix + "size");
+  require_positive(region.E, prefix + "E");
+  require_poisson_ratio(region.nu, prefix + "nu");
+  require_positive(region.density, prefix + "density");
+}
+
+// Lower and upper corner of the box around a shape.
+void shape_bounds(const ShapeSource& shape, Vec3d& lower, Vec3d& upper) {
+  Vec3d extent{};
+  switch (shape.kind) {
+  case ShapeKind::Box: extent = shape.half_size; break;
+  case ShapeKind::Sphere: extent = {shape.radius, shape.radius, shape.radius}; break;
+  case ShapeKind::Cylinder:
+    extent = {shape.radius, shape.radius, shape.radius};
+    extent[shape.axis] = shape.half_height;
+    break;
+  }
+  for (int axis = 0; axis < 3; ++axis) {
+    lower[axis] = shape.center[axis] - extent[axis];
+    upper[axis] = shape.center[axis] + extent[axis];
+  }
+}
+
+void validate_shape(const SceneDescription& scene, const ShapeSource& shape, const std::string& key) {
+  const std::string prefix = key + ".";
+  require_finite(shape.center, prefix + "center");
+  require_finite(shape.velocity, prefix + "velocity");
+  switch (shape.kind) {
+  case ShapeKind::Box: require_positive(shape.half_size, prefix + "half_size"); break;
+  case ShapeKind::Sphere: require_positive(shape.radius, prefix + "radius"); break;
+  case ShapeKind::Cylinder:
+    require_positive(shape.radius, prefix + "radius");
+    require_positive(shape.half_height, prefix + "half_height");
+    require(shape.axis >= 0 && shape.axis <= 2, prefix + "axis",
+            "must be 0, 1 or 2 (x, y, z), got " + std::to_string(shape.axis));
+    break;
+  }
+  require(shape.particles_per_cell >= 1, prefix + "particles_per_cell",
+          "must be >= 1, got " + std::to_string(shape.particles_per_cell));
+  require(shape.material >= 0 && static_cast<std::size_t>(shape.material) < scene.materials.size(),
+          prefix + "material",
+          "material index " + std::to_string(shape.material) + " out of range: the scene has " +
+              std::to_string(scene.materials.size()) + " material(s)");
+
+  // Quadratic B-splines reach one cell beyond a particle's cell, cubic ones two.
+  const double cells = scene.shape_function == ShapeFunction::CubicBSpline ? 2.0 : 1.0;
+  const double margin = cells * scene.h();
+  const double tolerance = 1e-12 * scene.grid_lim;
+  Vec3d lower{}, upper{};
+  shape_bounds(shape, lower, upper);
+  for (int axis = 0; axis < 3; ++axis) {
+    const bool inside = lower[axis] >= margin - tolerance && upper[axis] <= scene.grid_lim - margin + tolerance;
+    require(inside, key,
+            std::string("extends over [") + format_number(lower[axis]) + ", " + format_number(upper[axis]) +
+                "] along " + "xyz"[axis] + " but must lie inside [" + format_number(margin) + ", " +
+                format_number(scene.grid_lim - margin) + "] (" + format_number(cells) +
+                " cell(s) from the walls): the B-spline stencil must fit in the grid");
+  }
+}
+
+void validate_boundary(const SceneDescription& scene, const BoundaryCondition& bc, const std::string& key) {
+  const std::string prefix = key + ".";
+  require_finite(bc.point, prefix + "point");
+  require_finite(bc.size, prefix + "size");
+  require_finite(bc.normal, prefix + "normal");
+  require_finite(bc.velocity, prefix + "velocity");
+  require_finite(bc.force, prefix + "force");
+  require_finite(bc.friction, prefix + "friction");
+  require_time_window(bc.start_time, bc.end_time, prefix);
+  switch (bc.kind) {
+  case BoundaryKind::BoundingBox:
+    require(bc.layer_cells >= 1 && 2 * bc.layer_cells < scene.n_grid, prefix + "layer_cells",
+            "must be >= 1 and less than half of n_grid, got " + std::to_string(bc.layer_cells));
+    break;
+  case BoundaryKind::SurfaceCollider: {
+    const double length = std::sqrt(bc.normal[0] * bc.normal[0] + bc.normal[1] * bc.normal[1] +
+                                     bc.normal[2] * bc.normal[2]);
+    require(length > 0.0, prefix + "normal", "must not be the zero vector");
+    require(bc.friction >= 0.0, prefix + "friction", "must be >= 0, got " + format_number(bc.friction));
+    // A sticky wall has no tangential motion to resist (PhysGaussian rejects it too).
+    require(bc.surface != SurfaceType::Sticky || bc.friction == 0.0, prefix + "friction",
+            "must be 0 on a sticky surface");
+    break;
+  }
+  case BoundaryKind::Cuboid:
+  case BoundaryKind::EnforceParticleTranslation: require_positive(bc.size, prefix + "size"); break;
+  case BoundaryKind::ParticleImpulse:
+    if (bc.has_box) require_positive(bc.size, prefix + "size");
+    require(bc.num_dt >= 1, prefix + "num_dt", "must be >= 1, got " + std::to_string(bc.num_dt));
+    break;
+  }
+}
+
+void validate_implicit(const ImplicitSettings& implicit) {
+  require_finite(implicit.beta, "implicit.beta");
+  require(implicit.beta > 0.0 && implicit.beta <= 0.5, "implicit.beta",
+          "Newmark beta must be in (0, 0.5], got " + format_number(implicit.beta));
+  require_finite(implicit.gamma, "implicit.gamma");
+  require(implicit.gamma >= 0.5, "implicit.gamma",
+          "Newmark gamma must be >= 0.5 (smaller values are unstable), got " + format_number(implicit.gamma));
+  require_one_of(implicit.kinematics, {"newmark", "velocity"}, "implicit.kinematics");
+  require_one_of(implicit.jvp, {"exact", "fd"}, "implicit.jvp");
+  require_positive(implicit.fd_scale, "implicit.fd_scale");
+  require_one_of(implicit.preconditioner,
+                 {"paper_diagonal", "block_jacobi", "jacobi", "ilu", "chebyshev", "schwarz", "none"},
+                 "implicit.preconditioner");
+  require(implicit.ilu_level >= 0, "implicit.ilu_level", "must be >= 0");
+  require_one_of(implicit.forcing, {"eisenstat_walker", "constant"}, "implicit.forcing");
+  require_finite(implicit.linear_tolerance, "implicit.linear_tolerance");
+  require(implicit.linear_tolerance > 0.0 && implicit.linear_tolerance < 1.0, "implicit.linear_tolerance",
+          "must be in (0, 1), got " + format_number(implicit.linear_tolerance));
+  require_finite(implicit.atol, "implicit.atol");
+  require(implicit.atol >= 0.0, "implicit.atol", "must be >= 0");
+  require_finite(implicit.rtol, "implicit.rtol");
+  require(implicit.rtol >= 0.0, "implicit.rtol", "must be >= 0");
+  require(implicit.atol > 0.0 || implicit.rtol > 0.0, "implicit.atol",
+          "atol and rtol are both 0: Newton could never converge");
+  require(implicit.max_newton >= 1, "implicit.max_newton", "must be >= 1");
+  require(implicit.gmres_restart >= 1, "implicit.gmres_restart", "must be >= 1");
+  require(implicit.gmres_max_iters >= 1, "implicit.gmres_max_iters", "must be >= 1");
+  require_one_of(implicit.merit, {"residual", "energy"}, "implicit.merit");
+  require(implicit.max_step_halvings >= 0, "implicit.max_step_halvings", "must be >= 0");
+  require(implicit.easy_steps_to_grow >= 1, "implicit.easy_steps_to_grow", "must be >= 1");
+}
+
+} // namespace
+
+void validate_scene(const SceneDescription& scene) {
+  require(!scene.name.empty(), "name", "must not be empty");
+
+  require_positive(scene.substep_dt, "substep_dt");
+  require_positive(scene.frame_dt, "frame_dt");
+  require(scene.frame_num >= 0, "frame_num", "must be >= 0, got " + std::to_string(scene.frame_num));
+  require(scene.frame_dt / scene.substep_dt < 1e9, "substep_dt",
+          "frame_dt / substep_dt = " + format_number(scene.frame_dt / scene.substep_dt) +
+              " steps per frame is more than this engine will run");
+
+  require(scene.n_grid >= 4, "n_grid", "must be >= 4, got " + std::to_string(scene.n_grid));
+  require_positive(scene.grid_lim, "grid_lim");
+
+  require_finite(scene.gravity, "g");
+  require_positive(scene.grid_v_damping_scale, "grid_v_damping_scale");
+  require_finite(scene.rpic_damping, "rpic_damping");
+  require_positive(scene.cfl_number, "cfl_number");
+  require(scene.cfl_number <= 1.0, "cfl_number", "must be <= 1, got " + format_number(scene.cfl_number));
+
+  require(!scene.materials.empty(), "material", "the scene needs at least one material");
+  for (std::size_t i = 0; i < scene.materials.size(); ++i) validate_material(scene.materials[i], i);
+  for (std::size_t i = 0; i < scene.material_regions.size(); ++i)
+    validate_region(scene.material_regions[i], "additional_material_params[" + std::to_string(i) + "].");
+  for (std::size_t i = 0; i < scene.shapes.size(); ++i)
+    validate_shape(scene, scene.shapes[i], "particles[" + std::to_string(i) + "]");
+  for (std::size_t i = 0; i < scene.boundary_conditions.size(); ++i)
+    validate_boundary(scene, scene.boundary_conditions[i], "boundary_conditions[" + std::to_string(i) + "]");
+
+  validate_implicit(scene.implicit);
+  require(scene.output.png_size >= 1, "output.png_size",
+          "must be >= 1, got " + std::to_string(scene.output.png_size));
+}
+
+} // namespace ipg

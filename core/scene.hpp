@@ -1,0 +1,144 @@
+#pragma once
+// The scene description: everything a run needs, in plain C++ (no Kokkos), filled
+// from a JSON scene file (scene_json.cpp) or composed in C++ by a driver.
+#include <array>
+#include <stdexcept>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace ipg {
+
+using Vec3d = std::array<double, 3>;
+
+enum class ElasticModel { FixedCorotated, NeoHookean };
+enum class ShapeFunction { QuadraticBSpline, CubicBSpline };
+enum class Integrator { Explicit, Implicit };
+
+// One material: PhysGaussian's parameters. Only elastic "jelly" is simulated so far;
+// the other names parse and are rejected with a clear message before anything runs.
+struct MaterialParams {
+  std::string name = "jelly";
+  ElasticModel elastic_model = ElasticModel::FixedCorotated;
+  double E = 2e6;  // Young's modulus [Pa]
+  double nu = 0.4; // Poisson ratio
+  double density = 200.0; // [kg/m^3]
+  // Plastic parameters, kept for the plastic models.
+  double yield_stress = 0.0, hardening = 0.0, xi = 0.0, friction_angle = 25.0;
+  double plastic_viscosity = 0.0, softening = 0.0;
+
+  double mu() const { return E / (2.0 * (1.0 + nu)); }
+  double lambda() const { return E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)); }
+};
+
+// A box region whose particles take their own E, nu, density.
+struct MaterialRegion {
+  Vec3d center{}, half_size{};
+  double E = 0, nu = 0, density = 0;
+};
+
+enum class ShapeKind { Box, Sphere, Cylinder };
+
+// Particles from a primitive shape, `particles_per_cell` per axis on a lattice of
+// spacing h / particles_per_cell. Cylinder axis is `axis` (0,1,2), `radius`, `half_height`.
+struct ShapeSource {
+  ShapeKind kind = ShapeKind::Box;
+  Vec3d center{1, 1, 1};
+  Vec3d half_size{0.2, 0.2, 0.2}; // box
+  double radius = 0.2;            // sphere, cylinder
+  double half_height = 0.2;       // cylinder
+  int axis = 2;                   // cylinder
+  int particles_per_cell = 2;
+  Vec3d velocity{0, 0, 0};        // initial velocity
+  int material = 0;               // index into SceneDescription::materials
+};
+
+enum class BoundaryKind {
+  BoundingBox,
+  SurfaceCollider,
+  Cuboid,
+  ParticleImpulse,
+  EnforceParticleTranslation,
+};
+
+enum class SurfaceType { Sticky, Slip, Separate };
+
+// One entry of `boundary_conditions`; which fields matter depends on `kind`.
+struct BoundaryCondition {
+  BoundaryKind kind = BoundaryKind::BoundingBox;
+  Vec3d point{}, size{}, normal{0, 0, 1}, velocity{}, force{};
+  bool has_box = false; // particle_impulse: point/size given (else all particles)
+  SurfaceType surface = SurfaceType::Sticky;
+  double friction = 0.0;
+  double start_time = 0.0, end_time = 1e30;
+  int num_dt = 1;       // particle_impulse
+  bool reset = false;   // cuboid
+  int layer_cells = 3;  // bounding_box: width of the wall layer in cells
+};
+
+struct ImplicitSettings {
+  double beta = 0.25, gamma = 0.5;
+  std::string kinematics = "newmark";   // newmark | velocity
+  std::string jvp = "exact";            // exact | fd
+  double fd_scale = 1e-4;               // ||eps p||_inf for fd
+  bool carry_acceleration = true;       // false: a^n = 0
+  bool project_spd = false;             // PD projection of dP/dF
+  std::string preconditioner = "block_jacobi"; // paper_diagonal|block_jacobi|jacobi|ilu|chebyshev|schwarz|none
+  int ilu_level = 0;
+  std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
+  double linear_tolerance = 1e-4;       // constant forcing term
+  double atol = 1e-10, rtol = 1e-8;
+  int max_newton = 30;
+  int gmres_restart = 50, gmres_max_iters = 500;
+  std::string merit = "residual"; // residual (1/2|R|^2) | energy
+  std::string parameter_file;     // optional XML/YAML ParameterList for NOX/Belos/Ifpack2
+  int max_step_halvings = 8;
+  int easy_steps_to_grow = 4;
+};
+
+struct OutputSettings {
+  bool write_frames = true;
+  bool write_xdmf = true;
+  bool render_png = false;
+  int png_size = 256;
+};
+
+struct SceneDescription {
+  std::string name = "scene";
+  // Time
+  double substep_dt = 1e-4, frame_dt = 4e-2;
+  int frame_num = 10;
+  // Grid
+  int n_grid = 50;
+  double grid_lim = 2.0;
+  ShapeFunction shape_function = ShapeFunction::QuadraticBSpline;
+  // Physics
+  Vec3d gravity{0, 0, 0};
+  double grid_v_damping_scale = 1.1; // >= 1: no damping
+  double rpic_damping = 0.0;
+  std::vector<MaterialParams> materials{MaterialParams{}};
+  std::vector<MaterialRegion> material_regions;
+  std::vector<ShapeSource> shapes;
+  std::vector<BoundaryCondition> boundary_conditions;
+  // Integrator
+  Integrator integrator = Integrator::Explicit;
+  bool auto_substep = false; // explicit: sub-step to a CFL-safe dt
+  double cfl_number = 0.3;
+  ImplicitSettings implicit;
+  OutputSettings output;
+
+  double h() const { return grid_lim / n_grid; }
+  int steps_per_frame() const;
+};
+
+// Raised for an invalid scene; `key` names the offending JSON key path.
+struct SceneError : std::runtime_error {
+  std::string key;
+  SceneError(const std::string& key_path, const std::string& message)
+      : std::runtime_error(key_path + ": " + message), key(key_path) {}
+};
+
+// Checks values (E > 0, 0 <= nu < 0.5, dt > 0, ...) independent of the source.
+void validate_scene(const SceneDescription& scene);
+
+} // namespace ipg

@@ -1,0 +1,20 @@
+// The generic runner: ipg-sim SCENE.json --out DIR (PhysGaussian-style scene files).
+#include "core/scene_json.hpp"
+#include "drivers/driver_common.hpp"
+#include <Kokkos_Core.hpp>
+#include <cstdio>
+
+int main(int argc, char** argv) {
+  Kokkos::ScopeGuard kokkos(argc, argv);
+  const ipg::DriverArguments args = ipg::parse_driver_arguments(argc, argv, true, "out/ipg-sim");
+  ipg::SceneDescription scene;
+  try {
+    std::vector<std::string> warnings;
+    scene = ipg::load_scene_file(args.scene_file, args.allow_unknown_keys, &warnings);
+    for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  } catch (const ipg::SceneError& e) {
+    std::fprintf(stderr, "scene error in %s: %s\n", args.scene_file.c_str(), e.what());
+    return 2;
+  }
+  return ipg::run_driver(scene, args);
+}

@@ -1,0 +1,181 @@
+#pragma once
+// Hyperelastic models: energy density Psi(F), first Piola-Kirchhoff stress
+// P = dPsi/dF and its differential dP = (dP/dF) : dF (the implicit solver's tangent).
+#include "core/math3.hpp"
+
+namespace ipg {
+
+// cof(F) = J F^{-T}, written with cross products of F's columns so that it stays
+// defined (and smooth) for singular and inverted F.
+KOKKOS_INLINE_FUNCTION Mat3 cofactor(const Mat3& f) {
+  const Vec3 c0 = vec3(f(0, 0), f(1, 0), f(2, 0));
+  const Vec3 c1 = vec3(f(0, 1), f(1, 1), f(2, 1));
+  const Vec3 c2 = vec3(f(0, 2), f(1, 2), f(2, 2));
+  const Vec3 k0 = cross(c1, c2), k1 = cross(c2, c0), k2 = cross(c0, c1);
+  Mat3 r;
+  for (int i = 0; i < 3; ++i) {
+    r(i, 0) = k0[i];
+    r(i, 1) = k1[i];
+    r(i, 2) = k2[i];
+  }
+  return r;
+}
+// d cof(F) in direction dF (cof is quadratic in F).
+KOKKOS_INLINE_FUNCTION Mat3 cofactor_differential(const Mat3& f, const Mat3& df) {
+  Vec3 c[3], d[3];
+  for (int j = 0; j < 3; ++j) {
+    c[j] = vec3(f(0, j), f(1, j), f(2, j));
+    d[j] = vec3(df(0, j), df(1, j), df(2, j));
+  }
+  const Vec3 k0 = cross(d[1], c[2]) + cross(c[1], d[2]);
+  const Vec3 k1 = cross(d[2], c[0]) + cross(c[2], d[0]);
+  const Vec3 k2 = cross(d[0], c[1]) + cross(c[0], d[1]);
+  Mat3 r;
+  for (int i = 0; i < 3; ++i) {
+    r(i, 0) = k0[i];
+    r(i, 1) = k1[i];
+    r(i, 2) = k2[i];
+  }
+  return r;
+}
+
+// Fixed corotated (Stomakhin et al. 2012), PhysGaussian's jelly:
+// Psi = mu |F - R|^2 + lambda/2 (J - 1)^2,  P = 2 mu (F - R) + lambda (J - 1) cof(F).
+struct FixedCorotated {
+  KOKKOS_INLINE_FUNCTION static double energy(const Mat3& f, double mu, double lambda) {
+    Mat3 u, v;
+    Vec3 s;
+    svd3(f, u, s, v);
+    const double j = determinant(f);
+    double e = 0;
+    for (int i = 0; i < 3; ++i) e += (s[i] - 1.0) * (s[i] - 1.0);
+    return mu * e + 0.5 * lambda * (j - 1.0) * (j - 1.0);
+  }
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola(const Mat3& f, double mu, double lambda) {
+    Mat3 u, v;
+    Vec3 s;
+    svd3(f, u, s, v);
+    const Mat3 r = u * transpose(v);
+    const double j = determinant(f);
+    return 2.0 * mu * (f - r) + (lambda * (j - 1.0)) * cofactor(f);
+  }
+  // dP = 2 mu (dF - dR) + lambda (cof:dF) cof + lambda (J - 1) dcof, with
+  // dR = R W, W skew solving W S + S W = R^T dF - dF^T R (S = V Sigma V^T).
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola_differential(const Mat3& f, const Mat3& df,
+                                                              double mu, double lambda) {
+    Mat3 u, v;
+    Vec3 s;
+    svd3(f, u, s, v);
+    const Mat3 r = u * transpose(v);
+    const Mat3 rt_df = transpose(r) * df;
+    const Vec3 a = axial(rt_df - transpose(rt_df));
+    // (tr S I - S) w = a  in the frame of V: eigenvalues s_j + s_k.
+    const Vec3 a_local = transpose(v) * a;
+    Vec3 w_local;
+    for (int i = 0; i < 3; ++i) {
+      double denom = s[(i + 1) % 3] + s[(i + 2) % 3];
+      if (kmath::fabs(denom) < 1e-12) denom = denom < 0 ? -1e-12 : 1e-12;
+      w_local[i] = a_local[i] / denom;
+    }
+    const Mat3 dr = r * skew(v * w_local);
+    const Mat3 cof = cofactor(f);
+    const double j = determinant(f);
+    return 2.0 * mu * (df - dr) + (lambda * ddot(cof, df)) * cof +
+           (lambda * (j - 1.0)) * cofactor_differential(f, df);
+  }
+};
+
+// Compressible neo-Hookean (the paper's table): defined for J > 0 only.
+// Psi = mu/2 (tr F^T F - 3) - mu log J + lambda/2 (log J)^2,
+// P = mu (F - F^{-T}) + lambda log J F^{-T}.
+struct NeoHookean {
+  KOKKOS_INLINE_FUNCTION static double energy(const Mat3& f, double mu, double lambda) {
+    const double j = determinant(f);
+    if (!(j > 0)) return HUGE_VAL;
+    const double log_j = kmath::log(j);
+    return 0.5 * mu * (ddot(f, f) - 3.0) - mu * log_j + 0.5 * lambda * log_j * log_j;
+  }
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola(const Mat3& f, double mu, double lambda) {
+    const double j = determinant(f);
+    const Mat3 f_inv_t = transpose(inverse(f));
+    return mu * (f - f_inv_t) + (lambda * kmath::log(j)) * f_inv_t;
+  }
+  // dP = mu dF + (mu - lambda log J) F^{-T} dF^T F^{-T} + lambda (F^{-T}:dF) F^{-T}
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola_differential(const Mat3& f, const Mat3& df,
+                                                              double mu, double lambda) {
+    const double j = determinant(f);
+    const Mat3 f_inv_t = transpose(inverse(f));
+    return mu * df + (mu - lambda * kmath::log(j)) * (f_inv_t * transpose(df) * f_inv_t) +
+           (lambda * ddot(f_inv_t, df)) * f_inv_t;
+  }
+};
+
+// The 9x9 tangent A[3i+j][3k+l] = dP_ij / dF_kl, built column by column from the
+// differential; for a hyperelastic model it is symmetric.
+template <class Model>
+KOKKOS_INLINE_FUNCTION void stress_tangent(const Mat3& f, double mu, double lambda,
+                                           double tangent[9][9]) {
+  for (int kl = 0; kl < 9; ++kl) {
+    Mat3 df = zero_mat3();
+    df.m[kl / 3][kl % 3] = 1.0;
+    const Mat3 dp = Model::first_piola_differential(f, df, mu, lambda);
+    for (int ij = 0; ij < 9; ++ij) tangent[ij][kl] = dp.m[ij / 3][ij % 3];
+  }
+  // Symmetrise: removes round-off asymmetry so GMRES and the PD projection see a
+  // symmetric operator.
+  for (int a = 0; a < 9; ++a)
+    for (int b = a + 1; b < 9; ++b) {
+      const double s = 0.5 * (tangent[a][b] + tangent[b][a]);
+      tangent[a][b] = tangent[b][a] = s;
+    }
+}
+
+// Clamp negative eigenvalues of a symmetric 9x9 matrix to zero (Teran et al. 2005's
+// definiteness fix, done generically by Jacobi rotations).
+KOKKOS_INLINE_FUNCTION void project_positive_definite(double a[9][9]) {
+  double v[9][9];
+  for (int i = 0; i < 9; ++i)
+    for (int j = 0; j < 9; ++j) v[i][j] = i == j ? 1.0 : 0.0;
+  for (int sweep = 0; sweep < 30; ++sweep) {
+    double off = 0, diag = 0;
+    for (int i = 0; i < 9; ++i) {
+      diag += a[i][i] * a[i][i];
+      for (int j = i + 1; j < 9; ++j) off += a[i][j] * a[i][j];
+    }
+    if (off <= 1e-28 * diag || off == 0.0) break;
+    for (int p = 0; p < 8; ++p)
+      for (int q = p + 1; q < 9; ++q) {
+        const double apq = a[p][q];
+        if (kmath::fabs(apq) < 1e-300) continue;
+        const double theta = (a[q][q] - a[p][p]) / (2.0 * apq);
+        const double t = (theta >= 0 ? 1.0 : -1.0) /
+                         (kmath::fabs(theta) + kmath::sqrt(theta * theta + 1.0));
+        const double c = 1.0 / kmath::sqrt(t * t + 1.0), s = t * c;
+        for (int k = 0; k < 9; ++k) {
+          const double akp = a[k][p], akq = a[k][q];
+          a[k][p] = c * akp - s * akq;
+          a[k][q] = s * akp + c * akq;
+        }
+        for (int k = 0; k < 9; ++k) {
+          const double apk = a[p][k], aqk = a[q][k];
+          a[p][k] = c * apk - s * aqk;
+          a[q][k] = s * apk + c * aqk;
+        }
+        for (int k = 0; k < 9; ++k) {
+          const double vkp = v[k][p], vkq = v[k][q];
+          v[k][p] = c * vkp - s * vkq;
+          v[k][q] = s * vkp + c * vkq;
+        }
+      }
+  }
+  double lam[9];
+  for (int i = 0; i < 9; ++i) lam[i] = a[i][i] > 0 ? a[i][i] : 0.0;
+  for (int i = 0; i < 9; ++i)
+    for (int j = 0; j < 9; ++j) {
+      double s = 0;
+      for (int k = 0; k < 9; ++k) s += v[i][k] * lam[k] * v[j][k];
+      a[i][j] = s;
+    }
+}
+
+} // namespace ipg

@@ -1,0 +1,743 @@
+#include "kernels/implicit_kernels.hpp"
+#include "kernels/bspline.hpp"
+#include "kernels/constitutive.hpp"
+#include <cmath>
+
+namespace ipg {
+namespace {
+
+KOKKOS_INLINE_FUNCTION Vec3 row3(const DeviceView<double* [3]>& view, int i) {
+  return vec3(view(i, 0), view(i, 1), view(i, 2));
+}
+KOKKOS_INLINE_FUNCTION Mat3 mat3_at(const DeviceView<double* [3][3]>& view, int i) {
+  Mat3 r;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) r(a, b) = view(i, a, b);
+  return r;
+}
+KOKKOS_INLINE_FUNCTION void store_mat3(const DeviceView<double* [3][3]>& view, int i, const Mat3& m) {
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) view(i, a, b) = m(a, b);
+}
+
+// Calls body(node, local_i, local_j, local_k, w, grad) over a particle's stencil.
+template <class Shape, class Body>
+KOKKOS_INLINE_FUNCTION void for_stencil(const Grid& grid, const Stencil<Shape>& st, Body&& body) {
+  constexpr int S = Shape::support;
+  for (int i = 0; i < S; ++i)
+    for (int j = 0; j < S; ++j)
+      for (int k = 0; k < S; ++k)
+        body(grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k), i, j, k, st.weight(i, j, k),
+             st.gradient(i, j, k));
+}
+
+template <class Function> void dispatch_shape(ShapeFunction shape, Function&& f) {
+  if (shape == ShapeFunction::CubicBSpline)
+    f(CubicBSpline{});
+  else
+    f(QuadraticBSpline{});
+}
+
+template <class Function> void dispatch_model(ElasticModel model, Function&& f) {
+  if (model == ElasticModel::NeoHookean)
+    f(NeoHookean{});
+  else
+    f(FixedCorotated{});
+}
+
+void scatter_free_to_nodes(const ImplicitGrid& ig, const ConstFreeVector& x, const DeviceView<double* [3]>& field) {
+  auto node = ig.free_dof_node, comp = ig.free_dof_component;
+  Kokkos::parallel_for(
+      "ipg::scatter_free_to_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
+      KOKKOS_LAMBDA(const int i) { field(node(i), comp(i)) = x(i); });
+}
+
+
+} // namespace
+
+void ImplicitGrid::allocate(const Grid& grid) {
+  const int n = grid.node_count();
+  v_n = decltype(v_n)("implicit.v_n", n);
+  a_n = decltype(a_n)("implicit.a_n", n);
+  f_ext = decltype(f_ext)("implicit.f_ext", n);
+  du_star = decltype(du_star)("implicit.du_star", n);
+  v_hist = decltype(v_hist)("implicit.v_hist", n);
+  du = decltype(du)("implicit.du", n);
+  direction = decltype(direction)("implicit.direction", n);
+  force = decltype(force)("implicit.force", n);
+  dof = decltype(dof)("implicit.dof", n);
+  Kokkos::deep_copy(dof, kInactiveDof);
+  free_node_index = decltype(free_node_index)("implicit.free_node_index", n);
+  block_inverse = decltype(block_inverse)("implicit.block_inverse", n);
+  paper_diagonal = decltype(paper_diagonal)("implicit.paper_diagonal", n);
+}
+
+void ImplicitParticles::allocate(int count) {
+  F_trial = decltype(F_trial)("implicit.F_trial", count);
+  base_gradient = decltype(base_gradient)("implicit.base_gradient", count);
+  tangent = decltype(tangent)("implicit.tangent", count);
+}
+
+void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
+                           const NewmarkParameters& nm, const Vec3& gravity) {
+  auto mass = fields.mass;
+  auto momentum = fields.momentum, particle_force = fields.force, ma = fields.acceleration;
+  ig.mass = fields.mass;
+  auto v_n = ig.v_n, a_n = ig.a_n, f_ext = ig.f_ext, du_star = ig.du_star, v_hist = ig.v_hist, du = ig.du;
+  const double dt = nm.dt, beta = nm.beta, gamma = nm.gamma;
+  const bool carry = nm.carry_acceleration;
+  Kokkos::parallel_for(
+      "ipg::implicit_prepare_grid", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
+      KOKKOS_LAMBDA(const int node) {
+        const double m = mass(node);
+        for (int d = 0; d < 3; ++d) {
+          if (m <= 0) {
+            v_n(node, d) = a_n(node, d) = f_ext(node, d) = du_star(node, d) = v_hist(node, d) = 0;
+            du(node, d) = 0;
+            continue;
+          }
+          const double v = momentum(node, d) / m;
+          const double a = carry ? ma(node, d) / m : 0.0;
+          v_n(node, d) = v;
+          a_n(node, d) = a;
+          f_ext(node, d) = particle_force(node, d) + m * gravity[d];
+          du_star(node, d) = dt * v + dt * dt * (0.5 - beta) * a;
+          v_hist(node, d) = v + dt * (1.0 - gamma) * a - gamma / (beta * dt) * du_star(node, d);
+        }
+      });
+}
+
+bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig, const NewmarkParameters& nm,
+                   const GridBoundaryList& boundaries, int boundary_count, bool prescribed) {
+  const int nodes = grid.node_count();
+  DeviceView<int* [3]> previous("implicit.previous_dof", nodes);
+  Kokkos::deep_copy(previous, ig.dof);
+  auto mass = fields.mass, pmass = fields.prescribed_mass;
+  auto pmomentum = fields.prescribed_momentum;
+  auto v_n = ig.v_n, f_ext = ig.f_ext, v_hist = ig.v_hist, du = ig.du;
+  auto dof = ig.dof;
+  const double dt = nm.dt, s = nm.velocity_scale();
+  Kokkos::parallel_for(
+      "ipg::classify_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int node) {
+        const double m = mass(node);
+        if (m <= 0) {
+          for (int d = 0; d < 3; ++d) dof(node, d) = kInactiveDof;
+          return;
+        }
+        int i, j, k;
+        grid.node_ijk(node, i, j, k);
+        const int idx[3] = {i, j, k};
+        const double xn[3] = {i * grid.h, j * grid.h, k * grid.h};
+        bool fixed[3] = {false, false, false};
+        double target[3] = {0, 0, 0};
+        double predicted[3];
+        for (int d = 0; d < 3; ++d) predicted[d] = v_n(node, d) + dt * f_ext(node, d) / m;
+        for (int b = 0; b < boundary_count; ++b) {
+          const GridBoundary& bc = boundaries(b);
+          switch (static_cast<BoundaryKind>(bc.kind)) {
+          case BoundaryKind::BoundingBox:
+            for (int d = 0; d < 3; ++d) {
+              if ((idx[d] < bc.layer_cells && predicted[d] <= 0) ||
+                  (idx[d] > grid.n - bc.layer_cells && predicted[d] >= 0)) {
+                fixed[d] = true;
+                target[d] = 0;
+              }
+            }
+            break;
+          case BoundaryKind::SurfaceCollider: {
+            double dist = 0, vn = 0;
+            for (int d = 0; d < 3; ++d) {
+              dist += (xn[d] - bc.point[d]) * bc.normal[d];
+              vn += predicted[d] * bc.normal[d];
+            }
+            if (dist >= 0) break;
+            const auto surface = static_cast<SurfaceType>(bc.surface);
+            if (surface == SurfaceType::Sticky) {
+              for (int d = 0; d < 3; ++d) {
+                fixed[d] = true;
+                target[d] = 0;
+              }
+              break;
+            }
+            if (surface == SurfaceType::Separate && vn >= 0) break;
+            // Slip: only the normal component is constrained (axis-aligned normals;
+            // checked when the solver is set up).
+            int axis = 0;
+            for (int d = 1; d < 3; ++d)
+              if (kmath::fabs(bc.normal[d]) > kmath::fabs(bc.normal[axis])) axis = d;
+            fixed[axis] = true;
+            target[axis] = 0;
+            break;
+          }
+          case BoundaryKind::Cuboid: {
+            bool inside = true;
+            for (int d = 0; d < 3; ++d) inside = inside && kmath::fabs(xn[d] - bc.point[d]) <= bc.size[d];
+            if (inside)
+              for (int d = 0; d < 3; ++d) {
+                fixed[d] = true;
+                target[d] = bc.velocity[d];
+              }
+            break;
+          }
+          default:
+            break;
+          }
+        }
+        if (prescribed && pmass(node) >= 0.5 * m)
+          for (int d = 0; d < 3; ++d) {
+            fixed[d] = true;
+            target[d] = pmomentum(node, d) / pmass(node);
+          }
+        for (int d = 0; d < 3; ++d) {
+          dof(node, d) = fixed[d] ? kFixedDof : 0;
+          // v^{n+1} = v_hist + S du, so du = (target - v_hist) / S on a fixed DOF.
+          if (fixed[d]) du(node, d) = (target[d] - v_hist(node, d)) / s;
+        }
+      });
+
+  // Number the free DOFs node by node (consecutive within a node, ascending with
+  // the node id, so that matrix columns come out sorted).
+  int free_total = 0;
+  Kokkos::parallel_scan(
+      "ipg::number_free_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes * 3),
+      KOKKOS_LAMBDA(const int flat, int& offset, const bool final) {
+        const int node = flat / 3, d = flat % 3;
+        const bool is_free = dof(node, d) >= 0;
+        if (final && is_free) dof(node, d) = offset;
+        if (is_free) ++offset;
+      },
+      free_total);
+  int fixed_total = 0, active_total = 0;
+  Kokkos::parallel_reduce(
+      "ipg::count_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes),
+      KOKKOS_LAMBDA(const int node, int& fixed_count, int& active_count) {
+        if (dof(node, 0) == kInactiveDof) return;
+        ++active_count;
+        for (int d = 0; d < 3; ++d) fixed_count += dof(node, d) == kFixedDof;
+      },
+      fixed_total, active_total);
+  int changed = 0;
+  Kokkos::parallel_reduce(
+      "ipg::compare_dof_layout", Kokkos::RangePolicy<ExecSpace>(0, nodes),
+      KOKKOS_LAMBDA(const int node, int& diff) {
+        for (int d = 0; d < 3; ++d) diff += (dof(node, d) >= 0) != (previous(node, d) >= 0);
+      },
+      changed);
+  const bool layout_changed = changed != 0 || free_total != ig.free_dofs;
+  ig.free_dofs = free_total;
+  ig.fixed_dofs = fixed_total;
+  ig.active_nodes = active_total;
+  if (layout_changed || ig.free_dof_node.extent(0) != static_cast<std::size_t>(free_total)) {
+    ig.free_dof_node = DeviceView<int*>("implicit.free_dof_node", free_total);
+    ig.free_dof_component = DeviceView<int*>("implicit.free_dof_component", free_total);
+  }
+  auto free_node = ig.free_dof_node, free_comp = ig.free_dof_component;
+  Kokkos::parallel_for(
+      "ipg::list_free_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int node) {
+        for (int d = 0; d < 3; ++d) {
+          const int i = dof(node, d);
+          if (i >= 0) {
+            free_node(i) = node;
+            free_comp(i) = d;
+          }
+        }
+      });
+  // Nodes with at least one free DOF, in ascending order.
+  auto free_node_index = ig.free_node_index;
+  int free_nodes = 0;
+  Kokkos::parallel_scan(
+      "ipg::number_free_nodes", Kokkos::RangePolicy<ExecSpace>(0, nodes),
+      KOKKOS_LAMBDA(const int node, int& offset, const bool final) {
+        const bool has_free = dof(node, 0) >= 0 || dof(node, 1) >= 0 || dof(node, 2) >= 0;
+        if (final) free_node_index(node) = has_free ? offset : -1;
+        if (has_free) ++offset;
+      },
+      free_nodes);
+  ig.free_node_count = free_nodes;
+  if (ig.free_nodes.extent(0) != static_cast<std::size_t>(free_nodes))
+    ig.free_nodes = DeviceView<int*>("implicit.free_nodes", free_nodes);
+  auto list = ig.free_nodes;
+  Kokkos::parallel_for(
+      "ipg::list_free_nodes", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int node) {
+        if (free_node_index(node) >= 0) list(free_node_index(node)) = node;
+      });
+  return layout_changed;
+}
+
+void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& nm, const FreeVector& x) {
+  auto node = ig.free_dof_node, comp = ig.free_dof_component;
+  auto v_n = ig.v_n, a_n = ig.a_n;
+  const double dt = nm.dt;
+  Kokkos::parallel_for(
+      "ipg::implicit_predictor", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs), KOKKOS_LAMBDA(const int i) {
+        x(i) = dt * v_n(node(i), comp(i)) + 0.5 * dt * dt * a_n(node(i), comp(i));
+      });
+}
+
+void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                           const ImplicitGrid& ig, ImplicitParticles& ip) {
+  auto x = particles.x;
+  auto v_hist = ig.v_hist;
+  auto base = ip.base_gradient;
+  dispatch_shape(shape, [&](auto shape_tag) {
+    using Shape = decltype(shape_tag);
+    Kokkos::parallel_for(
+        "ipg::compute_base_gradient", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+        KOKKOS_LAMBDA(const int p) {
+          const Stencil<Shape> st(row3(x, p), grid.inv_h);
+          Mat3 g = zero_mat3();
+          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+            g = g + outer(row3(v_hist, node), grad);
+          });
+          store_mat3(base, p, g);
+        });
+  });
+}
+
+namespace {
+
+// One particle pass of the gradient for particles [begin, end) of one model.
+template <class Shape, class Model>
+double internal_force_pass(const Grid grid, const Particles& particles, int begin, int end, ImplicitGrid& ig,
+                              ImplicitParticles& ip, const NewmarkParameters& nm, bool want_energy,
+                              double& energy) {
+  auto x = particles.x;
+  auto f_n = particles.F, f_trial = ip.F_trial, base = ip.base_gradient;
+  auto volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
+  auto du = ig.du, force = ig.force;
+  const double c = nm.velocity_kinematics ? nm.deformation_scale() : 1.0;
+  const bool with_base = nm.velocity_kinematics;
+  double min_j = 1e300, e = 0;
+  Kokkos::parallel_reduce(
+      "ipg::implicit_internal_force", Kokkos::RangePolicy<ExecSpace>(begin, end),
+      KOKKOS_LAMBDA(const int p, double& local_min, double& local_energy) {
+        const Stencil<Shape> st(row3(x, p), grid.inv_h);
+        Mat3 grad_du = zero_mat3();
+        for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+          grad_du = grad_du + outer(row3(du, node), grad);
+        });
+        Mat3 incr = identity_mat3() + c * grad_du;
+        if (with_base) incr = incr + mat3_at(base, p);
+        const Mat3 fn = mat3_at(f_n, p);
+        const Mat3 ft = incr * fn;
+        store_mat3(f_trial, p, ft);
+        const double j = determinant(ft);
+        if (j < local_min) local_min = j;
+        if (want_energy) local_energy += volume0(p) * Model::energy(ft, mu(p), lambda(p));
+        // -f_int_I = V0 P F^T_n grad w_I
+        const Mat3 pft = volume0(p) * (Model::first_piola(ft, mu(p), lambda(p)) * transpose(fn));
+        for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+          const Vec3 f = pft * grad;
+          for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&force(node, d), f[d]);
+        });
+      },
+      Kokkos::Min<double>(min_j), e);
+  energy += e;
+  return min_j;
+}
+
+} // namespace
+
+InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                                      const std::vector<MaterialRange>& materials, ImplicitGrid& ig,
+                                      ImplicitParticles& ip, const NewmarkParameters& nm,
+                                      const ConstFreeVector& du_free, const FreeVector& gradient,
+                                      bool want_energy) {
+  scatter_free_to_nodes(ig, du_free, ig.du);
+  Kokkos::deep_copy(ig.force, 0.0);
+  InternalForceResult result;
+  result.min_J = 1e300;
+  for (const MaterialRange& range : materials) {
+    dispatch_shape(shape, [&](auto shape_tag) {
+      dispatch_model(range.model, [&](auto model_tag) {
+        using Shape = decltype(shape_tag);
+        using Model = decltype(model_tag);
+        const double min_j = internal_force_pass<Shape, Model>(grid, particles, range.begin, range.end, ig, ip,
+                                                               nm, want_energy, result.elastic_energy);
+        result.min_J = std::min(result.min_J, min_j);
+      });
+    });
+  }
+  auto node = ig.free_dof_node, comp = ig.free_dof_component;
+  auto du = ig.du, du_star = ig.du_star, force = ig.force, f_ext = ig.f_ext;
+  auto m_field = ig.mass;
+  const double ms = nm.mass_scale();
+  int nonfinite = 0;
+  Kokkos::parallel_reduce(
+      "ipg::implicit_gradient_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
+      KOKKOS_LAMBDA(const int i, int& bad) {
+        const int n = node(i), d = comp(i);
+        const double g = m_field(n) * ms * (du(n, d) - du_star(n, d)) + force(n, d) - f_ext(n, d);
+        gradient(i) = g;
+        if (!(g - g == 0.0)) ++bad;
+      },
+      nonfinite);
+  result.finite = nonfinite == 0 && std::isfinite(result.min_J) && std::isfinite(result.elastic_energy);
+  return result;
+}
+
+double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& nm, const ConstFreeVector& du_free,
+                             double elastic_energy) {
+  auto node = ig.free_dof_node, comp = ig.free_dof_component;
+  auto du_star = ig.du_star, f_ext = ig.f_ext;
+  auto mass = ig.mass;
+  const double ms = nm.mass_scale();
+  double kinetic = 0;
+  Kokkos::parallel_reduce(
+      "ipg::incremental_potential", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
+      KOKKOS_LAMBDA(const int i, double& sum) {
+        const int n = node(i), d = comp(i);
+        const double r = du_free(i) - du_star(n, d);
+        sum += 0.5 * mass(n) * ms * r * r - f_ext(n, d) * du_free(i);
+      },
+      kinetic);
+  return kinetic + elastic_energy;
+}
+
+void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials, ImplicitParticles& ip,
+                      bool project_spd) {
+  auto f_trial = ip.F_trial;
+  auto tangent = ip.tangent;
+  auto mu = particles.mu, lambda = particles.lambda;
+  for (const MaterialRange& range : materials)
+    dispatch_model(range.model, [&](auto model_tag) {
+      using Model = decltype(model_tag);
+      Kokkos::parallel_for(
+          "ipg::compute_tangents", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
+          KOKKOS_LAMBDA(const int p) {
+            double a[9][9];
+            stress_tangent<Model>(mat3_at(f_trial, p), mu(p), lambda(p), a);
+            if (project_spd) project_positive_definite(a);
+            for (int r = 0; r < 9; ++r)
+              for (int c = 0; c < 9; ++c) tangent(p, r, c) = a[r][c];
+          });
+    });
+}
+
+namespace {
+// dP = A : dF with A the stored 9x9 tangent of particle p.
+KOKKOS_INLINE_FUNCTION Mat3 tangent_times(const DeviceView<double* [9][9]>& tangent, int p, const Mat3& df) {
+  Mat3 dp;
+  for (int r = 0; r < 9; ++r) {
+    double s = 0;
+    for (int c = 0; c < 9; ++c) s += tangent(p, r, c) * df.m[c / 3][c % 3];
+    dp.m[r / 3][r % 3] = s;
+  }
+  return dp;
+}
+} // namespace
+
+void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
+                   const ImplicitParticles& ip, const NewmarkParameters& nm, const ConstFreeVector& p_free,
+                   const FreeVector& y) {
+  Kokkos::deep_copy(ig.direction, 0.0); // fixed DOFs carry no direction
+  scatter_free_to_nodes(ig, p_free, ig.direction);
+  Kokkos::deep_copy(ig.force, 0.0);
+  auto x = particles.x;
+  auto f_n = particles.F;
+  auto volume0 = particles.volume0;
+  auto tangent = ip.tangent;
+  auto dir = ig.direction, force = ig.force;
+  const double c = nm.deformation_scale();
+  dispatch_shape(shape, [&](auto shape_tag) {
+    using Shape = decltype(shape_tag);
+    Kokkos::parallel_for(
+        "ipg::apply_hessian_particles", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+        KOKKOS_LAMBDA(const int p) {
+          const Stencil<Shape> st(row3(x, p), grid.inv_h);
+          Mat3 grad_p = zero_mat3();
+          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+            grad_p = grad_p + outer(row3(dir, node), grad);
+          });
+          const Mat3 fn = mat3_at(f_n, p);
+          const Mat3 dp = tangent_times(tangent, p, c * (grad_p * fn));
+          const Mat3 dpft = volume0(p) * (dp * transpose(fn));
+          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+            const Vec3 f = dpft * grad;
+            for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&force(node, d), f[d]);
+          });
+        });
+  });
+  auto node = ig.free_dof_node, comp = ig.free_dof_component;
+  auto mass = ig.mass;
+  const double ms = nm.mass_scale();
+  Kokkos::parallel_for(
+      "ipg::apply_hessian_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs), KOKKOS_LAMBDA(const int i) {
+        y(i) = mass(node(i)) * ms * p_free(i) + force(node(i), comp(i));
+      });
+}
+
+void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
+                            const NewmarkParameters& nm) {
+  auto w = ig.paper_diagonal;
+  Kokkos::deep_copy(w, 0.0);
+  auto x = particles.x;
+  auto f_n = particles.F;
+  auto volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
+  const double c = nm.deformation_scale();
+  dispatch_shape(shape, [&](auto shape_tag) {
+    using Shape = decltype(shape_tag);
+    Kokkos::parallel_for(
+        "ipg::paper_diagonal", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
+          const Stencil<Shape> st(row3(x, p), grid.inv_h);
+          const Mat3 fnt = transpose(mat3_at(f_n, p));
+          const double stiffness = c * volume0(p) * (lambda(p) + 2.0 * mu(p));
+          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+            const Vec3 g = fnt * grad;
+            Kokkos::atomic_add(&w(node), stiffness * dot(g, g));
+          });
+        });
+  });
+  auto mass = ig.mass;
+  const double ms = nm.mass_scale();
+  Kokkos::parallel_for(
+      "ipg::paper_diagonal_mass", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
+      KOKKOS_LAMBDA(const int node) { w(node) += mass(node) * ms; });
+}
+
+void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                                    ImplicitGrid& ig, const ImplicitParticles& ip, const NewmarkParameters& nm) {
+  auto block = ig.block_inverse;
+  Kokkos::deep_copy(block, 0.0);
+  auto x = particles.x;
+  auto f_n = particles.F;
+  auto volume0 = particles.volume0;
+  auto tangent = ip.tangent;
+  const double c = nm.deformation_scale();
+  dispatch_shape(shape, [&](auto shape_tag) {
+    using Shape = decltype(shape_tag);
+    Kokkos::parallel_for(
+        "ipg::block_diagonal", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
+          const Stencil<Shape> st(row3(x, p), grid.inv_h);
+          const Mat3 fnt = transpose(mat3_at(f_n, p));
+          const double scale = c * volume0(p);
+          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+            const Vec3 g = fnt * grad;
+            // B^{ac} = c V0 sum_bd A[3a+b][3c+d] g_b g_d
+            for (int a = 0; a < 3; ++a)
+              for (int cc = 0; cc < 3; ++cc) {
+                double s = 0;
+                for (int b = 0; b < 3; ++b)
+                  for (int d = 0; d < 3; ++d) s += tangent(p, 3 * a + b, 3 * cc + d) * g[b] * g[d];
+                Kokkos::atomic_add(&block(node, a, cc), scale * s);
+              }
+          });
+        });
+  });
+  auto mass = ig.mass;
+  auto dof = ig.dof;
+  auto free_nodes = ig.free_nodes;
+  const double ms = nm.mass_scale();
+  Kokkos::parallel_for(
+      "ipg::block_diagonal_invert", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
+      KOKKOS_LAMBDA(const int fi) {
+        const int node = free_nodes(fi);
+        Mat3 b = mat3_at(block, node);
+        for (int a = 0; a < 3; ++a) b(a, a) += mass(node) * ms;
+        // Fixed components decouple: identity rows and columns.
+        for (int a = 0; a < 3; ++a)
+          if (dof(node, a) < 0)
+            for (int e = 0; e < 3; ++e) b(a, e) = b(e, a) = (a == e ? 1.0 : 0.0);
+        store_mat3(block, node, inverse(b));
+      });
+}
+
+void apply_paper_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& y) {
+  auto node = ig.free_dof_node;
+  auto w = ig.paper_diagonal;
+  Kokkos::parallel_for(
+      "ipg::apply_paper_diagonal", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
+      KOKKOS_LAMBDA(const int i) { y(i) = x(i) / w(node(i)); });
+}
+
+void apply_block_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& y) {
+  auto free_nodes = ig.free_nodes;
+  auto dof = ig.dof;
+  auto block = ig.block_inverse;
+  Kokkos::parallel_for(
+      "ipg::apply_block_diagonal", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
+      KOKKOS_LAMBDA(const int fi) {
+        const int node = free_nodes(fi);
+        double in[3];
+        for (int a = 0; a < 3; ++a) in[a] = dof(node, a) >= 0 ? x(dof(node, a)) : 0.0;
+        for (int a = 0; a < 3; ++a) {
+          if (dof(node, a) < 0) continue;
+          y(dof(node, a)) = block(node, a, 0) * in[0] + block(node, a, 1) * in[1] + block(node, a, 2) * in[2];
+        }
+      });
+}
+
+TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig) {
+  TangentPattern pattern;
+  pattern.reach = shape == ShapeFunction::CubicBSpline ? 3 : 2;
+  const int r = pattern.reach, width = 2 * r + 1, slots = width * width * width;
+  auto dof = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.dof);
+  auto free_nodes = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.free_nodes);
+  pattern.neighbour_offset = DeviceView<int**>("implicit.neighbour_offset", ig.free_node_count, slots);
+  auto offsets = Kokkos::create_mirror_view(pattern.neighbour_offset);
+  pattern.row_offsets = DeviceView<std::size_t*>("implicit.row_offsets", ig.free_dofs + 1);
+  auto rows = Kokkos::create_mirror_view(pattern.row_offsets);
+  std::vector<int> columns;
+  std::vector<int> row_columns;
+  rows(0) = 0;
+  for (int fi = 0; fi < ig.free_node_count; ++fi) {
+    const int node = free_nodes(fi);
+    int i, j, k;
+    grid.node_ijk(node, i, j, k);
+    row_columns.clear();
+    for (int di = -r; di <= r; ++di)
+      for (int dj = -r; dj <= r; ++dj)
+        for (int dk = -r; dk <= r; ++dk) {
+          const int slot = ((di + r) * width + (dj + r)) * width + (dk + r);
+          offsets(fi, slot) = -1;
+          const int ni = i + di, nj = j + dj, nk = k + dk;
+          if (ni < 0 || nj < 0 || nk < 0 || ni > grid.n || nj > grid.n || nk > grid.n) continue;
+          const int other = grid.node_index(ni, nj, nk);
+          bool any = false;
+          for (int c = 0; c < 3; ++c) any = any || dof(other, c) >= 0;
+          if (!any) continue;
+          offsets(fi, slot) = static_cast<int>(row_columns.size());
+          for (int c = 0; c < 3; ++c)
+            if (dof(other, c) >= 0) row_columns.push_back(dof(other, c));
+        }
+    for (int a = 0; a < 3; ++a) {
+      const int row = dof(node, a);
+      if (row < 0) continue;
+      columns.insert(columns.end(), row_columns.begin(), row_columns.end());
+      rows(row + 1) = rows(row) + row_columns.size();
+    }
+  }
+  pattern.nonzeros = columns.size();
+  pattern.columns = DeviceView<int*>("implicit.columns", columns.size());
+  auto cols = Kokkos::create_mirror_view(pattern.columns);
+  for (std::size_t n = 0; n < columns.size(); ++n) cols(n) = columns[n];
+  Kokkos::deep_copy(pattern.columns, cols);
+  Kokkos::deep_copy(pattern.row_offsets, rows);
+  Kokkos::deep_copy(pattern.neighbour_offset, offsets);
+  return pattern;
+}
+
+void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, const ImplicitGrid& ig,
+                      const ImplicitParticles& ip, const NewmarkParameters& nm, const TangentPattern& pattern,
+                      const DeviceView<double*>& values) {
+  Kokkos::deep_copy(values, 0.0);
+  auto x = particles.x;
+  auto f_n = particles.F;
+  auto volume0 = particles.volume0;
+  auto tangent = ip.tangent;
+  auto dof = ig.dof;
+  auto free_node_index = ig.free_node_index;
+  auto rows = pattern.row_offsets;
+  auto offsets = pattern.neighbour_offset;
+  const int r = pattern.reach, width = 2 * r + 1;
+  const double c = nm.deformation_scale();
+  dispatch_shape(shape, [&](auto shape_tag) {
+    using Shape = decltype(shape_tag);
+    constexpr int S = Shape::support, S3 = S * S * S;
+    Kokkos::parallel_for(
+        "ipg::assemble_hessian", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
+          const Stencil<Shape> st(row3(x, p), grid.inv_h);
+          const Mat3 fnt = transpose(mat3_at(f_n, p));
+          const double scale = c * volume0(p);
+          Vec3 g[S3];
+          int node_of[S3], ijk[S3][3];
+          // T[n][a][cd] = c V0 sum_b A[3a+b][cd] g_n^b
+          double t[S3][3][9];
+          int n = 0;
+          for_stencil<Shape>(grid, st, [&](int node, int i, int j, int k, double, const Vec3& grad) {
+            g[n] = fnt * grad;
+            node_of[n] = node;
+            ijk[n][0] = i;
+            ijk[n][1] = j;
+            ijk[n][2] = k;
+            for (int a = 0; a < 3; ++a)
+              for (int cd = 0; cd < 9; ++cd) {
+                double s = 0;
+                for (int b = 0; b < 3; ++b) s += tangent(p, 3 * a + b, cd) * g[n][b];
+                t[n][a][cd] = scale * s;
+              }
+            ++n;
+          });
+          for (int ni = 0; ni < S3; ++ni) {
+            const int row_node = node_of[ni];
+            const int fi = free_node_index(row_node);
+            if (fi < 0) continue;
+            for (int nj = 0; nj < S3; ++nj) {
+              const int col_node = node_of[nj];
+              const int slot = ((ijk[nj][0] - ijk[ni][0] + r) * width + (ijk[nj][1] - ijk[ni][1] + r)) * width +
+                               (ijk[nj][2] - ijk[ni][2] + r);
+              const int base = offsets(fi, slot);
+              if (base < 0) continue;
+              int rank = 0;
+              for (int cc = 0; cc < 3; ++cc) {
+                if (dof(col_node, cc) < 0) continue;
+                for (int a = 0; a < 3; ++a) {
+                  const int row = dof(row_node, a);
+                  if (row < 0) continue;
+                  double s = 0;
+                  for (int d = 0; d < 3; ++d) s += t[ni][a][3 * cc + d] * g[nj][d];
+                  Kokkos::atomic_add(&values(rows(row) + base + rank), s);
+                }
+                ++rank;
+              }
+            }
+          }
+        });
+  });
+  // Mass term on the diagonal.
+  auto free_nodes = ig.free_nodes;
+  auto mass = ig.mass;
+  const double ms = nm.mass_scale();
+  const int centre = (r * width + r) * width + r;
+  Kokkos::parallel_for(
+      "ipg::assemble_hessian_mass", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
+      KOKKOS_LAMBDA(const int fi) {
+        const int node = free_nodes(fi);
+        int rank = 0;
+        for (int a = 0; a < 3; ++a) {
+          const int row = dof(node, a);
+          if (row < 0) continue;
+          values(rows(row) + offsets(fi, centre) + rank) += mass(node) * ms;
+          ++rank;
+        }
+      });
+}
+
+void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles, ImplicitGrid& ig,
+                     const ImplicitParticles& ip, const NewmarkParameters& nm, double damping,
+                     const ConstFreeVector& du_free) {
+  scatter_free_to_nodes(ig, du_free, ig.du);
+  // v^{n+1} into `direction`, a^{n+1} into `force` (both free to reuse now).
+  auto mass = ig.mass;
+  auto du = ig.du, du_star = ig.du_star, v_n = ig.v_n, a_n = ig.a_n;
+  auto v1 = ig.direction, a1 = ig.force;
+  const double ms = nm.mass_scale(), dt = nm.dt, gamma = nm.gamma;
+  const double damp = damping < 1.0 ? damping : 1.0;
+  Kokkos::parallel_for(
+      "ipg::implicit_end_of_step_grid", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
+      KOKKOS_LAMBDA(const int node) {
+        for (int d = 0; d < 3; ++d) {
+          if (mass(node) <= 0) {
+            v1(node, d) = a1(node, d) = 0;
+            continue;
+          }
+          const double a = (du(node, d) - du_star(node, d)) * ms;
+          a1(node, d) = a;
+          v1(node, d) = damp * (v_n(node, d) + dt * ((1.0 - gamma) * a_n(node, d) + gamma * a));
+        }
+      });
+  G2POptions options;
+  options.update_F = false; // F becomes the converged F_trial
+  options.store_acceleration = nm.carry_acceleration;
+  if (nm.velocity_kinematics) {
+    options.position_scale = dt;
+    g2p_apic(grid, shape, particles, v1, v1, v1, a1, options);
+  } else {
+    options.position_scale = 1.0;
+    g2p_apic(grid, shape, particles, v1, du, du, a1, options);
+  }
+  Kokkos::deep_copy(particles.F, ip.F_trial);
+  if (!nm.carry_acceleration) Kokkos::deep_copy(particles.a, 0.0);
+}
+
+} // namespace ipg

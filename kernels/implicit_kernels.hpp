@@ -1,0 +1,142 @@
+#pragma once
+// Kokkos kernels of the implicit Newmark step (METHOD.md section 3). They work on
+// raw Views of the free degrees of freedom; the solver layer wraps those in Tpetra
+// vectors. Sign convention: the solver sees G(du) = -R(du) = grad E(du), the
+// gradient of the incremental potential, so that its Jacobian H = -dR/ddu is the
+// (symmetric, for hyperelastic materials) Hessian that preconditioners expect.
+#include "core/grid.hpp"
+#include "core/math3.hpp"
+#include "core/particles.hpp"
+#include "core/scene.hpp"
+#include "kernels/transfers.hpp"
+#include <vector>
+
+namespace ipg {
+
+using FreeVector = Kokkos::View<double*, Kokkos::LayoutLeft, MemSpace>;
+using ConstFreeVector = Kokkos::View<const double*, Kokkos::LayoutLeft, MemSpace>;
+
+struct NewmarkParameters {
+  double beta = 0.25, gamma = 0.5, dt = 1e-3;
+  bool velocity_kinematics = false; // F from (I + dt grad v^{n+1}) F^n
+  bool carry_acceleration = true;
+  // d F_trial / d(grad du): 1 (newmark kinematics) or gamma / beta (velocity).
+  double deformation_scale() const { return velocity_kinematics ? gamma / beta : 1.0; }
+  double mass_scale() const { return 1.0 / (beta * dt * dt); } // m / (beta dt^2)
+  double velocity_scale() const { return gamma / (beta * dt); } // S
+};
+
+// Degree-of-freedom states per node component.
+constexpr int kInactiveDof = -2;
+constexpr int kFixedDof = -1;
+
+// The grid side of one implicit step; node-indexed fields span the whole grid,
+// but kernels touch active nodes only.
+struct ImplicitGrid {
+  DeviceView<double*> mass;          // the P2G node mass (shared with GridFields)
+  DeviceView<double* [3]> v_n, a_n, f_ext, du_star, v_hist;
+  DeviceView<double* [3]> du;        // current trial increment (fixed DOFs prescribed)
+  DeviceView<double* [3]> direction; // a Krylov direction, scattered to nodes
+  DeviceView<double* [3]> force;     // scatter target: -f_int or its differential
+  DeviceView<int* [3]> dof;          // free index, kFixedDof or kInactiveDof
+  DeviceView<int*> free_node_index;  // node -> index among nodes with a free DOF, or -1
+  DeviceView<int*> free_dof_node, free_dof_component; // free DOF -> (node, component)
+  DeviceView<int*> free_nodes;       // nodes with at least one free DOF
+  DeviceView<double* [3][3]> block_inverse; // per free node (preconditioner)
+  DeviceView<double*> paper_diagonal;       // per node (preconditioner)
+  int free_dofs = 0, fixed_dofs = 0, active_nodes = 0, free_node_count = 0;
+
+  void allocate(const Grid& grid);
+};
+
+// Per-particle state of the trial deformation.
+struct ImplicitParticles {
+  DeviceView<double* [3][3]> F_trial;
+  DeviceView<double* [3][3]> base_gradient; // velocity kinematics: dt sum v_hist grad w^T
+  DeviceView<double* [9][9]> tangent;       // dP/dF at F_trial
+  void allocate(int count);
+};
+
+// From the P2G fields (mass, momentum, force = particle forces, acceleration = m a):
+// v^n, a^n (or 0), f^ext = sum w f_p + m g, du* and v_hist.
+void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
+                           const NewmarkParameters& newmark, const Vec3& gravity);
+
+// Classifies every node component: inactive (massless), fixed (Dirichlet, with its
+// du set so that v^{n+1} equals the target), or free; then numbers the free DOFs
+// node by node. Returns true when the free-DOF layout differs from the previous
+// call's (the map, matrix graph and preconditioner structure must be rebuilt).
+// Which node a condition governs: cuboid / sticky collider: nodes inside; slip
+// collider and bounding_box: the normal component, and for bounding_box and
+// separate colliders only when the node's predicted velocity v^n + dt f^ext / m
+// points into the wall; enforce_particle_translation: nodes where the prescribed
+// particles carry at least half the mass (the explicit solver uses the same rule).
+bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
+                   const NewmarkParameters& newmark, const GridBoundaryList& boundaries,
+                   int boundary_count, bool prescribed);
+
+// x_free = du^(0) = dt v^n + dt^2 / 2 a^n on free DOFs.
+void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& newmark, const FreeVector& x);
+
+// Velocity kinematics: per-particle dt sum_I v_hist_I grad w^T (fixed per step).
+void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                           const ImplicitGrid& ig, ImplicitParticles& ip);
+
+struct InternalForceResult {
+  double elastic_energy = 0; // sum V0 Psi(F_trial)
+  double min_J = 1;          // smallest det F_trial
+  bool finite = true;
+};
+
+// G(du) = m (du - du*) / (beta dt^2) - f_int(du) - f_ext on the free DOFs, and
+// F_trial on the particles.
+InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                                      const std::vector<MaterialRange>& materials, ImplicitGrid& ig,
+                                      ImplicitParticles& ip, const NewmarkParameters& newmark,
+                                      const ConstFreeVector& du, const FreeVector& gradient,
+                                      bool want_energy);
+
+// The incremental potential E(du) given the elastic energy from implicit_gradient.
+double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& newmark,
+                             const ConstFreeVector& du, double elastic_energy);
+
+// dP/dF at each particle's F_trial (optionally projected to positive definite).
+void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials,
+                      ImplicitParticles& ip, bool project_spd);
+
+// y = H p using the stored tangents (one particle pass).
+void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
+                   const ImplicitParticles& ip, const NewmarkParameters& newmark, const ConstFreeVector& p,
+                   const FreeVector& y);
+
+// The paper's diagonal W_I = m_I / (beta dt^2) + c sum V0 (lambda + 2 mu) |F^T grad w|^2
+// and the exact 3x3 node-block diagonal of H (inverted), both from the stored state.
+void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                            ImplicitGrid& ig, const NewmarkParameters& newmark);
+void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                                    ImplicitGrid& ig, const ImplicitParticles& ip,
+                                    const NewmarkParameters& newmark);
+void apply_paper_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& y);
+void apply_block_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& y);
+
+// Sparse pattern of H over the free DOFs (CSR, columns sorted); neighbours are the
+// nodes within support - 1 cells, the nodes two stencils can share.
+struct TangentPattern {
+  DeviceView<std::size_t*> row_offsets;
+  DeviceView<int*> columns;
+  DeviceView<int**> neighbour_offset; // (free node, neighbour slot) -> column position or -1
+  int reach = 2;
+  std::size_t nonzeros = 0;
+};
+TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig);
+// Fills `values` (CSR order of the pattern) with H at the stored tangents.
+void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                      const ImplicitGrid& ig, const ImplicitParticles& ip, const NewmarkParameters& newmark,
+                      const TangentPattern& pattern, const DeviceView<double*>& values);
+
+// Commits the converged step: grid v^{n+1}, a^{n+1}; G2P (v, C, a, x, F = F_trial).
+void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles, ImplicitGrid& ig,
+                     const ImplicitParticles& ip, const NewmarkParameters& newmark, double damping,
+                     const ConstFreeVector& du);
+
+} // namespace ipg

@@ -1,0 +1,383 @@
+#include "kernels/transfers.hpp"
+#include "kernels/bspline.hpp"
+#include "kernels/constitutive.hpp"
+
+namespace ipg {
+namespace {
+
+KOKKOS_INLINE_FUNCTION Vec3 row3(const DeviceView<double* [3]>& view, int i) {
+  return vec3(view(i, 0), view(i, 1), view(i, 2));
+}
+KOKKOS_INLINE_FUNCTION Mat3 mat3_at(const DeviceView<double* [3][3]>& view, int i) {
+  Mat3 r;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) r(a, b) = view(i, a, b);
+  return r;
+}
+
+// Kirchhoff stress tau = P F^T; no-op model for grids without stress.
+struct NoStress {};
+template <class Model>
+KOKKOS_INLINE_FUNCTION Mat3 kirchhoff_stress(const Mat3& f, double mu, double lambda) {
+  return Model::first_piola(f, mu, lambda) * transpose(f);
+}
+
+template <class Shape, class Model>
+void p2g_range(const Grid grid, const Particles& particles, int begin, int end,
+               GridFields& fields, const P2GOptions options) {
+  constexpr int S = Shape::support;
+  auto x = particles.x, v = particles.v, a = particles.a, pv = particles.prescribed_velocity,
+       fext = particles.external_force;
+  auto c_apic = particles.C, f_def = particles.F;
+  auto mass = particles.mass, volume0 = particles.volume0, mu = particles.mu,
+       lambda = particles.lambda;
+  auto prescribed = particles.prescribed;
+  auto gm = fields.mass, gpm = fields.prescribed_mass;
+  auto gp = fields.momentum, gf = fields.force, ga = fields.acceleration,
+       gpp = fields.prescribed_momentum;
+  Kokkos::parallel_for(
+      "ipg::p2g_apic", Kokkos::RangePolicy<ExecSpace>(begin, end), KOKKOS_LAMBDA(const int p) {
+        const Vec3 xp = row3(x, p);
+        const Stencil<Shape> st(xp, grid.inv_h);
+        const double mp = mass(p);
+        const Vec3 vp = row3(v, p);
+        const Mat3 cp = options.apic ? mat3_at(c_apic, p) : zero_mat3();
+        Mat3 stress_term = zero_mat3(); // -V0 tau
+        if constexpr (!std::is_same<Model, NoStress>::value) {
+          if (options.stress_force)
+            stress_term = (-volume0(p)) * kirchhoff_stress<Model>(mat3_at(f_def, p), mu(p), lambda(p));
+        }
+        const bool is_prescribed = options.prescribed && prescribed(p) != 0;
+        for (int i = 0; i < S; ++i)
+          for (int j = 0; j < S; ++j)
+            for (int k = 0; k < S; ++k) {
+              const int node = grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k);
+              const double w = st.weight(i, j, k);
+              const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0],
+                                   (st.base[1] + j) * grid.h - xp[1],
+                                   (st.base[2] + k) * grid.h - xp[2]);
+              const Vec3 affine = vp + cp * dx;
+              Kokkos::atomic_add(&gm(node), w * mp);
+              for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&gp(node, d), w * mp * affine[d]);
+              if (options.stress_force || options.external_force) {
+                Vec3 f = zero_vec3();
+                if (options.stress_force) f = stress_term * st.gradient(i, j, k);
+                if (options.external_force) f = f + w * row3(fext, p);
+                for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&gf(node, d), f[d]);
+              }
+              if (options.acceleration)
+                for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&ga(node, d), w * mp * a(p, d));
+              if (is_prescribed) {
+                Kokkos::atomic_add(&gpm(node), w * mp);
+                for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&gpp(node, d), w * mp * pv(p, d));
+              }
+            }
+      });
+}
+
+template <class Shape>
+void p2g_shape(const Grid& grid, const Particles& particles,
+               const std::vector<MaterialRange>& materials, GridFields& fields,
+               const P2GOptions& options) {
+  for (const MaterialRange& range : materials) {
+    if (!options.stress_force)
+      p2g_range<Shape, NoStress>(grid, particles, range.begin, range.end, fields, options);
+    else if (range.model == ElasticModel::NeoHookean)
+      p2g_range<Shape, NeoHookean>(grid, particles, range.begin, range.end, fields, options);
+    else
+      p2g_range<Shape, FixedCorotated>(grid, particles, range.begin, range.end, fields, options);
+  }
+}
+
+// One boundary condition at one node; v is the node's velocity.
+KOKKOS_INLINE_FUNCTION void apply_boundary_at_node(const Grid& grid, int i, int j, int k,
+                                                   const GridBoundary& b, double v[3]) {
+  const int idx[3] = {i, j, k};
+  const double xn[3] = {i * grid.h, j * grid.h, k * grid.h};
+  switch (static_cast<BoundaryKind>(b.kind)) {
+  case BoundaryKind::BoundingBox:
+    for (int d = 0; d < 3; ++d) {
+      if (idx[d] < b.layer_cells && v[d] < 0) v[d] = 0;
+      if (idx[d] > grid.n - b.layer_cells && v[d] > 0) v[d] = 0;
+    }
+    break;
+  case BoundaryKind::SurfaceCollider: {
+    double dist = 0, vn = 0;
+    for (int d = 0; d < 3; ++d) {
+      dist += (xn[d] - b.point[d]) * b.normal[d];
+      vn += v[d] * b.normal[d];
+    }
+    if (dist >= 0) break;
+    const auto surface = static_cast<SurfaceType>(b.surface);
+    if (surface == SurfaceType::Sticky) {
+      v[0] = v[1] = v[2] = 0;
+      break;
+    }
+    if (surface == SurfaceType::Separate && vn >= 0) break; // moving away: free
+    for (int d = 0; d < 3; ++d) v[d] -= vn * b.normal[d];
+    if (b.friction > 0 && vn < 0) { // Coulomb: tangential speed drops by mu |vn|
+      const double vt = kmath::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+      const double scale = vt > 0 ? kmath::fmax(0.0, 1.0 - b.friction * (-vn) / vt) : 0.0;
+      for (int d = 0; d < 3; ++d) v[d] *= scale;
+    }
+    break;
+  }
+  case BoundaryKind::Cuboid: {
+    bool inside = true;
+    for (int d = 0; d < 3; ++d) inside = inside && kmath::fabs(xn[d] - b.point[d]) <= b.size[d];
+    if (inside)
+      for (int d = 0; d < 3; ++d) v[d] = b.velocity[d];
+    break;
+  }
+  default:
+    break;
+  }
+}
+
+} // namespace
+
+void clear_grid(GridFields& fields, const P2GOptions& options) {
+  Kokkos::deep_copy(fields.mass, 0.0);
+  Kokkos::deep_copy(fields.momentum, 0.0);
+  if (options.stress_force || options.external_force) Kokkos::deep_copy(fields.force, 0.0);
+  if (options.acceleration) Kokkos::deep_copy(fields.acceleration, 0.0);
+  if (options.prescribed) {
+    Kokkos::deep_copy(fields.prescribed_mass, 0.0);
+    Kokkos::deep_copy(fields.prescribed_momentum, 0.0);
+  }
+}
+
+void p2g_apic(const Grid& grid, ShapeFunction shape, const Particles& particles,
+              const std::vector<MaterialRange>& materials, GridFields& fields,
+              const P2GOptions& options) {
+  if (shape == ShapeFunction::CubicBSpline)
+    p2g_shape<CubicBSpline>(grid, particles, materials, fields, options);
+  else
+    p2g_shape<QuadraticBSpline>(grid, particles, materials, fields, options);
+}
+
+void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,
+                           const DeviceView<double* [3]>& velocity,
+                           const GridBoundaryList& boundaries, int boundary_count) {
+  if (boundary_count == 0) return;
+  Kokkos::parallel_for(
+      "ipg::apply_grid_boundaries", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
+      KOKKOS_LAMBDA(const int node) {
+        if (mass(node) <= 0) return;
+        int i, j, k;
+        grid.node_ijk(node, i, j, k);
+        double vel[3] = {velocity(node, 0), velocity(node, 1), velocity(node, 2)};
+        for (int b = 0; b < boundary_count; ++b) apply_boundary_at_node(grid, i, j, k, boundaries(b), vel);
+        for (int d = 0; d < 3; ++d) velocity(node, d) = vel[d];
+      });
+}
+
+void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const Vec3& gravity,
+                          double damping, bool prescribed, const GridBoundaryList& boundaries,
+                          int boundary_count) {
+  auto gm = fields.mass, gpm = fields.prescribed_mass;
+  auto gp = fields.momentum, gf = fields.force, gpp = fields.prescribed_momentum;
+  const double damp = damping < 1.0 ? damping : 1.0;
+  Kokkos::parallel_for(
+      "ipg::grid_update_explicit", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
+      KOKKOS_LAMBDA(const int node) {
+        const double m = gm(node);
+        if (m <= 0) {
+          for (int d = 0; d < 3; ++d) gp(node, d) = 0;
+          return;
+        }
+        double vel[3];
+        for (int d = 0; d < 3; ++d) vel[d] = damp * ((gp(node, d) + dt * gf(node, d)) / m + dt * gravity[d]);
+        // A node governed by prescribed particles (they carry at least half its
+        // mass) moves with them; the same rule makes it Dirichlet in the implicit solver.
+        if (prescribed && gpm(node) >= 0.5 * m)
+          for (int d = 0; d < 3; ++d) vel[d] = gpp(node, d) / gpm(node);
+        int i, j, k;
+        grid.node_ijk(node, i, j, k);
+        for (int b = 0; b < boundary_count; ++b) apply_boundary_at_node(grid, i, j, k, boundaries(b), vel);
+        for (int d = 0; d < 3; ++d) gp(node, d) = vel[d];
+      });
+}
+
+namespace {
+template <class Shape>
+void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [3]>& velocity,
+               const DeviceView<double* [3]>& position_field,
+               const DeviceView<double* [3]>& deformation_field,
+               const DeviceView<double* [3]>& acceleration, const G2POptions options) {
+  constexpr int S = Shape::support;
+  auto x = particles.x, v = particles.v, a = particles.a;
+  auto c_apic = particles.C, f_def = particles.F;
+  const double c_factor = Shape::inverse_D_factor * grid.inv_h * grid.inv_h;
+  Kokkos::parallel_for(
+      "ipg::g2p_apic", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
+        const Vec3 xp = row3(x, p);
+        const Stencil<Shape> st(xp, grid.inv_h);
+        Vec3 vp = zero_vec3(), dxp = zero_vec3(), ap = zero_vec3();
+        Mat3 b = zero_mat3(), grad = zero_mat3();
+        for (int i = 0; i < S; ++i)
+          for (int j = 0; j < S; ++j)
+            for (int k = 0; k < S; ++k) {
+              const int node = grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k);
+              const double w = st.weight(i, j, k);
+              const Vec3 vi = row3(velocity, node);
+              const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0],
+                                   (st.base[1] + j) * grid.h - xp[1],
+                                   (st.base[2] + k) * grid.h - xp[2]);
+              vp = vp + w * vi;
+              b = b + w * outer(vi, dx);
+              dxp = dxp + w * row3(position_field, node);
+              if (options.update_F) grad = grad + outer(row3(deformation_field, node), st.gradient(i, j, k));
+              if (options.store_acceleration) ap = ap + w * row3(acceleration, node);
+            }
+        for (int d = 0; d < 3; ++d) {
+          v(p, d) = vp[d];
+          x(p, d) += options.position_scale * dxp[d];
+          if (options.store_acceleration) a(p, d) = ap[d];
+        }
+        const Mat3 cp = options.apic ? c_factor * b : zero_mat3();
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < 3; ++c) c_apic(p, r, c) = cp(r, c);
+        if (options.update_F) {
+          const Mat3 fn = (identity_mat3() + options.deformation_scale * grad) * mat3_at(f_def, p);
+          for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) f_def(p, r, c) = fn(r, c);
+        }
+      });
+}
+} // namespace
+
+void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles,
+              const DeviceView<double* [3]>& velocity, const DeviceView<double* [3]>& position_field,
+              const DeviceView<double* [3]>& deformation_field,
+              const DeviceView<double* [3]>& acceleration, const G2POptions& options) {
+  if (shape == ShapeFunction::CubicBSpline)
+    g2p_shape<CubicBSpline>(grid, particles, velocity, position_field, deformation_field,
+                            acceleration, options);
+  else
+    g2p_shape<QuadraticBSpline>(grid, particles, velocity, position_field, deformation_field,
+                                acceleration, options);
+}
+
+double clamp_particles_to_grid(const Grid& grid, Particles& particles) {
+  auto x = particles.x;
+  auto mass = particles.mass;
+  const double lo = grid.safe_lo(), hi = grid.safe_hi() - 1e-9 * grid.h;
+  double clamped_mass = 0;
+  Kokkos::parallel_reduce(
+      "ipg::clamp_particles_to_grid", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p, double& sum) {
+        bool clamped = false;
+        for (int d = 0; d < 3; ++d) {
+          const double xd = x(p, d);
+          if (!(xd >= lo)) { // also catches NaN
+            x(p, d) = lo;
+            clamped = true;
+          } else if (xd > hi) {
+            x(p, d) = hi;
+            clamped = true;
+          }
+        }
+        if (clamped) sum += mass(p);
+      },
+      clamped_mass);
+  return clamped_mass;
+}
+
+namespace {
+struct Totals {
+  double v[7];
+  KOKKOS_INLINE_FUNCTION Totals() {
+    for (int i = 0; i < 7; ++i) v[i] = 0;
+  }
+  KOKKOS_INLINE_FUNCTION Totals& operator+=(const Totals& o) {
+    for (int i = 0; i < 7; ++i) v[i] += o.v[i];
+    return *this;
+  }
+  // Kokkos 3.4 joins reduction values through volatile references.
+  KOKKOS_INLINE_FUNCTION void operator+=(const volatile Totals& o) volatile {
+    for (int i = 0; i < 7; ++i) v[i] += o.v[i];
+  }
+};
+MomentumTotals to_totals(const Totals& t) {
+  MomentumTotals r;
+  r.mass = t.v[0];
+  r.linear = vec3(t.v[1], t.v[2], t.v[3]);
+  r.angular = vec3(t.v[4], t.v[5], t.v[6]);
+  return r;
+}
+} // namespace
+} // namespace ipg
+
+namespace Kokkos {
+template <> struct reduction_identity<ipg::Totals> {
+  KOKKOS_FORCEINLINE_FUNCTION static ipg::Totals sum() { return ipg::Totals(); }
+};
+} // namespace Kokkos
+
+namespace ipg {
+
+MomentumTotals grid_momentum(const Grid& grid, const GridFields& fields, bool is_velocity) {
+  auto gm = fields.mass;
+  auto gp = fields.momentum;
+  Totals totals;
+  Kokkos::parallel_reduce(
+      "ipg::grid_momentum", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
+      KOKKOS_LAMBDA(const int node, Totals& t) {
+        const double m = gm(node);
+        if (m <= 0) return;
+        int i, j, k;
+        grid.node_ijk(node, i, j, k);
+        const Vec3 xn = vec3(i * grid.h, j * grid.h, k * grid.h);
+        const Vec3 mv = is_velocity ? m * row3(gp, node) : row3(gp, node);
+        const Vec3 l = cross(xn, mv);
+        t.v[0] += m;
+        for (int d = 0; d < 3; ++d) {
+          t.v[1 + d] += mv[d];
+          t.v[4 + d] += l[d];
+        }
+      },
+      Kokkos::Sum<Totals>(totals));
+  return to_totals(totals);
+}
+
+MomentumTotals particle_momentum(const Particles& particles, ShapeFunction shape, double h) {
+  auto x = particles.x, v = particles.v;
+  auto c_apic = particles.C;
+  auto mass = particles.mass;
+  const double d_factor = h * h /
+      (shape == ShapeFunction::CubicBSpline ? CubicBSpline::inverse_D_factor
+                                            : QuadraticBSpline::inverse_D_factor);
+  Totals totals;
+  Kokkos::parallel_reduce(
+      "ipg::particle_momentum", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p, Totals& t) {
+        const double m = mass(p);
+        const Vec3 l = cross(row3(x, p), row3(v, p));
+        // The affine part's spin: eps_abc (C D)_cb with D = d_factor I.
+        const Vec3 spin = vec3(c_apic(p, 2, 1) - c_apic(p, 1, 2), c_apic(p, 0, 2) - c_apic(p, 2, 0),
+                               c_apic(p, 1, 0) - c_apic(p, 0, 1));
+        t.v[0] += m;
+        for (int d = 0; d < 3; ++d) {
+          t.v[1 + d] += m * v(p, d);
+          t.v[4 + d] += m * (l[d] + d_factor * spin[d]);
+        }
+      },
+      Kokkos::Sum<Totals>(totals));
+  return to_totals(totals);
+}
+
+double max_particle_speed(const Particles& particles) {
+  auto v = particles.v;
+  double vmax = 0;
+  Kokkos::parallel_reduce(
+      "ipg::max_particle_speed", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p, double& m) {
+        const double s = kmath::sqrt(v(p, 0) * v(p, 0) + v(p, 1) * v(p, 1) + v(p, 2) * v(p, 2));
+        if (!(s <= m)) m = s; // NaN propagates
+      },
+      Kokkos::Max<double>(vmax));
+  return vmax;
+}
+
+} // namespace ipg

@@ -1,0 +1,42 @@
+#pragma once
+// The scene's boundary conditions at run time: which are active at time t, the
+// particles each particle-level condition selected (once, from the initial
+// positions), and the per-step particle operations (impulses, prescribed motion).
+#include "core/grid.hpp"
+#include "core/particles.hpp"
+#include "core/scene.hpp"
+#include "kernels/transfers.hpp"
+#include <vector>
+
+namespace ipg {
+
+class BoundaryRuntime {
+public:
+  BoundaryRuntime(const SceneDescription& scene, const Particles& particles);
+
+  // Pre-P2G particle operations for the step [t, t + dt): impulse forces and
+  // prescribed velocities. Returns which particle-level conditions are active.
+  struct ParticleState {
+    bool impulse = false;
+    bool prescribed = false;
+  };
+  ParticleState prepare_particles(Particles& particles, double t, double dt);
+
+  // Grid conditions active at time t (device list and its length).
+  const GridBoundaryList& grid_boundaries(double t, int& count);
+
+private:
+  struct Selection {
+    BoundaryCondition condition;
+    DeviceView<int*> particles; // indices of the selected particles
+  };
+  std::vector<BoundaryCondition> grid_conditions_;
+  std::vector<Selection> impulses_, translations_;
+  double base_dt_;
+  bool impulse_was_active_ = false, prescribed_was_active_ = false;
+  GridBoundaryList active_list_;
+  std::vector<bool> active_mask_;
+  int active_count_ = 0;
+};
+
+} // namespace ipg

@@ -1,0 +1,73 @@
+#include "solvers/explicit_solver.hpp"
+#include <cmath>
+
+namespace ipg {
+
+StepOutcome ExplicitSolver::step(double t, double dt) {
+  int pieces = 1;
+  if (state_.scene.auto_substep) {
+    const double safe = cfl_dt();
+    if (safe > 0 && dt > safe) pieces = static_cast<int>(std::ceil(dt / safe));
+  }
+  StepOutcome total;
+  const double sub = dt / pieces;
+  for (int i = 0; i < pieces; ++i) {
+    StepOutcome one = single_step(t + i * sub, sub);
+    total.clamped_mass += one.clamped_mass;
+    if (!one.converged) {
+      total.converged = false;
+      total.failure = one.failure;
+      break;
+    }
+  }
+  return total;
+}
+
+StepOutcome ExplicitSolver::single_step(double t, double dt) {
+  SimulationState& s = state_;
+  ++substeps_;
+  BoundaryRuntime::ParticleState particle_state;
+  {
+    auto timer = timers_.scope("particle_ops");
+    particle_state = s.boundaries->prepare_particles(s.particles, t, dt);
+    Kokkos::fence();
+  }
+  P2GOptions options;
+  options.stress_force = true;
+  options.external_force = particle_state.impulse;
+  options.prescribed = particle_state.prescribed;
+  {
+    auto timer = timers_.scope("p2g");
+    clear_grid(s.fields, options);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options);
+    Kokkos::fence();
+  }
+  {
+    auto timer = timers_.scope("grid_update");
+    int boundary_count = 0;
+    const GridBoundaryList& boundaries = s.boundaries->grid_boundaries(t, boundary_count);
+    grid_update_explicit(s.grid, s.fields, dt, s.gravity, s.scene.grid_v_damping_scale,
+                         particle_state.prescribed, boundaries, boundary_count);
+    Kokkos::fence();
+  }
+  StepOutcome outcome;
+  {
+    auto timer = timers_.scope("g2p");
+    G2POptions g2p;
+    g2p.position_scale = dt;
+    g2p.deformation_scale = dt;
+    g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum,
+             s.fields.momentum, s.fields.acceleration, g2p);
+    outcome.clamped_mass = clamp_particles_to_grid(s.grid, s.particles);
+    Kokkos::fence();
+  }
+  const double vmax = max_particle_speed(s.particles);
+  if (!std::isfinite(vmax)) {
+    outcome.converged = false;
+    outcome.failure = "explicit step produced non-finite velocities (dt = " + std::to_string(dt) +
+                      " s exceeds the stable step; CFL estimate " + std::to_string(cfl_dt()) + " s)";
+  }
+  return outcome;
+}
+
+} // namespace ipg

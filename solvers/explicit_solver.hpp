@@ -1,0 +1,23 @@
+#pragma once
+// The explicit APIC MPM step (METHOD.md section 2), PhysGaussian's baseline.
+#include "solvers/simulation_state.hpp"
+#include "solvers/time_integrator.hpp"
+
+namespace ipg {
+
+class ExplicitSolver : public TimeIntegrator {
+public:
+  explicit ExplicitSolver(SimulationState& state) : state_(state) {}
+  std::string name() const override { return "explicit"; }
+  // One step of size dt; with scene.auto_substep it sub-steps to a CFL-safe size.
+  StepOutcome step(double t, double dt) override;
+  double cfl_dt() const override { return state_.cfl_dt(); }
+  int substeps_taken() const { return substeps_; }
+
+private:
+  StepOutcome single_step(double t, double dt);
+  SimulationState& state_;
+  int substeps_ = 0;
+};
+
+} // namespace ipg

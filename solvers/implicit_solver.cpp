@@ -1,0 +1,476 @@
+// The implicit Newmark step: NOX's line-search Newton on G(du) = -R(du) with
+// vectors, group and direction written here over Tpetra; the Newton systems go to
+// ImplicitLinearSolver (Belos + Ifpack2).
+#include "solvers/implicit_solver.hpp"
+#include "solvers/implicit_linear_solver.hpp"
+#include "solvers/newmark_problem.hpp"
+#include "solvers/simulation_state.hpp"
+#include <NOX.H>
+#include <NOX_Direction_Generic.H>
+#include <NOX_Direction_Newton.H>
+#include <NOX_Direction_UserDefinedFactory.H>
+#include <NOX_MeritFunction_Generic.H>
+#include <NOX_Solver_Factory.H>
+#include <NOX_Solver_Generic.H>
+#include <NOX_Solver_LineSearchBased.H>
+#include <NOX_StatusTest_Combo.H>
+#include <NOX_StatusTest_FiniteValue.H>
+#include <NOX_StatusTest_MaxIters.H>
+#include <NOX_StatusTest_NormF.H>
+#include <NOX_StatusTest_Stagnation.H>
+#include <Teuchos_XMLParameterListHelpers.hpp>
+#include <Teuchos_YamlParameterListHelpers.hpp>
+#include <Tpetra_Core.hpp>
+#include <cmath>
+
+namespace ipg {
+namespace {
+
+// ---------------------------------------------------------------- NOX vector
+class NoxTpetraVector : public NOX::Abstract::Vector {
+public:
+  explicit NoxTpetraVector(Teuchos::RCP<TpetraVector> v) : v_(std::move(v)) {}
+  TpetraVector& tpetra() { return *v_; }
+  const TpetraVector& tpetra() const { return *v_; }
+
+  NOX::Abstract::Vector& init(double gamma) override {
+    v_->putScalar(gamma);
+    return *this;
+  }
+  NOX::Abstract::Vector& random(bool use_seed, int seed) override {
+    if (use_seed) v_->randomize(-1.0, 1.0); // Tpetra seeds internally; seed kept for the interface
+    (void)seed;
+    v_->randomize();
+    return *this;
+  }
+  NOX::Abstract::Vector& abs(const NOX::Abstract::Vector& y) override {
+    v_->abs(cast(y));
+    return *this;
+  }
+  NOX::Abstract::Vector& operator=(const NOX::Abstract::Vector& y) override {
+    Tpetra::deep_copy(*v_, cast(y));
+    return *this;
+  }
+  NOX::Abstract::Vector& reciprocal(const NOX::Abstract::Vector& y) override {
+    v_->reciprocal(cast(y));
+    return *this;
+  }
+  NOX::Abstract::Vector& scale(double gamma) override {
+    v_->scale(gamma);
+    return *this;
+  }
+  NOX::Abstract::Vector& scale(const NOX::Abstract::Vector& a) override {
+    v_->elementWiseMultiply(1.0, cast(a), *v_, 0.0);
+    return *this;
+  }
+  NOX::Abstract::Vector& update(double alpha, const NOX::Abstract::Vector& a, double gamma) override {
+    v_->update(alpha, cast(a), gamma);
+    return *this;
+  }
+  NOX::Abstract::Vector& update(double alpha, const NOX::Abstract::Vector& a, double beta,
+                                const NOX::Abstract::Vector& b, double gamma) override {
+    v_->update(alpha, cast(a), beta, cast(b), gamma);
+    return *this;
+  }
+  Teuchos::RCP<NOX::Abstract::Vector> clone(NOX::CopyType type) const override {
+    auto copy = Teuchos::rcp(new TpetraVector(v_->getMap()));
+    if (type == NOX::DeepCopy) Tpetra::deep_copy(*copy, *v_);
+    return Teuchos::rcp(new NoxTpetraVector(copy));
+  }
+  double norm(NOX::Abstract::Vector::NormType type) const override {
+    switch (type) {
+    case NOX::Abstract::Vector::OneNorm:
+      return v_->norm1();
+    case NOX::Abstract::Vector::MaxNorm:
+      return v_->normInf();
+    default:
+      return v_->norm2();
+    }
+  }
+  double norm(const NOX::Abstract::Vector& weights) const override {
+    TpetraVector w(v_->getMap());
+    w.elementWiseMultiply(1.0, cast(weights), *v_, 0.0);
+    return std::sqrt(w.dot(*v_));
+  }
+  double innerProduct(const NOX::Abstract::Vector& y) const override { return v_->dot(cast(y)); }
+  NOX::size_type length() const override { return v_->getGlobalLength(); }
+
+  static const TpetraVector& cast(const NOX::Abstract::Vector& y) {
+    return dynamic_cast<const NoxTpetraVector&>(y).tpetra();
+  }
+  static TpetraVector& cast(NOX::Abstract::Vector& y) { return dynamic_cast<NoxTpetraVector&>(y).tpetra(); }
+
+private:
+  Teuchos::RCP<TpetraVector> v_;
+};
+
+// What every group of one solve shares: the physics, the linear solver, counters.
+struct SolveContext {
+  NewmarkProblem* problem = nullptr;
+  ImplicitLinearSolver* linear = nullptr;
+  const ImplicitSettings* settings = nullptr;
+  bool energy_merit = false;
+  int linear_iterations = 0;
+  int unconverged_linear_solves = 0;
+  int steepest_descent_fallbacks = 0;
+  double min_J = 1;
+};
+
+// ---------------------------------------------------------------- NOX group
+class NewmarkGroup : public NOX::Abstract::Group {
+public:
+  NewmarkGroup(SolveContext& context, const TpetraVector& x0) : context_(context) {
+    auto map = x0.getMap();
+    x_ = make(map);
+    Tpetra::deep_copy(x_->tpetra(), x0);
+    f_ = make(map);
+    newton_ = make(map);
+    gradient_ = make(map);
+  }
+  NewmarkGroup(const NewmarkGroup& source, NOX::CopyType type)
+      : context_(source.context_), x_(vec(source.x_->clone(type))), f_(vec(source.f_->clone(type))),
+        newton_(vec(source.newton_->clone(type))), gradient_(vec(source.gradient_->clone(type))) {
+    if (type == NOX::DeepCopy) copy_flags(source);
+  }
+
+  NOX::Abstract::Group& operator=(const NOX::Abstract::Group& other) override {
+    const auto& source = dynamic_cast<const NewmarkGroup&>(other);
+    Tpetra::deep_copy(x_->tpetra(), source.x_->tpetra());
+    if (source.is_f_) Tpetra::deep_copy(f_->tpetra(), source.f_->tpetra());
+    if (source.is_newton_) Tpetra::deep_copy(newton_->tpetra(), source.newton_->tpetra());
+    if (source.is_gradient_) Tpetra::deep_copy(gradient_->tpetra(), source.gradient_->tpetra());
+    copy_flags(source);
+    return *this;
+  }
+
+  void setX(const NOX::Abstract::Vector& y) override {
+    Tpetra::deep_copy(x_->tpetra(), NoxTpetraVector::cast(y));
+    reset_flags();
+  }
+  void computeX(const NOX::Abstract::Group& grp, const NOX::Abstract::Vector& d, double step) override {
+    const auto& g = dynamic_cast<const NewmarkGroup&>(grp);
+    x_->update(1.0, *g.x_, step, d, 0.0);
+    reset_flags();
+  }
+  ReturnType computeF() override {
+    if (is_f_) return Ok;
+    const InternalForceResult r =
+        context_.problem->gradient(local_view(x_->tpetra()), local_view(f_->tpetra()), context_.energy_merit);
+    norm_f_ = f_->tpetra().norm2();
+    if (!r.finite) norm_f_ = std::numeric_limits<double>::quiet_NaN(); // FiniteValue stops the solve
+    if (context_.energy_merit) energy_ = context_.problem->potential(local_view(x_->tpetra()), r.elastic_energy);
+    context_.min_J = r.min_J;
+    is_f_ = true;
+    return Ok;
+  }
+  ReturnType computeJacobian() override {
+    if (is_jacobian_) return Ok;
+    context_.problem->setup_jacobian(local_view(x_->tpetra()), context_.settings->preconditioner);
+    context_.linear->update_preconditioner();
+    is_jacobian_ = true;
+    return Ok;
+  }
+  // Gradient of 1/2 |G|^2: H^T G = H G (H symmetric).
+  ReturnType computeGradient() override {
+    if (is_gradient_) return Ok;
+    computeJacobian();
+    context_.linear->apply(f_->tpetra(), gradient_->tpetra());
+    is_gradient_ = true;
+    return Ok;
+  }
+  ReturnType computeNewton(Teuchos::ParameterList& params) override {
+    const double tolerance = params.get("Tolerance", context_.settings->linear_tolerance);
+    TpetraVector rhs(f_->tpetra(), Teuchos::Copy);
+    rhs.scale(-1.0);
+    newton_->init(0.0);
+    const LinearSolveResult r = context_.linear->solve(rhs, newton_->tpetra(), tolerance);
+    context_.linear_iterations += r.iterations;
+    if (!r.converged) ++context_.unconverged_linear_solves;
+    is_newton_ = true;
+    return r.converged ? Ok : NotConverged;
+  }
+  ReturnType applyJacobian(const NOX::Abstract::Vector& input, NOX::Abstract::Vector& result) const override {
+    context_.linear->apply(NoxTpetraVector::cast(input), NoxTpetraVector::cast(result));
+    return Ok;
+  }
+  ReturnType applyJacobianTranspose(const NOX::Abstract::Vector& input,
+                                    NOX::Abstract::Vector& result) const override {
+    return applyJacobian(input, result);
+  }
+
+  bool isF() const override { return is_f_; }
+  bool isJacobian() const override { return is_jacobian_; }
+  bool isGradient() const override { return is_gradient_; }
+  bool isNewton() const override { return is_newton_; }
+  const NOX::Abstract::Vector& getX() const override { return *x_; }
+  const NOX::Abstract::Vector& getF() const override { return *f_; }
+  double getNormF() const override { return norm_f_; }
+  const NOX::Abstract::Vector& getGradient() const override { return *gradient_; }
+  const NOX::Abstract::Vector& getNewton() const override { return *newton_; }
+  Teuchos::RCP<const NOX::Abstract::Vector> getXPtr() const override { return x_; }
+  Teuchos::RCP<const NOX::Abstract::Vector> getFPtr() const override { return f_; }
+  Teuchos::RCP<const NOX::Abstract::Vector> getGradientPtr() const override { return gradient_; }
+  Teuchos::RCP<const NOX::Abstract::Vector> getNewtonPtr() const override { return newton_; }
+  Teuchos::RCP<NOX::Abstract::Group> clone(NOX::CopyType type) const override {
+    return Teuchos::rcp(new NewmarkGroup(*this, type));
+  }
+
+  double energy() const { return energy_; }
+  const TpetraVector& x() const { return x_->tpetra(); }
+
+private:
+  static Teuchos::RCP<NoxTpetraVector> make(const Teuchos::RCP<const TpetraMap>& map) {
+    return Teuchos::rcp(new NoxTpetraVector(Teuchos::rcp(new TpetraVector(map))));
+  }
+  static Teuchos::RCP<NoxTpetraVector> vec(const Teuchos::RCP<NOX::Abstract::Vector>& v) {
+    return Teuchos::rcp_dynamic_cast<NoxTpetraVector>(v, true);
+  }
+  void reset_flags() { is_f_ = is_jacobian_ = is_gradient_ = is_newton_ = false; }
+  void copy_flags(const NewmarkGroup& s) {
+    is_f_ = s.is_f_;
+    is_jacobian_ = s.is_jacobian_;
+    is_gradient_ = s.is_gradient_;
+    is_newton_ = s.is_newton_;
+    norm_f_ = s.norm_f_;
+    energy_ = s.energy_;
+  }
+
+  SolveContext& context_;
+  Teuchos::RCP<NoxTpetraVector> x_, f_, newton_, gradient_;
+  bool is_f_ = false, is_jacobian_ = false, is_gradient_ = false, is_newton_ = false;
+  double norm_f_ = 0, energy_ = 0;
+};
+
+// ---------------------------------------------------------------- direction
+// NOX's inexact Newton direction (with its forcing terms), falling back to steepest
+// descent of 1/2 |G|^2 when the Newton step is not a descent direction.
+class NewtonWithDescentFallback : public NOX::Direction::Generic {
+public:
+  NewtonWithDescentFallback(const Teuchos::RCP<NOX::GlobalData>& gd, Teuchos::ParameterList& params,
+                            SolveContext& context)
+      : newton_(gd, params), context_(context) {}
+  bool reset(const Teuchos::RCP<NOX::GlobalData>& gd, Teuchos::ParameterList& params) override {
+    return newton_.reset(gd, params);
+  }
+  bool compute(NOX::Abstract::Vector& dir, NOX::Abstract::Group& grp, const NOX::Solver::Generic& solver) override {
+    bool ok = true;
+    try {
+      ok = newton_.compute(dir, grp, solver);
+    } catch (const std::exception&) {
+      ok = false; // NOX throws when the linear solve fails without rescue
+    }
+    auto jd = dir.clone(NOX::ShapeCopy);
+    grp.applyJacobian(dir, *jd);
+    const double slope = grp.getF().innerProduct(*jd);
+    if (!ok || !(slope < 0)) {
+      grp.computeGradient();
+      dir.update(-1.0, grp.getGradient(), 0.0);
+      ++context_.steepest_descent_fallbacks;
+    }
+    return true;
+  }
+  bool compute(NOX::Abstract::Vector& dir, NOX::Abstract::Group& grp,
+               const NOX::Solver::LineSearchBased& solver) override {
+    return compute(dir, grp, static_cast<const NOX::Solver::Generic&>(solver));
+  }
+
+private:
+  NOX::Direction::Newton newton_;
+  SolveContext& context_;
+};
+
+class DirectionFactory : public NOX::Direction::UserDefinedFactory {
+public:
+  explicit DirectionFactory(SolveContext& context) : context_(context) {}
+  Teuchos::RCP<NOX::Direction::Generic> buildDirection(const Teuchos::RCP<NOX::GlobalData>& gd,
+                                                       Teuchos::ParameterList& params) const override {
+    return Teuchos::rcp(new NewtonWithDescentFallback(gd, params, context_));
+  }
+
+private:
+  SolveContext& context_;
+};
+
+// ---------------------------------------------------------------- merit
+// The incremental potential E(du) (Gast et al. 2015): G = grad E, so the slope
+// along d is G . d.
+class IncrementalPotentialMerit : public NOX::MeritFunction::Generic {
+public:
+  double computef(const NOX::Abstract::Group& grp) const override {
+    return dynamic_cast<const NewmarkGroup&>(grp).energy();
+  }
+  void computeGradient(const NOX::Abstract::Group& grp, NOX::Abstract::Vector& result) const override {
+    result = grp.getF();
+  }
+  double computeSlope(const NOX::Abstract::Vector& dir, const NOX::Abstract::Group& grp) const override {
+    return grp.getF().innerProduct(dir);
+  }
+  double computeQuadraticModel(const NOX::Abstract::Vector& dir, const NOX::Abstract::Group& grp) const override {
+    auto hd = dir.clone(NOX::ShapeCopy);
+    grp.applyJacobian(dir, *hd);
+    return computef(grp) + computeSlope(dir, grp) + 0.5 * dir.innerProduct(*hd);
+  }
+  void computeQuadraticMinimizer(const NOX::Abstract::Group& grp, NOX::Abstract::Vector& result) const override {
+    result.update(-1.0, grp.getF(), 0.0);
+  }
+  const std::string& name() const override { return name_; }
+
+private:
+  std::string name_ = "incremental potential";
+};
+
+Teuchos::ParameterList read_parameter_file(const std::string& path) {
+  if (path.empty()) return Teuchos::ParameterList();
+  const bool yaml = path.size() > 5 && (path.substr(path.size() - 5) == ".yaml" || path.substr(path.size() - 4) == ".yml");
+  try {
+    return yaml ? *Teuchos::getParametersFromYamlFile(path) : *Teuchos::getParametersFromXmlFile(path);
+  } catch (const std::exception& e) {
+    throw SceneError("implicit.parameter_file", "cannot read ParameterList file '" + path + "': " + e.what());
+  }
+}
+
+// ---------------------------------------------------------------- integrator
+class ImplicitSolver : public TimeIntegrator {
+public:
+  explicit ImplicitSolver(SimulationState& state)
+      : state_(state), settings_(state.scene.implicit), problem_(state, timers_),
+        overrides_(read_parameter_file(settings_.parameter_file)) {
+    for (const BoundaryCondition& bc : state.scene.boundary_conditions)
+      if (bc.kind == BoundaryKind::SurfaceCollider && bc.surface != SurfaceType::Sticky) {
+        int axes = 0;
+        for (double n : bc.normal) axes += std::abs(n) > 1e-12;
+        if (axes != 1)
+          throw SceneError("boundary_conditions", "the implicit solver supports slip/separate colliders with "
+                                                  "axis-aligned normals only");
+      }
+    comm_ = Tpetra::getDefaultComm();
+    if (comm_->getSize() > 1)
+      throw std::runtime_error("implicit solver: runs on one MPI rank only for now (got " +
+                               std::to_string(comm_->getSize()) + ")");
+    linear_ = std::make_unique<ImplicitLinearSolver>(problem_, settings_, comm_, timers_, overrides_);
+  }
+
+  std::string name() const override { return "implicit"; }
+  double cfl_dt() const override { return state_.cfl_dt(); }
+
+  StepOutcome step(double t, double dt) override {
+    StepOutcome outcome;
+    const bool changed = problem_.begin_step(t, dt);
+    if (changed || linear_->map().is_null()) linear_->rebuild_layout();
+    TpetraVector x0(linear_->map());
+    problem_.predictor(local_view(x0));
+
+    SolveContext context;
+    context.problem = &problem_;
+    context.linear = linear_.get();
+    context.settings = &settings_;
+    context.energy_merit = settings_.merit == "energy";
+    auto group = Teuchos::rcp(new NewmarkGroup(context, x0));
+    group->computeF();
+    const double initial_norm = group->getNormF();
+
+    using namespace NOX::StatusTest;
+    auto converged = Teuchos::rcp(new Combo(Combo::OR));
+    converged->addStatusTest(Teuchos::rcp(new NormF(settings_.atol, NormF::Unscaled)));
+    converged->addStatusTest(Teuchos::rcp(new NormF(*group, settings_.rtol, NormF::Unscaled)));
+    auto tests = Teuchos::rcp(new Combo(Combo::OR));
+    tests->addStatusTest(Teuchos::rcp(new FiniteValue()));
+    tests->addStatusTest(converged);
+    tests->addStatusTest(Teuchos::rcp(new MaxIters(settings_.max_newton)));
+    tests->addStatusTest(Teuchos::rcp(new Stagnation(6, 0.999)));
+
+    auto params = nox_parameters(context);
+    NOX::StatusTest::StatusType status = NOX::StatusTest::Unconverged;
+    int newton_iterations = 0;
+    Teuchos::RCP<const NewmarkGroup> solution = group;
+    try {
+      auto solver = NOX::Solver::buildSolver(group, tests, params);
+      status = solver->solve();
+      newton_iterations = solver->getNumIterations();
+      solution = Teuchos::rcp_dynamic_cast<const NewmarkGroup>(Teuchos::rcpFromRef(solver->getSolutionGroup()), true);
+      const auto& ls = params->sublist("Line Search").sublist("Output");
+      if (ls.isParameter("Total Number of Line Search Inner Iterations"))
+        outcome.line_search_backtracks = ls.get<int>("Total Number of Line Search Inner Iterations");
+    } catch (const std::exception& e) {
+      outcome.converged = false;
+      outcome.failure = std::string("nonlinear solver error: ") + e.what();
+    }
+    outcome.newton_iterations = newton_iterations;
+    outcome.linear_iterations = context.linear_iterations;
+    outcome.residual_norm = solution->getNormF();
+    outcome.residual_ratio = initial_norm > 0 ? outcome.residual_norm / initial_norm : 0.0;
+    total_fallbacks_ += context.steepest_descent_fallbacks;
+    if (outcome.failure.empty() && status != NOX::StatusTest::Converged) {
+      outcome.converged = false;
+      outcome.failure = !std::isfinite(outcome.residual_norm)
+                            ? "non-finite residual"
+                            : "Newton did not converge in " + std::to_string(newton_iterations) +
+                                  " iterations (|R|/|R0| = " + std::to_string(outcome.residual_ratio) + ")";
+    }
+    if (outcome.converged) {
+      // The converged state must not invert any particle.
+      TpetraVector g(linear_->map());
+      const InternalForceResult r = problem_.gradient(local_view(solution->x()), local_view(g), false);
+      if (!(r.min_J > 0)) {
+        outcome.converged = false;
+        outcome.failure = "inverted particle (min det F = " + std::to_string(r.min_J) + ")";
+      }
+    }
+    if (!outcome.converged) return outcome; // particles untouched: the caller retries
+    problem_.commit(local_view(solution->x()));
+    outcome.clamped_mass = clamp_particles_to_grid(state_.grid, state_.particles);
+    return outcome;
+  }
+
+private:
+  Teuchos::RCP<Teuchos::ParameterList> nox_parameters(SolveContext& context) {
+    auto p = Teuchos::rcp(new Teuchos::ParameterList("NOX"));
+    p->set("Nonlinear Solver", "Line Search Based");
+    p->sublist("Printing").set("Output Information", 0);
+    Teuchos::ParameterList& dir = p->sublist("Direction");
+    dir.set("Method", "User Defined");
+    dir.set("User Defined Direction Factory",
+            Teuchos::RCP<NOX::Direction::UserDefinedFactory>(new DirectionFactory(context)));
+    Teuchos::ParameterList& newton = dir.sublist("Newton");
+    newton.set("Forcing Term Method", settings_.forcing == "constant" ? "Constant" : "Type 2");
+    newton.set("Forcing Term Initial Tolerance", 1e-2);
+    newton.set("Forcing Term Minimum Tolerance", 1e-8);
+    newton.set("Forcing Term Maximum Tolerance", 0.5);
+    newton.set("Rescue Bad Newton Solve", true);
+    newton.sublist("Linear Solver").set("Tolerance", settings_.linear_tolerance);
+    Teuchos::ParameterList& ls = p->sublist("Line Search");
+    ls.set("Method", "Polynomial");
+    Teuchos::ParameterList& poly = ls.sublist("Polynomial");
+    poly.set("Default Step", 1.0); // the full Newton step first
+    poly.set("Max Iters", 12);
+    poly.set("Minimum Step", 1e-8);
+    poly.set("Recovery Step Type", "Constant");
+    poly.set("Recovery Step", 1e-3);
+    poly.set("Interpolation Type", "Quadratic");
+    poly.set("Sufficient Decrease Condition", "Armijo-Goldstein");
+    poly.set("Alpha Factor", 1e-4);
+    poly.set("Force Interpolation", false);
+    if (context.energy_merit) {
+      p->sublist("Solver Options")
+          .set("User Defined Merit Function", Teuchos::RCP<NOX::MeritFunction::Generic>(new IncrementalPotentialMerit()));
+    }
+    if (overrides_.isSublist("NOX")) p->setParameters(overrides_.sublist("NOX"));
+    return p;
+  }
+
+  SimulationState& state_;
+  const ImplicitSettings& settings_;
+  NewmarkProblem problem_;
+  Teuchos::ParameterList overrides_;
+  Teuchos::RCP<const Teuchos::Comm<int>> comm_;
+  std::unique_ptr<ImplicitLinearSolver> linear_;
+  int total_fallbacks_ = 0;
+};
+
+} // namespace
+
+std::unique_ptr<TimeIntegrator> make_implicit_solver(SimulationState& state) {
+  return std::make_unique<ImplicitSolver>(state);
+}
+
+} // namespace ipg

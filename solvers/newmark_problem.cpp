@@ -1,0 +1,152 @@
+#include "solvers/newmark_problem.hpp"
+#include <cmath>
+
+namespace ipg {
+
+NewmarkProblem::NewmarkProblem(SimulationState& state, PhaseTimers& timers)
+    : state_(state), timers_(timers), settings_(state.scene.implicit) {
+  grid_.allocate(state.grid);
+  particles_.allocate(state.particles.count);
+  newmark_.beta = settings_.beta;
+  newmark_.gamma = settings_.gamma;
+  newmark_.velocity_kinematics = settings_.kinematics == "velocity";
+  newmark_.carry_acceleration = settings_.carry_acceleration;
+}
+
+bool NewmarkProblem::begin_step(double t, double dt) {
+  SimulationState& s = state_;
+  newmark_.dt = dt;
+  BoundaryRuntime::ParticleState particle_state;
+  {
+    auto timer = timers_.scope("particle_ops");
+    particle_state = s.boundaries->prepare_particles(s.particles, t, dt);
+  }
+  P2GOptions options;
+  options.stress_force = false; // stresses live in the residual
+  options.external_force = particle_state.impulse;
+  options.acceleration = newmark_.carry_acceleration;
+  options.prescribed = particle_state.prescribed;
+  {
+    auto timer = timers_.scope("p2g");
+    clear_grid(s.fields, options);
+    if (!particle_state.impulse) Kokkos::deep_copy(s.fields.force, 0.0);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options);
+    implicit_prepare_grid(s.grid, s.fields, grid_, newmark_, s.gravity);
+    Kokkos::fence();
+  }
+  bool changed;
+  {
+    auto timer = timers_.scope("dof_setup");
+    int boundary_count = 0;
+    const GridBoundaryList& boundaries = s.boundaries->grid_boundaries(t, boundary_count);
+    changed = classify_dofs(s.grid, s.fields, grid_, newmark_, boundaries, boundary_count,
+                            particle_state.prescribed);
+    if (newmark_.velocity_kinematics) compute_base_gradient(s.grid, s.scene.shape_function, s.particles, grid_, particles_);
+    if (static_cast<int>(scratch_.extent(0)) != grid_.free_dofs) {
+      fd_base_ = FreeVector("implicit.fd_base", grid_.free_dofs);
+      fd_plus_ = FreeVector("implicit.fd_plus", grid_.free_dofs);
+      fd_minus_ = FreeVector("implicit.fd_minus", grid_.free_dofs);
+      scratch_ = FreeVector("implicit.scratch", grid_.free_dofs);
+    }
+    Kokkos::fence();
+  }
+  tangents_ready_ = false;
+  return changed;
+}
+
+void NewmarkProblem::predictor(const FreeVector& x) const { implicit_predictor(grid_, newmark_, x); }
+
+InternalForceResult NewmarkProblem::gradient(const ConstFreeVector& x, const FreeVector& g, bool want_energy) {
+  auto timer = timers_.scope("residual");
+  InternalForceResult r = implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles,
+                                            state_.materials, grid_, particles_, newmark_, x, g, want_energy);
+  Kokkos::fence();
+  return r;
+}
+
+double NewmarkProblem::potential(const ConstFreeVector& x, double elastic_energy) const {
+  return incremental_potential(grid_, newmark_, x, elastic_energy);
+}
+
+void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string& preconditioner) {
+  auto timer = timers_.scope("jacobian_setup");
+  const bool exact = settings_.jvp == "exact";
+  const bool needs_tangent = exact || (preconditioner != "paper_diagonal" && preconditioner != "none");
+  if (!exact) Kokkos::deep_copy(fd_base_, x);
+  if (needs_tangent) {
+    // F_trial may belong to a line-search trial point: recompute it at x.
+    implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_,
+                      particles_, newmark_, x, scratch_, false);
+    compute_tangents(state_.particles, state_.materials, particles_, settings_.project_spd);
+    tangents_ready_ = true;
+  }
+  if (preconditioner == "paper_diagonal")
+    compute_paper_diagonal(state_.grid, state_.scene.shape_function, state_.particles, grid_, newmark_);
+  if (preconditioner == "block_jacobi")
+    compute_block_diagonal_inverse(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_,
+                                   newmark_);
+  Kokkos::fence();
+}
+
+void NewmarkProblem::apply_jacobian(const ConstFreeVector& p, const FreeVector& y) {
+  auto timer = timers_.scope("jacobian_products");
+  ++jacobian_products_;
+  if (settings_.jvp == "exact") {
+    apply_hessian(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_, newmark_, p, y);
+    Kokkos::fence();
+    return;
+  }
+  // Central differences, eps chosen so that |eps p|_inf = fd_scale (the paper's 1e-4).
+  double p_max = 0;
+  Kokkos::parallel_reduce(
+      "ipg::fd_norm", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs),
+      KOKKOS_LAMBDA(const int i, double& m) { m = kmath::fmax(m, kmath::fabs(p(i))); }, Kokkos::Max<double>(p_max));
+  if (p_max == 0) {
+    Kokkos::deep_copy(y, 0.0);
+    return;
+  }
+  const double eps = settings_.fd_scale / p_max;
+  auto base = fd_base_, plus = fd_plus_, minus = fd_minus_;
+  Kokkos::parallel_for(
+      "ipg::fd_points", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs), KOKKOS_LAMBDA(const int i) {
+        plus(i) = base(i) + eps * p(i);
+        minus(i) = base(i) - eps * p(i);
+      });
+  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_, particles_,
+                    newmark_, plus, y, false);
+  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_, particles_,
+                    newmark_, minus, scratch_, false);
+  auto g_minus = scratch_;
+  Kokkos::parallel_for(
+      "ipg::fd_difference", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs),
+      KOKKOS_LAMBDA(const int i) { y(i) = (y(i) - g_minus(i)) / (2.0 * eps); });
+  Kokkos::fence();
+}
+
+void NewmarkProblem::apply_diagonal_preconditioner(const std::string& kind, const ConstFreeVector& x,
+                                                   const FreeVector& y) const {
+  if (kind == "paper_diagonal")
+    apply_paper_diagonal_inverse(grid_, x, y);
+  else
+    apply_block_diagonal_inverse(grid_, x, y);
+}
+
+TangentPattern NewmarkProblem::tangent_pattern() const {
+  return build_tangent_pattern(state_.grid, state_.scene.shape_function, grid_);
+}
+
+void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<double*>& values) const {
+  assemble_hessian(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_, newmark_, pattern,
+                   values);
+}
+
+void NewmarkProblem::commit(const ConstFreeVector& x) {
+  auto timer = timers_.scope("g2p");
+  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_, particles_,
+                    newmark_, x, scratch_, false);
+  implicit_commit(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_, newmark_,
+                  state_.scene.grid_v_damping_scale, x);
+  Kokkos::fence();
+}
+
+} // namespace ipg

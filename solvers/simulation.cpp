@@ -1,0 +1,229 @@
+#include "solvers/simulation.hpp"
+#include "core/frame_writer.hpp"
+#include "core/summary_writer.hpp"
+#include "solvers/integrator_factory.hpp"
+#include "solvers/simulation_state.hpp"
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+namespace ipg {
+namespace {
+
+double total_mass(const Particles& particles) {
+  auto mass = particles.mass;
+  double sum = 0;
+  Kokkos::parallel_reduce(
+      "ipg::total_mass", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p, double& s) { s += mass(p); }, sum);
+  return sum;
+}
+
+std::string format_seconds(double s) {
+  char buf[32];
+  if (s < 90)
+    std::snprintf(buf, sizeof buf, "%.0fs", s);
+  else if (s < 5400)
+    std::snprintf(buf, sizeof buf, "%.1fmin", s / 60);
+  else
+    std::snprintf(buf, sizeof buf, "%.1fh", s / 3600);
+  return buf;
+}
+
+void write_step_csv(const std::string& path, const std::vector<StepRecord>& records) {
+  std::string text = "step,time,dt,bmf,newton_iterations,linear_iterations,backtracks,"
+                     "rejected_before,residual_ratio,wall_seconds\n";
+  char line[256];
+  for (const StepRecord& r : records) {
+    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.3e,%.6f\n", r.step, r.time, r.dt,
+                  r.bmf, r.newton_iterations, r.linear_iterations, r.backtracks, r.rejected_before,
+                  r.residual_ratio, r.wall_seconds);
+    text += line;
+  }
+  write_file_atomically(path, text);
+}
+
+nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) {
+  nlohmann::json j;
+  j["scene"] = scene.name;
+  j["integrator"] = s.integrator;
+  j["particles"] = s.particle_count;
+  j["dt"] = s.base_dt;
+  j["min_dt"] = s.min_dt;
+  j["steps"] = s.steps;
+  j["rejected_steps"] = s.rejected_steps;
+  j["frames_written"] = s.frames_written;
+  j["simulated_time"] = s.simulated_time;
+  j["wall_seconds"] = s.wall_seconds;
+  j["phase_seconds"] = s.phase_seconds;
+  j["newton_iterations"] = s.total_newton;
+  j["linear_iterations"] = s.total_linear;
+  j["diverged"] = s.diverged;
+  if (!s.failure.empty()) j["failure"] = s.failure;
+  return j;
+}
+
+} // namespace
+
+void write_state_frame(const SimulationState& state, const std::string& /*out_dir*/, int index,
+                       double time, FrameWriter& writer) {
+  const Particles& p = state.particles;
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
+  auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.v);
+  auto f = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.F);
+  auto cov0 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.cov0);
+  auto mass = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.mass);
+  auto vol0 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.volume0);
+  auto material = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.material);
+  // The Gaussian's covariance follows the deformation: cov = F cov0 F^T; the current
+  // volume is J V0.
+  std::vector<double> cov(9 * p.count), volume(p.count);
+  for (int i = 0; i < p.count; ++i) {
+    Mat3 fm, c0;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) {
+        fm(a, b) = f(i, a, b);
+        c0(a, b) = cov0(i, a, b);
+      }
+    const Mat3 c = fm * c0 * transpose(fm);
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) cov[9 * i + 3 * a + b] = c(a, b);
+    volume[i] = determinant(fm) * vol0(i);
+  }
+  FrameData frame;
+  frame.count = p.count;
+  frame.time = time;
+  frame.frame_index = index;
+  frame.x = x.data();
+  frame.v = v.data();
+  frame.F = f.data();
+  frame.cov = cov.data();
+  frame.mass = mass.data();
+  frame.volume = volume.data();
+  frame.material = material.data();
+  writer.write(frame);
+}
+
+RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options) {
+  const auto wall_start = std::chrono::steady_clock::now();
+  auto elapsed = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  };
+  SimulationState state(scene);
+  std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
+  RunSummary summary;
+  summary.integrator = integrator->name();
+  summary.base_dt = scene.substep_dt;
+  summary.min_dt = scene.substep_dt;
+  summary.particle_count = state.particles.count;
+  const double mass_total = total_mass(state.particles);
+  const bool writing = !options.out_dir.empty() && scene.output.write_frames;
+  std::unique_ptr<FrameWriter> writer;
+  if (writing) {
+    std::filesystem::create_directories(options.out_dir);
+    writer = std::make_unique<FrameWriter>(options.out_dir, scene.output.write_xdmf);
+    write_state_frame(state, options.out_dir, 0, 0.0, *writer);
+    ++summary.frames_written;
+  }
+  if (options.progress)
+    std::fprintf(stderr, "[ipg] %s: %d particles, %s integrator, dt %.3g s (CFL estimate %.3g s), %d frames\n",
+                 scene.name.c_str(), state.particles.count, summary.integrator.c_str(), scene.substep_dt,
+                 integrator->cfl_dt(), scene.frame_num);
+
+  const ImplicitSettings& control = scene.implicit;
+  double dt = scene.substep_dt, t = 0;
+  int easy_steps = 0, halvings = 0, rejected_since_accept = 0;
+  double last_report = -1;
+  const double t_final = scene.frame_num * scene.frame_dt;
+  for (int frame = 1; frame <= scene.frame_num && !summary.diverged; ++frame) {
+    const double t_frame = frame * scene.frame_dt;
+    while (t < t_frame - 1e-9 * scene.frame_dt) {
+      const double step_dt = std::min(dt, t_frame - t);
+      const auto step_start = std::chrono::steady_clock::now();
+      StepOutcome outcome = integrator->step(t, step_dt);
+      if (!outcome.converged) {
+        const bool can_retry = summary.integrator != "explicit" && halvings < control.max_step_halvings;
+        if (!can_retry) {
+          summary.failure = "step at t = " + std::to_string(t) + " s failed: " + outcome.failure;
+          if (summary.integrator != "explicit")
+            summary.failure += " (after " + std::to_string(halvings) + " step halvings)";
+          if (summary.integrator == "explicit" && !options.stop_on_divergence) {
+            // Benchmarks keep going on a diverged explicit run to measure BMF.
+          } else {
+            summary.diverged = true;
+            break;
+          }
+        } else {
+          ++summary.rejected_steps;
+          ++rejected_since_accept;
+          ++halvings;
+          dt = 0.5 * step_dt;
+          summary.min_dt = std::min(summary.min_dt, dt);
+          easy_steps = 0;
+          if (options.progress)
+            std::fprintf(stderr, "[ipg] step rejected at t = %.6g s (%s); retrying with dt = %.3g s\n", t,
+                         outcome.failure.c_str(), dt);
+          continue;
+        }
+      }
+      t += step_dt;
+      ++summary.steps;
+      StepRecord record;
+      record.step = summary.steps;
+      record.time = t;
+      record.dt = step_dt;
+      record.bmf = outcome.clamped_mass / mass_total;
+      record.newton_iterations = outcome.newton_iterations;
+      record.linear_iterations = outcome.linear_iterations;
+      record.backtracks = outcome.line_search_backtracks;
+      record.rejected_before = rejected_since_accept;
+      record.residual_ratio = outcome.residual_ratio;
+      record.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - step_start).count();
+      summary.records.push_back(record);
+      summary.total_newton += outcome.newton_iterations;
+      summary.total_linear += outcome.linear_iterations;
+      rejected_since_accept = 0;
+      if (options.on_step) options.on_step(state, t);
+      // Grow a reduced step back after a run of easy steps.
+      if (dt < scene.substep_dt && ++easy_steps >= control.easy_steps_to_grow) {
+        dt = std::min(scene.substep_dt, 2.0 * dt);
+        halvings = std::max(0, halvings - 1);
+        easy_steps = 0;
+      }
+      const double now = elapsed();
+      if (options.progress && now - last_report >= 2.0) {
+        last_report = now;
+        const double eta = t > 0 ? now * (t_final - t) / t : 0.0;
+        std::fprintf(stderr, "[ipg] frame %d/%d  step %d  t = %.4f s  dt = %.3g s  %.1f steps/s  ETA %s\n", frame,
+                     scene.frame_num, summary.steps, t, step_dt, summary.steps / std::max(now, 1e-9),
+                     format_seconds(eta).c_str());
+      }
+    }
+    if (summary.diverged) break;
+    if (writing) {
+      auto timer = integrator->timers().scope("output");
+      write_state_frame(state, options.out_dir, frame, t, *writer);
+      ++summary.frames_written;
+    }
+  }
+  summary.simulated_time = t;
+  summary.wall_seconds = elapsed();
+  summary.phase_seconds = integrator->timers().seconds();
+  if (!options.out_dir.empty()) {
+    std::filesystem::create_directories(options.out_dir);
+    write_step_csv(options.out_dir + "/steps.csv", summary.records);
+    write_json_atomically(options.out_dir + "/summary.json", summary_json(scene, summary));
+  }
+  if (options.progress) {
+    std::fprintf(stderr, "[ipg] %s after %d steps (%d rejected), t = %.4f s, %.2f s wall\n",
+                 summary.diverged ? "STOPPED" : "done", summary.steps, summary.rejected_steps, t,
+                 summary.wall_seconds);
+    if (!summary.failure.empty()) std::fprintf(stderr, "[ipg] %s\n", summary.failure.c_str());
+  }
+  return summary;
+}
+
+} // namespace ipg

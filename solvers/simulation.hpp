@@ -1,0 +1,50 @@
+#pragma once
+// The time loop: steps an integrator frame by frame with step control (a rejected
+// step is halved and retried, and grown back after easy steps), writes frames,
+// per-step telemetry and summary.json, and shows progress with an ETA.
+#include "core/scene.hpp"
+#include "solvers/time_integrator.hpp"
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace ipg {
+
+struct SimulationState;
+
+struct RunOptions {
+  std::string out_dir;          // empty: write nothing
+  bool progress = true;         // progress lines on stderr
+  bool stop_on_divergence = true; // explicit: stop at the first non-finite state
+  // Called after every accepted step (benchmarks read the state here).
+  std::function<void(const SimulationState&, double t)> on_step;
+};
+
+struct StepRecord {
+  int step = 0;
+  double time = 0, dt = 0;
+  double bmf = 0; // mass clamped this step / total mass
+  int newton_iterations = 0, linear_iterations = 0, backtracks = 0, rejected_before = 0;
+  double residual_ratio = 0, wall_seconds = 0;
+};
+
+struct RunSummary {
+  std::string integrator;
+  double base_dt = 0, min_dt = 0, simulated_time = 0, wall_seconds = 0;
+  int steps = 0, rejected_steps = 0, frames_written = 0;
+  bool diverged = false;
+  std::string failure;
+  std::map<std::string, double> phase_seconds;
+  std::vector<StepRecord> records;
+  long long total_newton = 0, total_linear = 0;
+  int particle_count = 0;
+};
+
+RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options);
+
+// Writes frame `index` of the state to out_dir (HDF5, and PNG when asked).
+void write_state_frame(const SimulationState& state, const std::string& out_dir, int index,
+                       double time, class FrameWriter& writer);
+
+} // namespace ipg

@@ -1,0 +1,27 @@
+#include "solvers/simulation_state.hpp"
+#include <algorithm>
+
+namespace ipg {
+
+SimulationState::SimulationState(const SceneDescription& description)
+    : scene(description), grid(description.n_grid, description.grid_lim) {
+  validate_scene(scene);
+  ParticleSet set = build_particles(scene);
+  particles = set.particles;
+  materials = set.materials;
+  fields.allocate(grid);
+  boundaries = std::make_unique<BoundaryRuntime>(scene, particles);
+  gravity = vec3(scene.gravity[0], scene.gravity[1], scene.gravity[2]);
+}
+
+double SimulationState::max_wave_speed() const {
+  double c = 0;
+  for (const MaterialRange& range : materials) c = std::max(c, range.max_wave_speed);
+  return c;
+}
+
+double SimulationState::cfl_dt() const {
+  return scene.cfl_number * grid.h / (max_wave_speed() + max_particle_speed(particles));
+}
+
+} // namespace ipg

@@ -1,0 +1,113 @@
+#include "kernels/constitutive.hpp"
+#include <gtest/gtest.h>
+#include <random>
+
+using namespace ipg;
+
+namespace {
+
+Mat3 random_deformation(std::mt19937& rng, double amplitude) {
+  std::uniform_real_distribution<double> u(-amplitude, amplitude);
+  Mat3 f = identity_mat3();
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) f(a, b) += u(rng);
+  return f;
+}
+
+template <class Model> void check_stress_is_energy_gradient() {
+  std::mt19937 rng(11);
+  const double mu = 3.0e5, lambda = 7.0e5, eps = 1e-6;
+  for (int trial = 0; trial < 20; ++trial) {
+    const Mat3 f = random_deformation(rng, 0.3);
+    ASSERT_GT(determinant(f), 0.1);
+    const Mat3 p = Model::first_piola(f, mu, lambda);
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) {
+        Mat3 fp = f, fm = f;
+        fp(a, b) += eps;
+        fm(a, b) -= eps;
+        const double fd = (Model::energy(fp, mu, lambda) - Model::energy(fm, mu, lambda)) / (2 * eps);
+        EXPECT_NEAR(p(a, b), fd, 1e-6 * (mu + lambda)) << "component " << a << b;
+      }
+  }
+}
+
+template <class Model> void check_differential_against_fd() {
+  std::mt19937 rng(13);
+  const double mu = 3.0e5, lambda = 7.0e5, eps = 1e-6;
+  double worst = 0;
+  for (int trial = 0; trial < 20; ++trial) {
+    const Mat3 f = random_deformation(rng, 0.3);
+    const Mat3 df = random_deformation(rng, 1.0) - identity_mat3();
+    const Mat3 exact = Model::first_piola_differential(f, df, mu, lambda);
+    const Mat3 fd = (1.0 / (2 * eps)) * (Model::first_piola(f + eps * df, mu, lambda) -
+                                         Model::first_piola(f - eps * df, mu, lambda));
+    const double err = std::sqrt(ddot(exact - fd, exact - fd)) / std::sqrt(ddot(fd, fd));
+    worst = std::max(worst, err);
+  }
+  EXPECT_LT(worst, 1e-6);
+}
+
+} // namespace
+
+TEST(Constitutive, FixedCorotatedStressIsEnergyGradient) { check_stress_is_energy_gradient<FixedCorotated>(); }
+TEST(Constitutive, NeoHookeanStressIsEnergyGradient) { check_stress_is_energy_gradient<NeoHookean>(); }
+TEST(Constitutive, FixedCorotatedDifferentialMatchesFiniteDifferences) {
+  check_differential_against_fd<FixedCorotated>();
+}
+TEST(Constitutive, NeoHookeanDifferentialMatchesFiniteDifferences) { check_differential_against_fd<NeoHookean>(); }
+
+TEST(Constitutive, StressFreeAtRestAndUnderRotation) {
+  const double mu = 1e5, lambda = 2e5, c = std::cos(0.7), s = std::sin(0.7);
+  Mat3 r = identity_mat3();
+  r(0, 0) = c;
+  r(0, 1) = -s;
+  r(1, 0) = s;
+  r(1, 1) = c;
+  for (const Mat3& f : {identity_mat3(), r}) {
+    const Mat3 p1 = FixedCorotated::first_piola(f, mu, lambda), p2 = NeoHookean::first_piola(f, mu, lambda);
+    EXPECT_LT(std::sqrt(ddot(p1, p1)), 1e-9 * mu);
+    EXPECT_LT(std::sqrt(ddot(p2, p2)), 1e-9 * mu);
+  }
+}
+
+TEST(Constitutive, SvdReconstructsInvertedDeformation) {
+  std::mt19937 rng(5);
+  for (int trial = 0; trial < 50; ++trial) {
+    Mat3 f = random_deformation(rng, 1.0);
+    if (trial % 2) f = (-1.0) * f; // inverted
+    Mat3 u, v;
+    Vec3 sigma;
+    svd3(f, u, sigma, v);
+    const Mat3 back = u * diagonal_mat3(sigma) * transpose(v);
+    EXPECT_LT(std::sqrt(ddot(back - f, back - f)), 1e-10);
+    EXPECT_NEAR(determinant(u), 1.0, 1e-10);
+    EXPECT_NEAR(determinant(v), 1.0, 1e-10);
+    EXPECT_GE(sigma[0], sigma[1]);
+    EXPECT_GE(sigma[1], std::abs(sigma[2]) - 1e-12);
+  }
+}
+
+TEST(Constitutive, TangentIsSymmetricAndProjectionMakesItPositive) {
+  std::mt19937 rng(17);
+  const Mat3 f = random_deformation(rng, 0.6);
+  double a[9][9];
+  stress_tangent<FixedCorotated>(f, 1e5, 4e5, a);
+  // The tangent reproduces the differential.
+  const Mat3 df = random_deformation(rng, 1.0) - identity_mat3();
+  const Mat3 dp = FixedCorotated::first_piola_differential(f, df, 1e5, 4e5);
+  for (int ij = 0; ij < 9; ++ij) {
+    double s = 0;
+    for (int kl = 0; kl < 9; ++kl) s += a[ij][kl] * df.m[kl / 3][kl % 3];
+    EXPECT_NEAR(s, dp.m[ij / 3][ij % 3], 1e-6 * 5e5);
+  }
+  project_positive_definite(a);
+  for (int trial = 0; trial < 100; ++trial) {
+    double z[9], q = 0;
+    std::normal_distribution<double> n(0, 1);
+    for (double& zi : z) zi = n(rng);
+    for (int i = 0; i < 9; ++i)
+      for (int j = 0; j < 9; ++j) q += z[i] * a[i][j] * z[j];
+    EXPECT_GE(q, -1e-8 * 5e5);
+  }
+}

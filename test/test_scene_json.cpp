@@ -1,0 +1,480 @@
+// Scene JSON reading: PhysGaussian files parse unchanged, and every mistake stops the
+// run with a SceneError naming the key.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "core/scene_json.hpp"
+
+namespace ipg {
+namespace {
+
+using json = nlohmann::json;
+
+// The example of docs/PHYSGAUSSIAN_CONFIG.md, verbatim.
+const char* const kFicus = R"({"opacity_threshold": 0.02, "rotation_degree": [0.0], "rotation_axis": [0],
+ "substep_dt": 1e-4, "frame_dt": 4e-2, "frame_num": 125,
+ "nu": 0.4, "E": 2e6, "material": "jelly", "density": 200, "g": [0,0,0],
+ "grid_v_damping_scale": 0.9999, "rpic_damping": 0.0,
+ "boundary_conditions": [
+   {"type": "cuboid", "point": [1,1,0.5], "size": [0.5,0.5,0.28],
+    "velocity": [0,0,0], "start_time": 0, "end_time": 1e3, "reset": 1},
+   {"type": "particle_impulse", "force": [-1.8e-1,0.0,0.0], "num_dt": 1, "start_time": 0}],
+ "additional_material_params": [
+   {"point": [1.0,1.0,1.5], "size": [1.0,1.0,0.5], "nu": 0.4, "E": 2e6, "density": 70}]})";
+
+// A small runnable scene that each error test breaks in one place.
+json jelly_drop() {
+  return json::parse(R"({
+    "name": "jelly_drop", "substep_dt": 1e-3, "frame_dt": 0.0333333, "frame_num": 30,
+    "n_grid": 32, "grid_lim": 2.0, "material": "jelly", "E": 5e4, "nu": 0.3, "density": 1000,
+    "g": [0, 0, -9.8],
+    "particles": [{"shape": "box", "center": [1, 1, 0.5], "half_size": [0.15, 0.15, 0.15],
+                   "particles_per_cell": 2}],
+    "boundary_conditions": [{"type": "bounding_box"}]})");
+}
+
+// The SceneError parsing `text` raises (a test failure if it raises none).
+SceneError error_of(const std::string& text) {
+  try {
+    parse_scene_json(text);
+  } catch (const SceneError& error) {
+    return error;
+  }
+  ADD_FAILURE() << "no SceneError for: " << text;
+  return SceneError("(none)", "");
+}
+
+SceneError error_of(const char* text) { return error_of(std::string(text)); }
+SceneError error_of(const json& scene) { return error_of(scene.dump()); }
+
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+
+// Scene files live next to this test's directory; run the test from the repository
+// root (or build with -DIPG_SOURCE_DIR=...) to find them.
+std::string repository_file(const std::string& relative) {
+#ifdef IPG_SOURCE_DIR
+  return std::string(IPG_SOURCE_DIR) + "/" + relative;
+#else
+  std::string here = __FILE__;
+  const auto slash = here.find_last_of('/');
+  const std::string test_dir = slash == std::string::npos ? "." : here.substr(0, slash);
+  return test_dir + "/../" + relative;
+#endif
+}
+
+bool file_exists(const std::string& path) { return std::ifstream(path).good(); }
+
+TEST(SceneJson, FicusExampleParses) {
+  const SceneDescription scene = parse_scene_json(kFicus);
+  EXPECT_DOUBLE_EQ(scene.substep_dt, 1e-4);
+  EXPECT_DOUBLE_EQ(scene.frame_dt, 4e-2);
+  EXPECT_EQ(scene.frame_num, 125);
+  EXPECT_EQ(scene.steps_per_frame(), 400);
+  EXPECT_EQ(scene.n_grid, 50); // PhysGaussian's defaults
+  EXPECT_DOUBLE_EQ(scene.grid_lim, 2.0);
+
+  ASSERT_EQ(scene.materials.size(), 1u);
+  EXPECT_EQ(scene.materials[0].name, "jelly");
+  EXPECT_DOUBLE_EQ(scene.materials[0].E, 2e6);
+  EXPECT_DOUBLE_EQ(scene.materials[0].nu, 0.4);
+  EXPECT_DOUBLE_EQ(scene.materials[0].density, 200.0);
+  EXPECT_EQ(scene.gravity, (Vec3d{0, 0, 0}));
+  EXPECT_DOUBLE_EQ(scene.grid_v_damping_scale, 0.9999);
+  EXPECT_DOUBLE_EQ(scene.rpic_damping, 0.0);
+  EXPECT_TRUE(scene.shapes.empty());
+
+  ASSERT_EQ(scene.boundary_conditions.size(), 2u);
+  const BoundaryCondition& pot = scene.boundary_conditions[0];
+  EXPECT_EQ(pot.kind, BoundaryKind::Cuboid);
+  EXPECT_EQ(pot.point, (Vec3d{1, 1, 0.5}));
+  EXPECT_EQ(pot.size, (Vec3d{0.5, 0.5, 0.28}));
+  EXPECT_EQ(pot.velocity, (Vec3d{0, 0, 0}));
+  EXPECT_DOUBLE_EQ(pot.start_time, 0.0);
+  EXPECT_DOUBLE_EQ(pot.end_time, 1e3);
+  EXPECT_TRUE(pot.reset);
+
+  const BoundaryCondition& push = scene.boundary_conditions[1];
+  EXPECT_EQ(push.kind, BoundaryKind::ParticleImpulse);
+  EXPECT_EQ(push.force, (Vec3d{-0.18, 0, 0}));
+  EXPECT_EQ(push.num_dt, 1);
+  EXPECT_DOUBLE_EQ(push.start_time, 0.0);
+  EXPECT_FALSE(push.has_box);
+
+  ASSERT_EQ(scene.material_regions.size(), 1u);
+  const MaterialRegion& leaves = scene.material_regions[0];
+  EXPECT_EQ(leaves.center, (Vec3d{1, 1, 1.5}));
+  EXPECT_EQ(leaves.half_size, (Vec3d{1, 1, 0.5}));
+  EXPECT_DOUBLE_EQ(leaves.E, 2e6);
+  EXPECT_DOUBLE_EQ(leaves.nu, 0.4);
+  EXPECT_DOUBLE_EQ(leaves.density, 70.0);
+}
+
+TEST(SceneJson, SceneFilesLoad) {
+  const std::string ficus_path = repository_file("scenes/ficus_physgaussian.json");
+  const std::string jelly_path = repository_file("scenes/jelly_drop.json");
+  if (!file_exists(ficus_path) || !file_exists(jelly_path)) GTEST_SKIP() << "scene files not found from " << ficus_path;
+
+  const SceneDescription ficus = load_scene_file(ficus_path);
+  EXPECT_EQ(ficus.steps_per_frame(), 400);
+  EXPECT_EQ(ficus.boundary_conditions.size(), 2u);
+
+  const SceneDescription jelly = load_scene_file(jelly_path);
+  EXPECT_EQ(jelly.name, "jelly_drop");
+  EXPECT_EQ(jelly.n_grid, 32);
+  EXPECT_EQ(jelly.gravity, (Vec3d{0, 0, -9.8}));
+  ASSERT_EQ(jelly.shapes.size(), 1u);
+  EXPECT_EQ(jelly.shapes[0].kind, ShapeKind::Box);
+  EXPECT_EQ(jelly.shapes[0].half_size, (Vec3d{0.15, 0.15, 0.15}));
+  EXPECT_EQ(jelly.shapes[0].particles_per_cell, 2);
+  ASSERT_EQ(jelly.boundary_conditions.size(), 1u);
+  EXPECT_EQ(jelly.boundary_conditions[0].kind, BoundaryKind::BoundingBox);
+  EXPECT_EQ(jelly.steps_per_frame(), 33);
+}
+
+TEST(SceneJson, MissingGravityMeansNone) {
+  json scene = jelly_drop();
+  scene.erase("g");
+  EXPECT_EQ(parse_scene_json(scene.dump()).gravity, (Vec3d{0, 0, 0}));
+}
+
+TEST(SceneJson, ScalarGravityIsRejected) {
+  json scene = jelly_drop();
+  scene["g"] = 9.8;
+  EXPECT_EQ(error_of(scene).key, "g");
+}
+
+TEST(SceneJson, MalformedJsonGivesBytePosition) {
+  const SceneError error = error_of(R"({"E": 1e5, "nu": })");
+  EXPECT_EQ(error.key, "(json)");
+  EXPECT_TRUE(contains(error.what(), "byte 18")) << error.what();
+}
+
+TEST(SceneJson, TopLevelMustBeAnObject) { EXPECT_EQ(error_of("[1, 2]").key, "(json)"); }
+
+TEST(SceneJson, HugeNumberIsNotFinite) {
+  const SceneError error = error_of(R"({"E": 1e999})");
+  EXPECT_EQ(error.key, "E");
+  const SceneError nested = error_of(R"({"g": [0, 0, -1e999]})");
+  EXPECT_EQ(nested.key, "g[2]");
+}
+
+TEST(SceneJson, DuplicateKeyIsAnError) {
+  EXPECT_EQ(error_of(R"({"E": 1e5, "nu": 0.3, "E": 2e5})").key, "E");
+  EXPECT_EQ(error_of(R"({"boundary_conditions": [{"type": "bounding_box"},
+      {"type": "cuboid", "point": [1,1,1], "point": [1,1,1], "size": [1,1,1], "velocity": [0,0,0]}]})")
+                .key,
+            "boundary_conditions[1].point");
+}
+
+TEST(SceneJson, UnknownKeyIsAnErrorWithSuggestion) {
+  json scene = jelly_drop();
+  scene["substep_dtt"] = 1e-4;
+  const SceneError error = error_of(scene);
+  EXPECT_EQ(error.key, "substep_dtt");
+  EXPECT_TRUE(contains(error.what(), "did you mean 'substep_dt'")) << error.what();
+}
+
+TEST(SceneJson, UnknownKeyInsideNestedObjects) {
+  json scene = jelly_drop();
+  scene["boundary_conditions"].push_back({{"type", "cuboid"}, {"point", {1, 1, 1}}, {"size", {1, 1, 1}},
+                                          {"velocity", {0, 0, 0}}, {"rest", 1}});
+  const SceneError error = error_of(scene);
+  EXPECT_EQ(error.key, "boundary_conditions[1].rest");
+  EXPECT_TRUE(contains(error.what(), "did you mean 'reset'")) << error.what();
+
+  json shape_typo = jelly_drop();
+  shape_typo["particles"][0]["centre"] = {1, 1, 1};
+  EXPECT_EQ(error_of(shape_typo).key, "particles[0].centre");
+
+  json wrong_kind = jelly_drop();
+  wrong_kind["particles"][0]["radius"] = 0.1; // a box has no radius
+  const SceneError kind_error = error_of(wrong_kind);
+  EXPECT_EQ(kind_error.key, "particles[0].radius");
+  EXPECT_TRUE(contains(kind_error.what(), "does not apply to shape 'box'")) << kind_error.what();
+
+  json implicit_typo = jelly_drop();
+  implicit_typo["implicit"] = {{"betta", 0.25}};
+  EXPECT_EQ(error_of(implicit_typo).key, "implicit.betta");
+}
+
+TEST(SceneJson, UnknownKeysBecomeWarningsWhenAllowed) {
+  json scene = jelly_drop();
+  scene["substep_dtt"] = 1e-4;
+  scene["particles"][0]["colour"] = "red";
+  std::vector<std::string> warnings;
+  const SceneDescription parsed = parse_scene_json(scene.dump(), /*allow_unknown_keys=*/true, &warnings);
+  EXPECT_DOUBLE_EQ(parsed.substep_dt, 1e-3); // the typo did not take effect
+  ASSERT_EQ(warnings.size(), 2u);
+  EXPECT_TRUE(contains(warnings[0], "particles[0].colour")) << warnings[0];
+  EXPECT_TRUE(contains(warnings[1], "substep_dtt")) << warnings[1];
+  EXPECT_TRUE(contains(warnings[1], "substep_dt'")) << warnings[1];
+}
+
+TEST(SceneJson, RecognisedPhysGaussianKeysAreAccepted) {
+  json scene = jelly_drop();
+  scene["particle_filling"] = {{"n_grid", 200}, {"max_partciels_per_cell", 1}, {"max_particles_per_cell", 1},
+                               {"density_threshold", 5.0}, {"boundary", {0, 2, 0, 2, 0, 2}}, {"visualize", false}};
+  scene["mpm_space_viewpoint_center"] = {1, 1, 1};
+  scene["init_azimuthm"] = -76.8;
+  scene["sim_area"] = {-1, 1, -1, 1, -1, 1};
+  std::vector<std::string> warnings;
+  EXPECT_NO_THROW(parse_scene_json(scene.dump(), false, &warnings));
+  EXPECT_TRUE(warnings.empty());
+
+  scene["particle_filling"]["max_partcles_per_cell"] = 1;
+  EXPECT_EQ(error_of(scene).key, "particle_filling.max_partcles_per_cell");
+}
+
+TEST(SceneJson, UnknownMaterial) {
+  json scene = jelly_drop();
+  scene["material"] = "rubber";
+  const SceneError error = error_of(scene);
+  EXPECT_EQ(error.key, "material");
+  EXPECT_TRUE(contains(error.what(), "jelly, metal, sand")) << error.what();
+}
+
+TEST(SceneJson, UnsupportedMaterial) {
+  for (const char* name : {"metal", "sand", "foam", "snow", "plasticine", "fluid"}) {
+    json scene = jelly_drop();
+    scene["material"] = name;
+    const SceneError error = error_of(scene);
+    EXPECT_EQ(error.key, "material");
+    EXPECT_TRUE(contains(error.what(), "not implemented yet")) << error.what();
+  }
+  json extra = jelly_drop();
+  extra["materials"] = {{{"material", "snow"}}};
+  EXPECT_EQ(error_of(extra).key, "materials[0].material");
+}
+
+TEST(SceneJson, ExtraMaterialsInheritTheTopLevelOne) {
+  json scene = jelly_drop();
+  scene["materials"] = {{{"E", 2e5}, {"elastic_model", "neo_hookean"}}};
+  scene["particles"][0]["material"] = 1;
+  const SceneDescription parsed = parse_scene_json(scene.dump());
+  ASSERT_EQ(parsed.materials.size(), 2u);
+  EXPECT_DOUBLE_EQ(parsed.materials[1].E, 2e5);
+  EXPECT_DOUBLE_EQ(parsed.materials[1].density, 1000.0);
+  EXPECT_EQ(parsed.materials[1].elastic_model, ElasticModel::NeoHookean);
+  EXPECT_EQ(parsed.shapes[0].material, 1);
+
+  scene["particles"][0]["material"] = 2;
+  EXPECT_EQ(error_of(scene).key, "particles[0].material");
+}
+
+TEST(SceneJson, NegativeYoungsModulus) {
+  json scene = jelly_drop();
+  scene["E"] = -1.0;
+  EXPECT_EQ(error_of(scene).key, "E");
+
+  json region = json::parse(kFicus);
+  region["additional_material_params"][0]["E"] = 0;
+  EXPECT_EQ(error_of(region).key, "additional_material_params[0].E");
+}
+
+TEST(SceneJson, IncompressiblePoissonRatio) {
+  json scene = jelly_drop();
+  scene["nu"] = 0.5;
+  const SceneError error = error_of(scene);
+  EXPECT_EQ(error.key, "nu");
+  EXPECT_TRUE(contains(error.what(), "incompressible")) << error.what();
+
+  scene["nu"] = -0.1;
+  EXPECT_EQ(error_of(scene).key, "nu");
+}
+
+TEST(SceneJson, NonPositiveTimeSteps) {
+  json zero = jelly_drop();
+  zero["substep_dt"] = 0.0;
+  EXPECT_EQ(error_of(zero).key, "substep_dt");
+
+  json negative = jelly_drop();
+  negative["frame_dt"] = -0.1;
+  EXPECT_EQ(error_of(negative).key, "frame_dt");
+
+  json frames = jelly_drop();
+  frames["frame_num"] = -1;
+  EXPECT_EQ(error_of(frames).key, "frame_num");
+}
+
+TEST(SceneJson, ShapeOutsideTheGrid) {
+  json scene = jelly_drop();
+  scene["particles"][0]["center"] = {1, 1, 0.1}; // bottom at -0.05
+  const SceneError error = error_of(scene);
+  EXPECT_EQ(error.key, "particles[0]");
+  EXPECT_TRUE(contains(error.what(), "stencil must fit in the grid")) << error.what();
+
+  json bad_extent = jelly_drop();
+  bad_extent["particles"][0]["half_size"] = {0.1, 0.0, 0.1};
+  EXPECT_EQ(error_of(bad_extent).key, "particles[0].half_size[1]");
+}
+
+TEST(SceneJson, WrongVectorLength) {
+  json gravity = jelly_drop();
+  gravity["g"] = {0, -9.8};
+  const SceneError error = error_of(gravity);
+  EXPECT_EQ(error.key, "g");
+  EXPECT_TRUE(contains(error.what(), "3-vector")) << error.what();
+
+  json velocity = jelly_drop();
+  velocity["boundary_conditions"].push_back(
+      {{"type", "cuboid"}, {"point", {1, 1, 1}}, {"size", {1, 1, 1}}, {"velocity", {0, 0}}});
+  EXPECT_EQ(error_of(velocity).key, "boundary_conditions[1].velocity");
+}
+
+TEST(SceneJson, WrongValueType) {
+  json scene = jelly_drop();
+  scene["E"] = "stiff";
+  EXPECT_EQ(error_of(scene).key, "E");
+
+  json element = jelly_drop();
+  element["g"] = {0, "down", 0};
+  EXPECT_EQ(error_of(element).key, "g[1]");
+
+  json fraction = jelly_drop();
+  fraction["n_grid"] = 32.5;
+  EXPECT_EQ(error_of(fraction).key, "n_grid");
+}
+
+TEST(SceneJson, BoundaryConditionTypes) {
+  json unknown = jelly_drop();
+  unknown["boundary_conditions"][0]["type"] = "bounding_ball";
+  const SceneError error = error_of(unknown);
+  EXPECT_EQ(error.key, "boundary_conditions[0].type");
+  EXPECT_TRUE(contains(error.what(), "bounding_box")) << error.what();
+
+  for (const char* type : {"enforce_particle_velocity_rotation", "release_particles_sequentially"}) {
+    json unsupported = jelly_drop();
+    unsupported["boundary_conditions"][0] = {{"type", type}};
+    const SceneError not_yet = error_of(unsupported);
+    EXPECT_EQ(not_yet.key, "boundary_conditions[0].type");
+    EXPECT_TRUE(contains(not_yet.what(), "not supported yet")) << not_yet.what();
+  }
+
+  json missing = jelly_drop();
+  missing["boundary_conditions"][0] = {{"point", {1, 1, 1}}};
+  EXPECT_EQ(error_of(missing).key, "boundary_conditions[0].type");
+}
+
+TEST(SceneJson, SurfaceColliderAndTimeWindows) {
+  json scene = jelly_drop();
+  scene["boundary_conditions"].push_back({{"type", "surface_collider"},
+                                          {"point", {1, 1, 0.1}},
+                                          {"normal", {0, 0, 2}},
+                                          {"surface", "slip"},
+                                          {"friction", 0.3},
+                                          {"start_time", 0.0},
+                                          {"end_time", 1e3}});
+  const SceneDescription parsed = parse_scene_json(scene.dump());
+  const BoundaryCondition& floor = parsed.boundary_conditions[1];
+  EXPECT_EQ(floor.kind, BoundaryKind::SurfaceCollider);
+  EXPECT_EQ(floor.surface, SurfaceType::Slip);
+  EXPECT_EQ(floor.normal, (Vec3d{0, 0, 1})); // normalised
+  EXPECT_DOUBLE_EQ(floor.friction, 0.3);
+
+  json backwards = scene;
+  backwards["boundary_conditions"][1]["start_time"] = 2e3;
+  EXPECT_EQ(error_of(backwards).key, "boundary_conditions[1].end_time");
+
+  json sticky = scene;
+  sticky["boundary_conditions"][1]["surface"] = "sticky";
+  EXPECT_EQ(error_of(sticky).key, "boundary_conditions[1].friction");
+
+  json zero_normal = scene;
+  zero_normal["boundary_conditions"][1]["normal"] = {0, 0, 0};
+  EXPECT_EQ(error_of(zero_normal).key, "boundary_conditions[1].normal");
+
+  json impulse = jelly_drop();
+  impulse["boundary_conditions"].push_back({{"type", "particle_impulse"}, {"force", {1, 0, 0}}, {"num_dt", 0}});
+  EXPECT_EQ(error_of(impulse).key, "boundary_conditions[1].num_dt");
+}
+
+TEST(SceneJson, ImplicitAndOutputSettings) {
+  json scene = jelly_drop();
+  scene["integrator"] = "implicit";
+  scene["shape_function"] = "cubic";
+  scene["implicit"] = {{"beta", 0.3}, {"gamma", 0.6}, {"jvp", "fd"}, {"preconditioner", "ilu"},
+                       {"ilu_level", 1}, {"max_newton", 12}, {"carry_acceleration", false}};
+  scene["output"] = {{"render_png", true}, {"png_size", 512}};
+  const SceneDescription parsed = parse_scene_json(scene.dump());
+  EXPECT_EQ(parsed.integrator, Integrator::Implicit);
+  EXPECT_EQ(parsed.shape_function, ShapeFunction::CubicBSpline);
+  EXPECT_DOUBLE_EQ(parsed.implicit.beta, 0.3);
+  EXPECT_DOUBLE_EQ(parsed.implicit.gamma, 0.6);
+  EXPECT_EQ(parsed.implicit.jvp, "fd");
+  EXPECT_EQ(parsed.implicit.preconditioner, "ilu");
+  EXPECT_EQ(parsed.implicit.ilu_level, 1);
+  EXPECT_EQ(parsed.implicit.max_newton, 12);
+  EXPECT_FALSE(parsed.implicit.carry_acceleration);
+  EXPECT_TRUE(parsed.output.render_png);
+  EXPECT_EQ(parsed.output.png_size, 512);
+
+  json beta = scene;
+  beta["implicit"]["beta"] = 0.0;
+  EXPECT_EQ(error_of(beta).key, "implicit.beta");
+  json gamma = scene;
+  gamma["implicit"]["gamma"] = 0.4;
+  EXPECT_EQ(error_of(gamma).key, "implicit.gamma");
+  json preconditioner = scene;
+  preconditioner["implicit"]["preconditioner"] = "amg";
+  EXPECT_EQ(error_of(preconditioner).key, "implicit.preconditioner");
+  json integrator = scene;
+  integrator["integrator"] = "semi_implicit";
+  EXPECT_EQ(error_of(integrator).key, "integrator");
+}
+
+TEST(SceneJson, StepsPerFrameRoundsAndIsAtLeastOne) {
+  SceneDescription scene;
+  scene.frame_dt = 1.0 / 30.0;
+  scene.substep_dt = 1e-3;
+  EXPECT_EQ(scene.steps_per_frame(), 33);
+  scene.substep_dt = 1.0;
+  EXPECT_EQ(scene.steps_per_frame(), 1);
+}
+
+TEST(SceneJson, ValidateSceneChecksComposedScenes) {
+  SceneDescription scene;
+  EXPECT_NO_THROW(validate_scene(scene));
+  scene.gravity[1] = std::nan("");
+  try {
+    validate_scene(scene);
+    FAIL() << "NaN gravity accepted";
+  } catch (const SceneError& error) {
+    EXPECT_EQ(error.key, "g[1]");
+  }
+  scene = SceneDescription{};
+  scene.n_grid = 3;
+  EXPECT_THROW(validate_scene(scene), SceneError);
+}
+
+TEST(SceneFile, MissingFile) {
+  const std::string path = "/nonexistent/scene.json";
+  try {
+    load_scene_file(path);
+    FAIL() << "missing file loaded";
+  } catch (const SceneError& error) {
+    EXPECT_EQ(error.key, path);
+  }
+}
+
+TEST(SceneFile, MalformedFileNamesTheFile) {
+  const std::string path = ::testing::TempDir() + "ipg_malformed_scene.json";
+  std::ofstream(path) << "{\"E\": 1e5,\n \"nu\" 0.3}";
+  try {
+    load_scene_file(path);
+    FAIL() << "malformed file loaded";
+  } catch (const SceneError& error) {
+    EXPECT_EQ(error.key, path);
+    EXPECT_TRUE(contains(error.what(), "byte")) << error.what();
+  }
+  std::remove(path.c_str());
+}
+
+} // namespace
+} // namespace ipg
