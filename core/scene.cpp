@@ -224,7 +224,10 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require(implicit.max_newton >= 1, "implicit.max_newton", "must be >= 1");
   require(implicit.gmres_restart >= 1, "implicit.gmres_restart", "must be >= 1");
   require(implicit.gmres_max_iters >= 1, "implicit.gmres_max_iters", "must be >= 1");
-  require_one_of(implicit.merit, {"residual", "energy"}, "implicit.merit");
+  require_one_of(implicit.merit, {"auto", "residual", "energy"}, "implicit.merit");
+  require(!(implicit.merit == "energy" && implicit.kinematics == "velocity"), "implicit.merit",
+          "the energy merit needs kinematics 'newmark' (with velocity kinematics R is not a gradient)");
+  require_one_of(implicit.preconditioner_update, {"step", "newton"}, "implicit.preconditioner_update");
   require(implicit.max_step_halvings >= 0, "implicit.max_step_halvings", "must be >= 0");
   require(implicit.easy_steps_to_grow >= 1, "implicit.easy_steps_to_grow", "must be >= 1");
 }

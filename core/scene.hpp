@@ -82,6 +82,10 @@ struct ImplicitSettings {
   std::string jvp = "exact";            // exact | fd
   double fd_scale = 1e-4;               // ||eps p||_inf for fd
   bool carry_acceleration = true;       // false: a^n = 0
+  // a^n from the forces at t_n on the grid each step (one extra stress pass):
+  // consistent with the explicit solver as dt -> 0, where the carried a_p is
+  // smoothed by every P2G/G2P round trip. Overrides carry_acceleration.
+  bool recompute_acceleration = false;
   bool project_spd = false;             // PD projection of dP/dF
   std::string preconditioner = "block_jacobi"; // paper_diagonal|block_jacobi|jacobi|ilu|chebyshev|schwarz|none
   int ilu_level = 0;
@@ -90,7 +94,12 @@ struct ImplicitSettings {
   double atol = 1e-10, rtol = 1e-8;
   int max_newton = 30;
   int gmres_restart = 50, gmres_max_iters = 500;
-  std::string merit = "residual"; // residual (1/2|R|^2) | energy
+  // Line-search merit: residual (the paper's 1/2 |R|^2), energy (the incremental
+  // potential, newmark kinematics only), or auto (energy where it exists).
+  std::string merit = "auto";
+  // When the preconditioner is rebuilt: once per step (lagged over its Newton
+  // iterations) or at every Newton iteration.
+  std::string preconditioner_update = "step";
   std::string parameter_file;     // optional XML/YAML ParameterList for NOX/Belos/Ifpack2
   int max_step_halvings = 8;
   int easy_steps_to_grow = 4;

@@ -41,7 +41,7 @@
 //   "implicit"        {beta, gamma, kinematics, jvp, fd_scale, carry_acceleration,
 //                      project_spd, preconditioner, ilu_level, forcing,
 //                      linear_tolerance, atol, rtol, max_newton, gmres_restart,
-//                      gmres_max_iters, merit, parameter_file, max_step_halvings,
+//                      gmres_max_iters, merit, preconditioner_update, recompute_acceleration, parameter_file, max_step_halvings,
 //                      easy_steps_to_grow}: the fields of ImplicitSettings
 //   "output"          {write_frames, write_xdmf, render_png, png_size}
 //   in a bounding_box boundary condition: "layer_cells" (wall layer width in cells)
@@ -491,6 +491,7 @@ void read_implicit(const json& value, ImplicitSettings& implicit, const UnknownK
   reader.read("jvp", implicit.jvp);
   reader.read("fd_scale", implicit.fd_scale);
   reader.read("carry_acceleration", implicit.carry_acceleration);
+  reader.read("recompute_acceleration", implicit.recompute_acceleration);
   reader.read("project_spd", implicit.project_spd);
   reader.read("preconditioner", implicit.preconditioner);
   reader.read("ilu_level", implicit.ilu_level);
@@ -502,6 +503,7 @@ void read_implicit(const json& value, ImplicitSettings& implicit, const UnknownK
   reader.read("gmres_restart", implicit.gmres_restart);
   reader.read("gmres_max_iters", implicit.gmres_max_iters);
   reader.read("merit", implicit.merit);
+  reader.read("preconditioner_update", implicit.preconditioner_update);
   reader.read("parameter_file", implicit.parameter_file);
   reader.read("max_step_halvings", implicit.max_step_halvings);
   reader.read("easy_steps_to_grow", implicit.easy_steps_to_grow);

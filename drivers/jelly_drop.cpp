@@ -1,6 +1,6 @@
 // The default scene: an elastic jelly cube dropped onto the domain floor.
 #include "drivers/driver_common.hpp"
-#include <Kokkos_Core.hpp>
+#include <Tpetra_Core.hpp>
 
 namespace {
 
@@ -33,7 +33,7 @@ ipg::SceneDescription jelly_drop() {
 } // namespace
 
 int main(int argc, char** argv) {
-  Kokkos::ScopeGuard kokkos(argc, argv);
+  Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
   const ipg::DriverArguments args = ipg::parse_driver_arguments(argc, argv, false, "out/jelly_drop");
   return ipg::run_driver(jelly_drop(), args);
 }

@@ -85,7 +85,7 @@ void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitG
   ig.mass = fields.mass;
   auto v_n = ig.v_n, a_n = ig.a_n, f_ext = ig.f_ext, du_star = ig.du_star, v_hist = ig.v_hist, du = ig.du;
   const double dt = nm.dt, beta = nm.beta, gamma = nm.gamma;
-  const bool carry = nm.carry_acceleration;
+  const bool carry = nm.carry_acceleration, recompute = nm.recompute_acceleration;
   Kokkos::parallel_for(
       "ipg::implicit_prepare_grid", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
       KOKKOS_LAMBDA(const int node) {
@@ -97,10 +97,10 @@ void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitG
             continue;
           }
           const double v = momentum(node, d) / m;
-          const double a = carry ? ma(node, d) / m : 0.0;
+          f_ext(node, d) = particle_force(node, d) + m * gravity[d];
+          const double a = recompute ? (ma(node, d) + f_ext(node, d)) / m : carry ? ma(node, d) / m : 0.0;
           v_n(node, d) = v;
           a_n(node, d) = a;
-          f_ext(node, d) = particle_force(node, d) + m * gravity[d];
           du_star(node, d) = dt * v + dt * dt * (0.5 - beta) * a;
           v_hist(node, d) = v + dt * (1.0 - gamma) * a - gamma / (beta * dt) * du_star(node, d);
         }
@@ -395,9 +395,11 @@ double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& nm
 }
 
 void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials, ImplicitParticles& ip,
-                      bool project_spd) {
+                      bool project_spd, bool also_projected) {
+  if (also_projected && ip.projected_tangent.extent(0) != ip.tangent.extent(0))
+    ip.projected_tangent = decltype(ip.projected_tangent)("implicit.projected_tangent", ip.tangent.extent(0));
   auto f_trial = ip.F_trial;
-  auto tangent = ip.tangent;
+  auto tangent = ip.tangent, projected = ip.projected_tangent;
   auto mu = particles.mu, lambda = particles.lambda;
   for (const MaterialRange& range : materials)
     dispatch_model(range.model, [&](auto model_tag) {
@@ -410,6 +412,10 @@ void compute_tangents(const Particles& particles, const std::vector<MaterialRang
             if (project_spd) project_positive_definite(a);
             for (int r = 0; r < 9; ++r)
               for (int c = 0; c < 9; ++c) tangent(p, r, c) = a[r][c];
+            if (!also_projected) return;
+            if (!project_spd) project_positive_definite(a);
+            for (int r = 0; r < 9; ++r)
+              for (int c = 0; c < 9; ++c) projected(p, r, c) = a[r][c];
           });
     });
 }
@@ -618,13 +624,12 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
 }
 
 void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, const ImplicitGrid& ig,
-                      const ImplicitParticles& ip, const NewmarkParameters& nm, const TangentPattern& pattern,
-                      const DeviceView<double*>& values) {
+                      const DeviceView<double* [9][9]>& tangent, const NewmarkParameters& nm,
+                      const TangentPattern& pattern, const DeviceView<double*>& values) {
   Kokkos::deep_copy(values, 0.0);
   auto x = particles.x;
   auto f_n = particles.F;
   auto volume0 = particles.volume0;
-  auto tangent = ip.tangent;
   auto dof = ig.dof;
   auto free_node_index = ig.free_node_index;
   auto rows = pattern.row_offsets;

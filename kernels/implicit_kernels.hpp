@@ -20,6 +20,8 @@ struct NewmarkParameters {
   double beta = 0.25, gamma = 0.5, dt = 1e-3;
   bool velocity_kinematics = false; // F from (I + dt grad v^{n+1}) F^n
   bool carry_acceleration = true;
+  // The P2G acceleration field holds f_int (a^n = (f_int + f_ext) / m), not m a.
+  bool recompute_acceleration = false;
   // d F_trial / d(grad du): 1 (newmark kinematics) or gamma / beta (velocity).
   double deformation_scale() const { return velocity_kinematics ? gamma / beta : 1.0; }
   double mass_scale() const { return 1.0 / (beta * dt * dt); } // m / (beta dt^2)
@@ -54,6 +56,9 @@ struct ImplicitParticles {
   DeviceView<double* [3][3]> F_trial;
   DeviceView<double* [3][3]> base_gradient; // velocity kinematics: dt sum v_hist grad w^T
   DeviceView<double* [9][9]> tangent;       // dP/dF at F_trial
+  // Positive-definite projection of `tangent`, for the assembled preconditioners
+  // (incomplete factorisations break down on an indefinite tangent); allocated on use.
+  DeviceView<double* [9][9]> projected_tangent;
   void allocate(int count);
 };
 
@@ -100,9 +105,10 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
 double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& newmark,
                              const ConstFreeVector& du, double elastic_energy);
 
-// dP/dF at each particle's F_trial (optionally projected to positive definite).
+// dP/dF at each particle's F_trial (optionally projected to positive definite),
+// and with `also_projected` its projection into ip.projected_tangent.
 void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials,
-                      ImplicitParticles& ip, bool project_spd);
+                      ImplicitParticles& ip, bool project_spd, bool also_projected);
 
 // y = H p using the stored tangents (one particle pass).
 void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
@@ -129,10 +135,11 @@ struct TangentPattern {
   std::size_t nonzeros = 0;
 };
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig);
-// Fills `values` (CSR order of the pattern) with H at the stored tangents.
+// Fills `values` (CSR order of the pattern) with H built from `tangent`.
 void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
-                      const ImplicitGrid& ig, const ImplicitParticles& ip, const NewmarkParameters& newmark,
-                      const TangentPattern& pattern, const DeviceView<double*>& values);
+                      const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
+                      const NewmarkParameters& newmark, const TangentPattern& pattern,
+                      const DeviceView<double*>& values);
 
 // Commits the converged step: grid v^{n+1}, a^{n+1}; G2P (v, C, a, x, F = F_trial).
 void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles, ImplicitGrid& ig,

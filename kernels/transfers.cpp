@@ -230,6 +230,10 @@ void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [
               if (options.update_F) grad = grad + outer(row3(deformation_field, node), st.gradient(i, j, k));
               if (options.store_acceleration) ap = ap + w * row3(acceleration, node);
             }
+        if (options.acceleration_only) {
+          for (int d = 0; d < 3; ++d) a(p, d) = ap[d];
+          return;
+        }
         for (int d = 0; d < 3; ++d) {
           v(p, d) = vp[d];
           x(p, d) += options.position_scale * dxp[d];
@@ -257,6 +261,16 @@ void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles,
   else
     g2p_shape<QuadraticBSpline>(grid, particles, velocity, position_field, deformation_field,
                                 acceleration, options);
+}
+
+void grid_acceleration(const Grid& grid, GridFields& fields, const Vec3& gravity) {
+  auto gm = fields.mass;
+  auto gf = fields.force, ga = fields.acceleration;
+  Kokkos::parallel_for(
+      "ipg::grid_acceleration", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()), KOKKOS_LAMBDA(const int node) {
+        const double m = gm(node);
+        for (int d = 0; d < 3; ++d) ga(node, d) = m > 0 ? gf(node, d) / m + gravity[d] : 0.0;
+      });
 }
 
 double clamp_particles_to_grid(const Grid& grid, Particles& particles) {
@@ -378,6 +392,53 @@ double max_particle_speed(const Particles& particles) {
       },
       Kokkos::Max<double>(vmax));
   return vmax;
+}
+
+} // namespace ipg
+
+namespace ipg {
+
+double elastic_energy(const Particles& particles, const std::vector<MaterialRange>& materials) {
+  auto f = particles.F;
+  auto volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
+  double total = 0;
+  for (const MaterialRange& range : materials) {
+    double part = 0;
+    auto body = [&](auto model_tag) {
+      using Model = decltype(model_tag);
+      Kokkos::parallel_reduce(
+          "ipg::elastic_energy", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
+          KOKKOS_LAMBDA(const int p, double& sum) { sum += volume0(p) * Model::energy(mat3_at(f, p), mu(p), lambda(p)); },
+          part);
+    };
+    if (range.model == ElasticModel::NeoHookean)
+      body(NeoHookean{});
+    else
+      body(FixedCorotated{});
+    total += part;
+  }
+  return total;
+}
+
+double kinetic_energy(const Particles& particles, ShapeFunction shape, double h) {
+  auto v = particles.v;
+  auto c_apic = particles.C;
+  auto mass = particles.mass;
+  const double d_factor = h * h /
+      (shape == ShapeFunction::CubicBSpline ? CubicBSpline::inverse_D_factor : QuadraticBSpline::inverse_D_factor);
+  double total = 0;
+  Kokkos::parallel_reduce(
+      "ipg::kinetic_energy", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p, double& sum) {
+        double e = 0;
+        for (int a = 0; a < 3; ++a) {
+          e += v(p, a) * v(p, a);
+          for (int b = 0; b < 3; ++b) e += d_factor * c_apic(p, a, b) * c_apic(p, a, b);
+        }
+        sum += 0.5 * mass(p) * e;
+      },
+      total);
+  return total;
 }
 
 } // namespace ipg

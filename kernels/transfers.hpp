@@ -58,6 +58,7 @@ struct G2POptions {
   bool apic = true;
   bool store_acceleration = false; // a_p = sum w a_I (implicit)
   bool update_F = true;
+  bool acceleration_only = false;  // gather a_p only (consistent initial acceleration)
 };
 
 // Gathers grid velocity (and optional acceleration) to particles, updates C, F, x.
@@ -66,6 +67,9 @@ void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles,
               const DeviceView<double* [3]>& velocity, const DeviceView<double* [3]>& position_field,
               const DeviceView<double* [3]>& deformation_field,
               const DeviceView<double* [3]>& acceleration, const G2POptions& options);
+
+// Grid acceleration f / m + g from P2G's mass and force (into fields.acceleration).
+void grid_acceleration(const Grid& grid, GridFields& fields, const Vec3& gravity);
 
 // Clamps particles back into [h, lim - h]^3 (where the stencil fits); returns the
 // clamped mass (the paper's BMF numerator). Non-finite positions count as clamped.
@@ -83,4 +87,11 @@ MomentumTotals grid_momentum(const Grid& grid, const GridFields& fields, bool is
 MomentumTotals particle_momentum(const Particles& particles, ShapeFunction shape, double h);
 double max_particle_speed(const Particles& particles);
 
+} // namespace ipg
+
+namespace ipg {
+// Total elastic energy sum V0 Psi(F) and kinetic energy (translational plus APIC's
+// affine part 1/2 m tr(C D C^T)).
+double elastic_energy(const Particles& particles, const std::vector<MaterialRange>& materials);
+double kinetic_energy(const Particles& particles, ShapeFunction shape, double h);
 } // namespace ipg

@@ -196,7 +196,10 @@ void ImplicitLinearSolver::update_preconditioner() {
   if (!m.assembled()) return;
   auto timer = m.timers.scope("preconditioner_setup");
   m.matrix->resumeFill();
-  m.problem.assemble(m.pattern, m.values);
+  // Assemble straight into the matrix's own value array (Tpetra may have copied
+  // the one it was built from).
+  DeviceView<double*> values = m.matrix->getLocalMatrixDevice().values;
+  m.problem.assemble(m.pattern, values);
   Kokkos::fence();
   m.matrix->fillComplete(m.map, m.map);
   m.ifpack2->compute(); // numeric factorisation / eigenvalue estimate

@@ -114,6 +114,11 @@ struct SolveContext {
   int unconverged_linear_solves = 0;
   int steepest_descent_fallbacks = 0;
   double min_J = 1;
+  std::vector<double> residual_history; // |G| at each Newton iterate
+  bool preconditioner_ready = false;    // built this step (lagged updates)
+  // The energy merit is used while E can resolve the predicted decrease; near
+  // convergence at small dt, E's round-off exceeds it and 1/2 |G|^2 takes over.
+  bool energy_resolves_decrease = true;
 };
 
 // ---------------------------------------------------------------- NOX group
@@ -165,8 +170,12 @@ public:
   }
   ReturnType computeJacobian() override {
     if (is_jacobian_) return Ok;
-    context_.problem->setup_jacobian(local_view(x_->tpetra()), context_.settings->preconditioner);
-    context_.linear->update_preconditioner();
+    // With lagged updates the preconditioner is built at the step's first Newton
+    // iteration only; the Jacobian product is always the current one.
+    const bool rebuild = context_.settings->preconditioner_update == "newton" || !context_.preconditioner_ready;
+    context_.problem->setup_jacobian(local_view(x_->tpetra()), rebuild ? context_.settings->preconditioner : "none");
+    if (rebuild) context_.linear->update_preconditioner();
+    context_.preconditioner_ready = true;
     is_jacobian_ = true;
     return Ok;
   }
@@ -253,6 +262,7 @@ public:
     return newton_.reset(gd, params);
   }
   bool compute(NOX::Abstract::Vector& dir, NOX::Abstract::Group& grp, const NOX::Solver::Generic& solver) override {
+    context_.residual_history.push_back(grp.getNormF());
     bool ok = true;
     try {
       ok = newton_.compute(dir, grp, solver);
@@ -266,6 +276,11 @@ public:
       grp.computeGradient();
       dir.update(-1.0, grp.getGradient(), 0.0);
       ++context_.steepest_descent_fallbacks;
+    }
+    if (context_.energy_merit) {
+      const double predicted_decrease = -0.5 * grp.getF().innerProduct(dir);
+      const double energy = dynamic_cast<const NewmarkGroup&>(grp).energy();
+      context_.energy_resolves_decrease = predicted_decrease > 1e-10 * std::abs(energy);
     }
     return true;
   }
@@ -294,15 +309,27 @@ private:
 // ---------------------------------------------------------------- merit
 // The incremental potential E(du) (Gast et al. 2015): G = grad E, so the slope
 // along d is G . d.
+// Falls back to 1/2 |G|^2 while E cannot resolve the decrease (see SolveContext).
 class IncrementalPotentialMerit : public NOX::MeritFunction::Generic {
 public:
+  explicit IncrementalPotentialMerit(const SolveContext& context) : context_(context) {}
   double computef(const NOX::Abstract::Group& grp) const override {
+    if (!context_.energy_resolves_decrease) return 0.5 * grp.getNormF() * grp.getNormF();
     return dynamic_cast<const NewmarkGroup&>(grp).energy();
   }
   void computeGradient(const NOX::Abstract::Group& grp, NOX::Abstract::Vector& result) const override {
+    if (!context_.energy_resolves_decrease) {
+      grp.applyJacobianTranspose(grp.getF(), result);
+      return;
+    }
     result = grp.getF();
   }
   double computeSlope(const NOX::Abstract::Vector& dir, const NOX::Abstract::Group& grp) const override {
+    if (!context_.energy_resolves_decrease) {
+      auto jd = dir.clone(NOX::ShapeCopy);
+      grp.applyJacobian(dir, *jd);
+      return grp.getF().innerProduct(*jd);
+    }
     return grp.getF().innerProduct(dir);
   }
   double computeQuadraticModel(const NOX::Abstract::Vector& dir, const NOX::Abstract::Group& grp) const override {
@@ -316,6 +343,7 @@ public:
   const std::string& name() const override { return name_; }
 
 private:
+  const SolveContext& context_;
   std::string name_ = "incremental potential";
 };
 
@@ -364,7 +392,9 @@ public:
     context.problem = &problem_;
     context.linear = linear_.get();
     context.settings = &settings_;
-    context.energy_merit = settings_.merit == "energy";
+    context.energy_merit =
+        settings_.merit == "energy" || (settings_.merit == "auto" && settings_.kinematics == "newmark");
+    context.preconditioner_ready = false;
     auto group = Teuchos::rcp(new NewmarkGroup(context, x0));
     group->computeF();
     const double initial_norm = group->getNormF();
@@ -399,7 +429,9 @@ public:
     outcome.linear_iterations = context.linear_iterations;
     outcome.residual_norm = solution->getNormF();
     outcome.residual_ratio = initial_norm > 0 ? outcome.residual_norm / initial_norm : 0.0;
-    total_fallbacks_ += context.steepest_descent_fallbacks;
+    outcome.residual_history = context.residual_history;
+    outcome.residual_history.push_back(outcome.residual_norm);
+    outcome.steepest_descent_fallbacks = context.steepest_descent_fallbacks;
     if (outcome.failure.empty() && status != NOX::StatusTest::Converged) {
       outcome.converged = false;
       outcome.failure = !std::isfinite(outcome.residual_norm)
@@ -445,14 +477,16 @@ private:
     poly.set("Max Iters", 12);
     poly.set("Minimum Step", 1e-8);
     poly.set("Recovery Step Type", "Constant");
-    poly.set("Recovery Step", 1e-3);
+    // A failed energy line search means the decrease fell below round-off of E (near
+    // convergence): take the full step; divergence is still caught by the status tests.
+    poly.set("Recovery Step", 1.0);
     poly.set("Interpolation Type", "Quadratic");
     poly.set("Sufficient Decrease Condition", "Armijo-Goldstein");
     poly.set("Alpha Factor", 1e-4);
     poly.set("Force Interpolation", false);
     if (context.energy_merit) {
       p->sublist("Solver Options")
-          .set("User Defined Merit Function", Teuchos::RCP<NOX::MeritFunction::Generic>(new IncrementalPotentialMerit()));
+          .set("User Defined Merit Function", Teuchos::RCP<NOX::MeritFunction::Generic>(new IncrementalPotentialMerit(context)));
     }
     if (overrides_.isSublist("NOX")) p->setParameters(overrides_.sublist("NOX"));
     return p;
@@ -464,7 +498,6 @@ private:
   Teuchos::ParameterList overrides_;
   Teuchos::RCP<const Teuchos::Comm<int>> comm_;
   std::unique_ptr<ImplicitLinearSolver> linear_;
-  int total_fallbacks_ = 0;
 };
 
 } // namespace

@@ -10,7 +10,9 @@ NewmarkProblem::NewmarkProblem(SimulationState& state, PhaseTimers& timers)
   newmark_.beta = settings_.beta;
   newmark_.gamma = settings_.gamma;
   newmark_.velocity_kinematics = settings_.kinematics == "velocity";
-  newmark_.carry_acceleration = settings_.carry_acceleration;
+  newmark_.recompute_acceleration = settings_.recompute_acceleration;
+  // Recomputed a^n replaces the carried one; particles then carry no acceleration.
+  newmark_.carry_acceleration = settings_.carry_acceleration && !settings_.recompute_acceleration;
 }
 
 bool NewmarkProblem::begin_step(double t, double dt) {
@@ -20,6 +22,32 @@ bool NewmarkProblem::begin_step(double t, double dt) {
   {
     auto timer = timers_.scope("particle_ops");
     particle_state = s.boundaries->prepare_particles(s.particles, t, dt);
+  }
+  if (newmark_.carry_acceleration && !acceleration_initialised_) {
+    // Start Newmark from the acceleration the initial state really has, a = f / m + g
+    // (with a^0 = 0 the first step would lag by dt a / 2 for ever, e.g. in free fall).
+    auto timer = timers_.scope("p2g");
+    P2GOptions forces;
+    forces.stress_force = true;
+    forces.external_force = particle_state.impulse;
+    clear_grid(s.fields, forces);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, forces);
+    grid_acceleration(s.grid, s.fields, s.gravity);
+    G2POptions gather;
+    gather.acceleration_only = true;
+    gather.store_acceleration = true;
+    g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum, s.fields.momentum,
+             s.fields.acceleration, gather);
+    acceleration_initialised_ = true;
+  }
+  if (newmark_.recompute_acceleration) {
+    // f_int at t_n into fields.acceleration (the main P2G below leaves it alone).
+    auto timer = timers_.scope("p2g");
+    P2GOptions internal;
+    internal.stress_force = true;
+    clear_grid(s.fields, internal);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, internal);
+    Kokkos::deep_copy(s.fields.acceleration, s.fields.force);
   }
   P2GOptions options;
   options.stress_force = false; // stresses live in the residual
@@ -77,7 +105,8 @@ void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string&
     // F_trial may belong to a line-search trial point: recompute it at x.
     implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_,
                       particles_, newmark_, x, scratch_, false);
-    compute_tangents(state_.particles, state_.materials, particles_, settings_.project_spd);
+    compute_tangents(state_.particles, state_.materials, particles_, settings_.project_spd,
+                     is_assembled_preconditioner(preconditioner) && !settings_.project_spd);
     tangents_ready_ = true;
   }
   if (preconditioner == "paper_diagonal")
@@ -136,7 +165,8 @@ TangentPattern NewmarkProblem::tangent_pattern() const {
 }
 
 void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<double*>& values) const {
-  assemble_hessian(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_, newmark_, pattern,
+  const auto& tangent = settings_.project_spd ? particles_.tangent : particles_.projected_tangent;
+  assemble_hessian(state_.grid, state_.scene.shape_function, state_.particles, grid_, tangent, newmark_, pattern,
                    values);
 }
 

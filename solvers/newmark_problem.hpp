@@ -30,7 +30,11 @@ public:
   void apply_jacobian(const ConstFreeVector& p, const FreeVector& y);
   void apply_diagonal_preconditioner(const std::string& kind, const ConstFreeVector& x, const FreeVector& y) const;
   TangentPattern tangent_pattern() const;
+  // The assembled tangent for Ifpack2, from the positive-definite projection.
   void assemble(const TangentPattern& pattern, const DeviceView<double*>& values) const;
+  static bool is_assembled_preconditioner(const std::string& kind) {
+    return kind == "jacobi" || kind == "ilu" || kind == "chebyshev" || kind == "schwarz";
+  }
 
   // G2P with the converged increment (recomputes F_trial at x first).
   void commit(const ConstFreeVector& x);
@@ -46,6 +50,7 @@ private:
   ImplicitParticles particles_;
   FreeVector fd_base_, fd_plus_, fd_minus_, scratch_;
   bool tangents_ready_ = false;
+  bool acceleration_initialised_ = false;
   int jacobian_products_ = 0;
 };
 

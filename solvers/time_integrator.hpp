@@ -3,6 +3,7 @@
 #include <chrono>
 #include <map>
 #include <string>
+#include <vector>
 
 namespace ipg {
 
@@ -43,6 +44,8 @@ struct StepOutcome {
   int line_search_backtracks = 0;
   double residual_ratio = 0;   // final ||R|| / ||R0||
   double residual_norm = 0;
+  int steepest_descent_fallbacks = 0;
+  std::vector<double> residual_history; // |R| per Newton iterate, then the final one
 };
 
 class TimeIntegrator {

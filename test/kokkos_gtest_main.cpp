@@ -1,9 +1,9 @@
 // GoogleTest main that brings Kokkos up once for the whole test binary.
-#include <Kokkos_Core.hpp>
+#include <Tpetra_Core.hpp>
 #include <gtest/gtest.h>
 
 int main(int argc, char** argv) {
   ::testing::InitGoogleTest(&argc, argv);
-  Kokkos::ScopeGuard kokkos(argc, argv);
+  Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
   return RUN_ALL_TESTS();
 }

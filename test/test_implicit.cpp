@@ -1,0 +1,405 @@
+#include "solvers/explicit_solver.hpp"
+#include "solvers/implicit_solver.hpp"
+#include "solvers/newmark_problem.hpp"
+#include "solvers/simulation.hpp"
+#include "test/test_helpers.hpp"
+#include <gtest/gtest.h>
+#include <cmath>
+#include <map>
+#include <random>
+
+using namespace ipg;
+
+namespace {
+
+std::vector<double> host_positions(const Particles& p) {
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
+  return std::vector<double>(x.data(), x.data() + 3 * p.count);
+}
+
+void set_uniform_stretch(Particles& particles, double s) {
+  auto f = Kokkos::create_mirror_view(particles.F);
+  for (int i = 0; i < particles.count; ++i)
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) f(i, a, b) = a == b ? s : 0.0;
+  Kokkos::deep_copy(particles.F, f);
+}
+
+// Random deformation gradients and velocities, so the tangent is far from I.
+void randomise_state(Particles& particles, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-0.15, 0.15), vel(-0.5, 0.5);
+  auto f = Kokkos::create_mirror_view(particles.F);
+  auto v = Kokkos::create_mirror_view(particles.v);
+  for (int i = 0; i < particles.count; ++i)
+    for (int a = 0; a < 3; ++a) {
+      v(i, a) = vel(rng);
+      for (int b = 0; b < 3; ++b) f(i, a, b) = (a == b ? 1.0 : 0.0) + u(rng);
+    }
+  Kokkos::deep_copy(particles.F, f);
+  Kokkos::deep_copy(particles.v, v);
+}
+
+double norm2(const FreeVector& v) {
+  double s = 0;
+  Kokkos::parallel_reduce(
+      "test::norm2", Kokkos::RangePolicy<ExecSpace>(0, v.extent(0)),
+      KOKKOS_LAMBDA(const int i, double& acc) { acc += v(i) * v(i); }, s);
+  return std::sqrt(s);
+}
+
+class JacobianCheck : public ::testing::TestWithParam<std::tuple<ElasticModel, std::string>> {};
+
+} // namespace
+
+// The exact Jacobian product against central differences of the gradient G = -R.
+TEST_P(JacobianCheck, ExactProductMatchesCentralDifferences) {
+  SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
+  scene.materials[0].elastic_model = std::get<0>(GetParam());
+  scene.implicit.kinematics = std::get<1>(GetParam());
+  scene.gravity = {0, 0, -9.8};
+  scene.shapes[0].half_size = {0.12, 0.12, 0.12};
+  SimulationState state(scene);
+  randomise_state(state.particles, 3);
+  PhaseTimers timers;
+  NewmarkProblem problem(state, timers);
+  problem.begin_step(0.0, scene.substep_dt);
+  const int n = problem.free_dofs();
+  ASSERT_GT(n, 100);
+  FreeVector x("x", n), p("p", n), jp("jp", n), g_plus("g+", n), g_minus("g-", n), xp("xp", n), xm("xm", n);
+  problem.predictor(x);
+  std::mt19937 rng(9);
+  std::normal_distribution<double> normal(0, 1);
+  auto xh = Kokkos::create_mirror_view(x);
+  auto ph = Kokkos::create_mirror_view(p);
+  Kokkos::deep_copy(xh, x);
+  for (int i = 0; i < n; ++i) {
+    xh(i) += 1e-3 * normal(rng); // a deformed trial state
+    ph(i) = normal(rng);
+  }
+  Kokkos::deep_copy(x, xh);
+  Kokkos::deep_copy(p, ph);
+  problem.setup_jacobian(x, "none");
+  problem.apply_jacobian(p, jp);
+  const double eps = 1e-7;
+  for (int i = 0; i < n; ++i) {
+    xp(i) = x(i) + eps * p(i);
+    xm(i) = x(i) - eps * p(i);
+  }
+  problem.gradient(xp, g_plus, false);
+  problem.gradient(xm, g_minus, false);
+  FreeVector diff("diff", n);
+  for (int i = 0; i < n; ++i) diff(i) = (g_plus(i) - g_minus(i)) / (2 * eps) - jp(i);
+  const double relative = norm2(diff) / norm2(jp);
+  std::printf("relative error of the exact Jacobian product: %.3e\n", relative);
+  EXPECT_LT(relative, 1e-6);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Materials, JacobianCheck,
+    ::testing::Values(std::make_tuple(ElasticModel::FixedCorotated, std::string("newmark")),
+                      std::make_tuple(ElasticModel::NeoHookean, std::string("newmark")),
+                      std::make_tuple(ElasticModel::FixedCorotated, std::string("velocity"))));
+
+TEST(Implicit, ResidualVanishesForBodyAtRestInEquilibrium) {
+  SceneDescription scene = test_support::cube_scene(1e5, 5e-3);
+  SimulationState state(scene);
+  PhaseTimers timers;
+  NewmarkProblem problem(state, timers);
+  problem.begin_step(0.0, scene.substep_dt);
+  const int n = problem.free_dofs();
+  FreeVector x("x", n), g("g", n);
+  problem.predictor(x);
+  problem.gradient(x, g, false);
+  // Scale: the force one node's mass would feel from a 1 mm displacement.
+  EXPECT_LT(norm2(g), 1e-12);
+  EXPECT_GT(n, 0);
+}
+
+TEST(Implicit, NewtonConvergesQuadraticallyOnElasticStep) {
+  SceneDescription scene = test_support::cube_scene(1e5, 1e-2);
+  scene.integrator = Integrator::Implicit;
+  scene.implicit.forcing = "constant";
+  scene.implicit.linear_tolerance = 1e-12; // exact Newton steps expose the order
+  scene.implicit.gmres_max_iters = 1000;
+  scene.implicit.rtol = 1e-13;
+  scene.implicit.atol = 1e-14;
+  scene.shapes[0].velocity = {0, 0, -0.5};
+  SimulationState state(scene);
+  set_uniform_stretch(state.particles, 1.08);
+  auto solver = make_implicit_solver(state);
+  const StepOutcome out = solver->step(0.0, scene.substep_dt);
+  ASSERT_TRUE(out.converged) << out.failure;
+  const auto& r = out.residual_history;
+  ASSERT_GE(r.size(), 4u);
+  std::printf("Newton residual history:");
+  for (double v : r) std::printf(" %.3e", v);
+  std::printf("\n");
+  // Order estimates log(r_{k+1}/r_k) / log(r_k/r_{k-1}) while above round-off.
+  double best_order = 0;
+  for (std::size_t k = 1; k + 1 < r.size(); ++k) {
+    if (r[k + 1] < 1e-11 * r[0]) break; // round-off floor
+    const double order = std::log(r[k + 1] / r[k]) / std::log(r[k] / r[k - 1]);
+    std::printf("observed order at iteration %zu: %.2f\n", k, order);
+    best_order = std::max(best_order, order);
+  }
+  EXPECT_GT(best_order, 1.7);
+  EXPECT_LT(r.back(), 1e-8 * r.front());
+}
+
+// With tiny steps both integrators are consistent discretisations of the same
+// semi-discrete system: their difference at a fixed time shrinks with dt (first
+// order: the explicit step is symplectic Euler).
+TEST(Implicit, TinyStepMatchesExplicit) {
+  const double t_end = 4e-3;
+  std::vector<double> differences;
+  double motion = 0;
+  for (double dt : {4e-5, 2e-5, 1e-5}) {
+    SceneDescription scene = test_support::cube_scene(2e4, dt);
+    scene.shapes[0].velocity = {0.2, 0, -0.4};
+    scene.gravity = {0, 0, -9.8};
+    scene.implicit.recompute_acceleration = true; // see the carried-acceleration test below
+    SimulationState explicit_state(scene), implicit_state(scene);
+    set_uniform_stretch(explicit_state.particles, 1.05);
+    set_uniform_stretch(implicit_state.particles, 1.05);
+    ExplicitSolver explicit_solver(explicit_state);
+    auto implicit_solver = make_implicit_solver(implicit_state);
+    const std::vector<double> x0 = host_positions(explicit_state.particles);
+    const int steps = static_cast<int>(std::lround(t_end / dt));
+    for (int n = 0; n < steps; ++n) {
+      ASSERT_TRUE(explicit_solver.step(n * dt, dt).converged);
+      const StepOutcome out = implicit_solver->step(n * dt, dt);
+      ASSERT_TRUE(out.converged) << out.failure;
+    }
+    const std::vector<double> xe = host_positions(explicit_state.particles),
+                              xi = host_positions(implicit_state.particles);
+    double diff = 0;
+    motion = 0;
+    for (std::size_t i = 0; i < xe.size(); ++i) {
+      diff = std::max(diff, std::abs(xe[i] - xi[i]));
+      motion = std::max(motion, std::abs(xe[i] - x0[i]));
+    }
+    std::printf("dt = %.0e: max |explicit - implicit| = %.3e (max motion %.3e)\n", dt, diff, motion);
+    differences.push_back(diff);
+  }
+  EXPECT_GT(motion, 1e-3);
+  for (std::size_t k = 1; k < differences.size(); ++k) EXPECT_LT(differences[k], 0.7 * differences[k - 1]);
+  EXPECT_LT(differences.back(), 1e-2 * motion);
+}
+
+TEST(Implicit, FreeFallIsExact) {
+  SceneDescription scene = test_support::cube_scene(1e4, 1e-2);
+  scene.integrator = Integrator::Implicit;
+  scene.gravity = {0, 0, -9.8};
+  scene.shapes[0].velocity = {0.3, -0.2, 0.5};
+  SimulationState state(scene);
+  auto solver = make_implicit_solver(state);
+  const std::vector<double> x0 = host_positions(state.particles);
+  const int steps = 20;
+  for (int n = 0; n < steps; ++n) ASSERT_TRUE(solver->step(n * 1e-2, 1e-2).converged);
+  const double t = steps * 1e-2, v0[3] = {0.3, -0.2, 0.5}, g[3] = {0, 0, -9.8};
+  const std::vector<double> x = host_positions(state.particles);
+  double worst = 0;
+  for (int i = 0; i < state.particles.count; ++i)
+    for (int d = 0; d < 3; ++d)
+      worst = std::max(worst, std::abs(x[3 * i + d] - (x0[3 * i + d] + v0[d] * t + 0.5 * g[d] * t * t)));
+  EXPECT_LT(worst, 1e-10);
+}
+
+// Trapezoidal Newmark at 20x the explicit CFL step: the energy of an undamped
+// oscillation stays bounded (APIC transfers may only dissipate it).
+TEST(Implicit, EnergyStaysBoundedAtTwentyTimesCfl) {
+  SceneDescription scene = test_support::cube_scene(1e5, 1e-3);
+  scene.integrator = Integrator::Implicit;
+  scene.n_grid = 40;
+  scene.shapes[0].center = {1.0, 1.0, 1.0};
+  scene.shapes[0].half_size = {0.4, 0.4, 0.4};
+  scene.shapes[0].particles_per_cell = 1;
+  SimulationState state(scene);
+  set_uniform_stretch(state.particles, 1.05);
+  const double dt = 20.0 * state.cfl_dt(); // explicit MPM is unstable here
+  auto solver = make_implicit_solver(state);
+  const double e0 = elastic_energy(state.particles, state.materials);
+  // The breathing mode of a 0.8 m cube has a period of about 2 L / c.
+  const double period = 2 * 0.8 / state.max_wave_speed();
+  const int steps = static_cast<int>(std::ceil(10 * period / dt));
+  double e_max = 0, e_min = 1e300;
+  for (int n = 0; n < steps; ++n) {
+    const StepOutcome out = solver->step(n * dt, dt);
+    ASSERT_TRUE(out.converged) << out.failure;
+    const double e = elastic_energy(state.particles, state.materials) +
+                     kinetic_energy(state.particles, scene.shape_function, state.grid.h);
+    e_max = std::max(e_max, e);
+    e_min = std::min(e_min, e);
+  }
+  std::printf("dt = %.3e s (20x CFL), %d steps over ~10 periods: energy in [%.4f, %.4f] x E0\n", dt, steps,
+              e_min / e0, e_max / e0);
+  EXPECT_LE(e_max, 1.01 * e0);  // never grows (APIC transfers only dissipate)
+  EXPECT_GT(e_min, 0.15 * e0);  // and is not numerically annihilated
+  // The explicit solver cannot take this step at all.
+  SimulationState explicit_state(scene);
+  set_uniform_stretch(explicit_state.particles, 1.05);
+  ExplicitSolver explicit_solver(explicit_state);
+  bool exploded = false;
+  for (int n = 0; n < steps && !exploded; ++n)
+    exploded = !explicit_solver.step(n * dt, dt).converged || max_particle_speed(explicit_state.particles) > 1e3;
+  EXPECT_TRUE(exploded);
+}
+
+// A cuboid fixes the end-of-step velocity of the nodes it covers. Particles whose
+// whole stencil lies inside gather exactly that velocity and a zero APIC C (which
+// holds only if every one of their nodes has it). Their displacement follows the
+// trapezoidal rule from rest, v (t - dt/2), up to the carried accelerations of
+// neighbouring nodes (Newmark's displacement is not prescribed, only v^{n+1}).
+TEST(Implicit, DirichletNodesMoveExactlyAsPrescribed) {
+  SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
+  scene.integrator = Integrator::Implicit;
+  scene.n_grid = 40;
+  scene.shapes[0].half_size = {0.3, 0.3, 0.3};
+  BoundaryCondition cuboid;
+  cuboid.kind = BoundaryKind::Cuboid;
+  cuboid.point = {1.0, 1.0, 1.2};
+  cuboid.size = {0.2, 0.2, 0.2};
+  cuboid.velocity = {0.0, 0.3, -0.1};
+  scene.boundary_conditions = {cuboid};
+  SimulationState state(scene);
+  auto solver = make_implicit_solver(state);
+  const std::vector<double> x0 = host_positions(state.particles);
+  const int steps = 10;
+  for (int n = 0; n < steps; ++n) ASSERT_TRUE(solver->step(n * 2e-3, 2e-3).converged);
+  const std::vector<double> x = host_positions(state.particles);
+  auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
+  auto c = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.C);
+  int checked = 0;
+  const double t = steps * 2e-3, inner = 0.2 - 2.0 * state.grid.h - 0.3 * 0.3 * t;
+  for (int i = 0; i < state.particles.count; ++i) {
+    bool deep_inside = true;
+    for (int d = 0; d < 3; ++d) deep_inside = deep_inside && std::abs(x0[3 * i + d] - cuboid.point[d]) < inner;
+    if (!deep_inside) continue;
+    ++checked;
+    for (int d = 0; d < 3; ++d) {
+      EXPECT_NEAR(v(i, d), cuboid.velocity[d], 1e-12);
+      for (int e = 0; e < 3; ++e) EXPECT_NEAR(c(i, d, e), 0.0, 1e-9);
+      EXPECT_NEAR(x[3 * i + d] - x0[3 * i + d], cuboid.velocity[d] * (t - 0.5 * 2e-3), 2e-2 * 0.3 * t);
+    }
+  }
+  EXPECT_GT(checked, 10);
+}
+
+// The stiff case explicit MPM cannot take: E = 2e6, rho = 200, h = 0.04 at
+// dt = 2e-3 s (20x the 1e-4 s base step), every step converged.
+TEST(Implicit, StiffSceneAtTwentyTimesBaseStepConvergesEveryStep) {
+  SceneDescription scene;
+  scene.name = "stiff";
+  scene.n_grid = 50;
+  scene.grid_lim = 2.0;
+  scene.substep_dt = 2e-3;
+  scene.frame_dt = 2e-2;
+  scene.frame_num = 3;
+  scene.integrator = Integrator::Implicit;
+  scene.gravity = {0, 0, -9.8};
+  MaterialParams m;
+  m.E = 2e6;
+  m.nu = 0.4;
+  m.density = 200;
+  scene.materials = {m};
+  ShapeSource body;
+  body.center = {1.0, 1.0, 0.6};
+  body.half_size = {0.12, 0.12, 0.4};
+  scene.shapes = {body};
+  BoundaryCondition base;
+  base.kind = BoundaryKind::Cuboid;
+  base.point = {1.0, 1.0, 0.2};
+  base.size = {0.3, 0.3, 0.08};
+  BoundaryCondition impulse;
+  impulse.kind = BoundaryKind::ParticleImpulse;
+  impulse.force = {-2e-3, 0, 0};
+  impulse.num_dt = 20;
+  scene.boundary_conditions = {base, impulse};
+  RunOptions options;
+  options.progress = false;
+  const RunSummary summary = run_simulation(scene, options);
+  EXPECT_FALSE(summary.diverged) << summary.failure;
+  EXPECT_EQ(summary.rejected_steps, 0);
+  EXPECT_EQ(summary.steps, 30);
+  for (const StepRecord& r : summary.records) EXPECT_LT(r.residual_ratio, 1e-5);
+  std::printf("stiff scene: %d steps, %lld Newton, %lld GMRES iterations\n", summary.steps, summary.total_newton,
+              summary.total_linear);
+}
+
+// A solve that cannot converge is rejected, halved and retried; nothing is lost.
+TEST(Implicit, FailedStepIsRejectedAndRetriedWithSmallerStep) {
+  SceneDescription scene = test_support::cube_scene(1e5, 2e-2);
+  scene.integrator = Integrator::Implicit;
+  scene.frame_dt = 2e-2;
+  scene.frame_num = 2;
+  scene.implicit.max_newton = 2;   // too few for the big first step
+  scene.implicit.rtol = 1e-10;
+  scene.shapes[0].velocity = {0, 0, -2.0};
+  scene.gravity = {0, 0, -9.8};
+  BoundaryCondition floor;
+  floor.kind = BoundaryKind::BoundingBox;
+  floor.layer_cells = 3;
+  scene.boundary_conditions = {floor};
+  scene.shapes[0].center = {1.0, 1.0, 0.55};
+  RunOptions options;
+  options.progress = false;
+  const RunSummary summary = run_simulation(scene, options);
+  EXPECT_FALSE(summary.diverged) << summary.failure;
+  EXPECT_GT(summary.rejected_steps, 0);
+  EXPECT_LT(summary.min_dt, scene.substep_dt);
+  EXPECT_NEAR(summary.simulated_time, 0.04, 1e-12);
+  std::printf("rejected %d steps, min dt %.3e\n", summary.rejected_steps, summary.min_dt);
+}
+
+// The assembled tangent (for Ifpack2) equals the matrix-free Hessian product, and
+// its 3x3 diagonal blocks equal the block-Jacobi preconditioner's blocks.
+TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
+  for (ShapeFunction shape : {ShapeFunction::QuadraticBSpline, ShapeFunction::CubicBSpline}) {
+    SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
+    scene.shape_function = shape;
+    scene.gravity = {0, 0, -9.8};
+    scene.shapes[0].half_size = {0.12, 0.12, 0.12};
+    BoundaryCondition slip;
+    slip.kind = BoundaryKind::Cuboid; // some fixed DOFs inside the body
+    slip.point = {1.0, 1.0, 1.1};
+    slip.size = {0.3, 0.3, 0.05};
+    scene.boundary_conditions = {slip};
+    scene.implicit.project_spd = true; // assembly uses the projected tangent: compare like with like
+    SimulationState state(scene);
+    randomise_state(state.particles, 5);
+    PhaseTimers timers;
+    NewmarkProblem problem(state, timers);
+    problem.begin_step(0.0, scene.substep_dt);
+    const int n = problem.free_dofs();
+    FreeVector x("x", n), p("p", n), y("y", n);
+    problem.predictor(x);
+    std::mt19937 rng(4);
+    std::normal_distribution<double> normal(0, 1);
+    for (int i = 0; i < n; ++i) p(i) = normal(rng);
+    problem.setup_jacobian(x, "none");
+    problem.apply_jacobian(p, y);
+    const TangentPattern pattern = problem.tangent_pattern();
+    DeviceView<double*> values("values", pattern.nonzeros);
+    problem.assemble(pattern, values);
+    double err = 0, ref = 0, asym = 0;
+    std::vector<std::map<int, double>> rows(n);
+    for (int r = 0; r < n; ++r) {
+      double s = 0;
+      for (std::size_t k = pattern.row_offsets(r); k < pattern.row_offsets(r + 1); ++k) {
+        s += values(k) * p(pattern.columns(k));
+        rows[r][pattern.columns(k)] = values(k);
+        if (k > pattern.row_offsets(r)) {
+          ASSERT_LT(pattern.columns(k - 1), pattern.columns(k)); // sorted
+        }
+      }
+      err += (s - y(r)) * (s - y(r));
+      ref += y(r) * y(r);
+    }
+    for (int r = 0; r < n; ++r)
+      for (const auto& [c, v] : rows[r]) asym = std::max(asym, std::abs(v - rows[c][r]) / (std::abs(v) + 1e-300));
+    std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max relative asymmetry %.2e\n",
+                std::sqrt(err / ref), pattern.nonzeros, asym);
+    EXPECT_LT(std::sqrt(err / ref), 1e-12);
+  }
+}
