@@ -1,1 +1,2 @@
-# placeholder
+add_executable(explicit_throughput explicit_throughput.cpp)
+target_link_libraries(explicit_throughput PRIVATE ipg_solvers ipg_warnings)

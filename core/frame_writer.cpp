@@ -64,8 +64,7 @@ private:
 herr_t keep_innermost_error(unsigned depth, const H5E_error2_t* error, void* client) {
   if (depth == 0) {
     auto& detail = *static_cast<std::string*>(client);
-    detail = std::string(error->func_name ? error->func_name : "?") + ": " +
-             (error->desc ? error->desc : "");
+    detail = std::string(error->func_name ? error->func_name : "?") + ": " + (error->desc ? error->desc : "");
   }
   return 0;
 }
@@ -95,31 +94,29 @@ void check_status(herr_t status, const std::string& action, const std::string& f
   if (status < 0) throw_hdf5_error(action, file_path);
 }
 
-std::string quoted(const char* name) { return std::string("'") + name + "'"; }
+std::string quoted(const char* name) {
+  return std::string("'") + name + "'";
+}
 
-void write_dataset(hid_t file, const std::string& file_path, const char* name,
-                   hid_t file_type, hid_t memory_type, const std::vector<hsize_t>& dims,
-                   const void* data) {
+void write_dataset(hid_t file, const std::string& file_path, const char* name, hid_t file_type, hid_t memory_type,
+                   const std::vector<hsize_t>& dims, const void* data) {
   const std::string dataset = "dataset " + quoted(name);
   Hdf5Handle space(check_id(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
                             "create dataspace for " + dataset, file_path),
                    H5Sclose);
-  Hdf5Handle handle(check_id(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT,
-                                        H5P_DEFAULT, H5P_DEFAULT),
+  Hdf5Handle handle(check_id(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                              "create " + dataset, file_path),
                     H5Dclose);
   if (dims[0] > 0) // an empty frame has nothing to transfer (and may have null pointers)
-    check_status(H5Dwrite(handle.get(), memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
-                 "write " + dataset, file_path);
+    check_status(H5Dwrite(handle.get(), memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), "write " + dataset,
+                 file_path);
   check_status(handle.close(), "close " + dataset, file_path);
 }
 
 void write_time_attribute(hid_t file, const std::string& file_path, double time) {
   const std::string attribute = "attribute 'time'";
-  Hdf5Handle space(check_id(H5Screate(H5S_SCALAR), "create dataspace for " + attribute, file_path),
-                   H5Sclose);
-  Hdf5Handle handle(check_id(H5Acreate2(file, "time", H5T_IEEE_F64LE, space.get(), H5P_DEFAULT,
-                                        H5P_DEFAULT),
+  Hdf5Handle space(check_id(H5Screate(H5S_SCALAR), "create dataspace for " + attribute, file_path), H5Sclose);
+  Hdf5Handle handle(check_id(H5Acreate2(file, "time", H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT),
                              "create " + attribute, file_path),
                     H5Aclose);
   check_status(H5Awrite(handle.get(), H5T_NATIVE_DOUBLE, &time), "write " + attribute, file_path);
@@ -127,40 +124,38 @@ void write_time_attribute(hid_t file, const std::string& file_path, double time)
 }
 
 void write_frame_file(const std::string& file_path, const FrameData& frame) {
-  Hdf5Handle file(check_id(H5Fcreate(file_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
-                           "create file", file_path),
-                  H5Fclose);
+  Hdf5Handle file(
+      check_id(H5Fcreate(file_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), "create file", file_path),
+      H5Fclose);
   const hsize_t n = frame.count;
   write_time_attribute(file.get(), file_path, frame.time);
   // Explicit little-endian file types keep files identical across hosts.
   write_dataset(file.get(), file_path, "x", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3}, frame.x);
   write_dataset(file.get(), file_path, "v", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3}, frame.v);
   write_dataset(file.get(), file_path, "F", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3, 3}, frame.F);
-  write_dataset(file.get(), file_path, "cov", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3, 3},
-                frame.cov);
+  write_dataset(file.get(), file_path, "cov", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3, 3}, frame.cov);
   write_dataset(file.get(), file_path, "mass", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, frame.mass);
-  write_dataset(file.get(), file_path, "volume", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n},
-                frame.volume);
-  write_dataset(file.get(), file_path, "material", H5T_STD_I32LE, H5T_NATIVE_INT, {n},
-                frame.material);
+  write_dataset(file.get(), file_path, "volume", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, frame.volume);
+  write_dataset(file.get(), file_path, "material", H5T_STD_I32LE, H5T_NATIVE_INT, {n}, frame.material);
   // Datasets are all closed above, so this really closes (and flushes) the file.
   check_status(file.close(), "close file", file_path);
 }
 
 void validate(const FrameData& frame) {
   if (frame.frame_index < 0)
-    throw std::invalid_argument("FrameWriter: frame_index must be >= 0, got " +
-                                std::to_string(frame.frame_index));
+    throw std::invalid_argument("FrameWriter: frame_index must be >= 0, got " + std::to_string(frame.frame_index));
   if (frame.count == 0) return;
-  const std::pair<const char*, const void*> arrays[] = {
-      {"x", frame.x},       {"v", frame.v},           {"F", frame.F},
-      {"cov", frame.cov},   {"mass", frame.mass},     {"volume", frame.volume},
-      {"material", frame.material}};
+  const std::pair<const char*, const void*> arrays[] = {{"x", frame.x},
+                                                        {"v", frame.v},
+                                                        {"F", frame.F},
+                                                        {"cov", frame.cov},
+                                                        {"mass", frame.mass},
+                                                        {"volume", frame.volume},
+                                                        {"material", frame.material}};
   for (const auto& [name, pointer] : arrays)
     if (pointer == nullptr)
-      throw std::invalid_argument(std::string("FrameWriter: frame ") +
-                                  std::to_string(frame.frame_index) + " has " +
-                                  std::to_string(frame.count) + " particles but no '" + name +
+      throw std::invalid_argument(std::string("FrameWriter: frame ") + std::to_string(frame.frame_index) +
+                                  " has " + std::to_string(frame.count) + " particles but no '" + name +
                                   "' array");
 }
 
@@ -184,16 +179,14 @@ std::string exact_decimal(double value) {
 }
 
 void append_hdf_item(std::ostringstream& xml, std::size_t count, const char* trailing_dims,
-                     const char* number_type, int precision, const std::string& file_name,
-                     const char* dataset) {
-  xml << "          <DataItem Format=\"HDF\" Dimensions=\"" << count << trailing_dims
-      << "\" NumberType=\"" << number_type << "\" Precision=\"" << precision << "\">frames/"
-      << file_name << ":/" << dataset << "</DataItem>\n";
+                     const char* number_type, int precision, const std::string& file_name, const char* dataset) {
+  xml << "          <DataItem Format=\"HDF\" Dimensions=\"" << count << trailing_dims << "\" NumberType=\""
+      << number_type << "\" Precision=\"" << precision << "\">frames/" << file_name << ":/" << dataset
+      << "</DataItem>\n";
 }
 
-void append_scalar_attribute(std::ostringstream& xml, std::size_t count, const char* name,
-                             const char* number_type, int precision,
-                             const std::string& file_name) {
+void append_scalar_attribute(std::ostringstream& xml, std::size_t count, const char* name, const char* number_type,
+                             int precision, const std::string& file_name) {
   xml << "        <Attribute Name=\"" << name << "\" AttributeType=\"Scalar\" Center=\"Node\">\n";
   append_hdf_item(xml, count, "", number_type, precision, file_name, name);
   xml << "        </Attribute>\n";
@@ -229,13 +222,14 @@ void FrameWriter::write(const FrameData& frame) {
   if (ec) {
     std::error_code ignored;
     fs::remove(tmp_path, ignored);
-    throw std::runtime_error("cannot rename '" + tmp_path.string() + "' to '" +
-                             final_path.string() + "': " + ec.message());
+    throw std::runtime_error("cannot rename '" + tmp_path.string() + "' to '" + final_path.string() +
+                             "': " + ec.message());
   }
 
   frames_[frame.frame_index] = FrameRecord{file_name, frame.time, frame.count};
   files_.clear();
-  for (const auto& [index, record] : frames_) files_.push_back((frames_dir / record.file_name).string());
+  for (const auto& [index, record] : frames_)
+    files_.push_back((frames_dir / record.file_name).string());
 
   if (write_xdmf_) rewrite_xdmf();
 }
@@ -275,12 +269,9 @@ void FrameWriter::rewrite_xdmf() const {
 namespace {
 
 double read_time_attribute(hid_t file, const std::string& file_path) {
-  Hdf5Handle attribute(check_id(H5Aopen(file, "time", H5P_DEFAULT), "open attribute 'time'",
-                                file_path),
-                       H5Aclose);
+  Hdf5Handle attribute(check_id(H5Aopen(file, "time", H5P_DEFAULT), "open attribute 'time'", file_path), H5Aclose);
   double time = 0.0;
-  check_status(H5Aread(attribute.get(), H5T_NATIVE_DOUBLE, &time), "read attribute 'time'",
-               file_path);
+  check_status(H5Aread(attribute.get(), H5T_NATIVE_DOUBLE, &time), "read attribute 'time'", file_path);
   return time;
 }
 
@@ -292,8 +283,7 @@ std::string shape_text(const std::vector<hsize_t>& dims) {
 }
 
 std::vector<hsize_t> dataset_shape(hid_t dataset, const std::string& file_path, const char* name) {
-  Hdf5Handle space(check_id(H5Dget_space(dataset), "get dataspace of dataset " + quoted(name),
-                            file_path),
+  Hdf5Handle space(check_id(H5Dget_space(dataset), "get dataspace of dataset " + quoted(name), file_path),
                    H5Sclose);
   const int rank = H5Sget_simple_extent_ndims(space.get());
   if (rank < 0) throw_hdf5_error("get rank of dataset " + quoted(name), file_path);
@@ -305,17 +295,17 @@ std::vector<hsize_t> dataset_shape(hid_t dataset, const std::string& file_path, 
 
 // Reads a whole dataset after checking it has exactly `expected_dims`.
 template <typename T>
-std::vector<T> read_dataset(hid_t file, const std::string& file_path, const char* name,
-                            hid_t memory_type, const std::vector<hsize_t>& expected_dims) {
-  Hdf5Handle dataset(check_id(H5Dopen2(file, name, H5P_DEFAULT), "open dataset " + quoted(name),
-                              file_path),
+std::vector<T> read_dataset(hid_t file, const std::string& file_path, const char* name, hid_t memory_type,
+                            const std::vector<hsize_t>& expected_dims) {
+  Hdf5Handle dataset(check_id(H5Dopen2(file, name, H5P_DEFAULT), "open dataset " + quoted(name), file_path),
                      H5Dclose);
   const std::vector<hsize_t> dims = dataset_shape(dataset.get(), file_path, name);
   if (dims != expected_dims)
-    throw std::runtime_error("dataset " + quoted(name) + " in '" + file_path + "' has shape " +
-                             shape_text(dims) + ", expected " + shape_text(expected_dims));
+    throw std::runtime_error("dataset " + quoted(name) + " in '" + file_path + "' has shape " + shape_text(dims) +
+                             ", expected " + shape_text(expected_dims));
   std::size_t size = 1;
-  for (hsize_t d : dims) size *= static_cast<std::size_t>(d);
+  for (hsize_t d : dims)
+    size *= static_cast<std::size_t>(d);
   std::vector<T> values(size);
   if (size > 0)
     check_status(H5Dread(dataset.get(), memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()),
@@ -325,11 +315,9 @@ std::vector<T> read_dataset(hid_t file, const std::string& file_path, const char
 
 // Particle count, taken from x's leading dimension; every other dataset must agree.
 hsize_t particle_count(hid_t file, const std::string& file_path) {
-  Hdf5Handle dataset(check_id(H5Dopen2(file, "x", H5P_DEFAULT), "open dataset 'x'", file_path),
-                     H5Dclose);
+  Hdf5Handle dataset(check_id(H5Dopen2(file, "x", H5P_DEFAULT), "open dataset 'x'", file_path), H5Dclose);
   const std::vector<hsize_t> dims = dataset_shape(dataset.get(), file_path, "x");
-  if (dims.empty())
-    throw std::runtime_error("dataset 'x' in '" + file_path + "' is a scalar, expected [N, 3]");
+  if (dims.empty()) throw std::runtime_error("dataset 'x' in '" + file_path + "' is a scalar, expected [N, 3]");
   return dims[0];
 }
 
@@ -337,8 +325,7 @@ hsize_t particle_count(hid_t file, const std::string& file_path) {
 
 FrameRead read_frame(const std::string& path) {
   SilenceHdf5ErrorPrinting silence;
-  Hdf5Handle file(check_id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "open file", path),
-                  H5Fclose);
+  Hdf5Handle file(check_id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "open file", path), H5Fclose);
   FrameRead frame;
   frame.time = read_time_attribute(file.get(), path);
   const hsize_t n = particle_count(file.get(), path);

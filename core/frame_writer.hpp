@@ -17,16 +17,16 @@ namespace ipg {
 // Non-owning view of one frame's host particle arrays. Every pointer must be non-null
 // when count > 0.
 struct FrameData {
-  std::size_t count = 0;           // number of particles
-  double time = 0.0;               // simulation time [s]
-  int frame_index = 0;             // >= 0; names the file frame_NNNNNN.h5
-  const double* x = nullptr;       // count x 3, row-major
-  const double* v = nullptr;       // count x 3
-  const double* F = nullptr;       // count x 3 x 3, row-major
-  const double* cov = nullptr;     // count x 3 x 3
-  const double* mass = nullptr;    // count
-  const double* volume = nullptr;  // count
-  const int* material = nullptr;   // count
+  std::size_t count = 0;          // number of particles
+  double time = 0.0;              // simulation time [s]
+  int frame_index = 0;            // >= 0; names the file frame_NNNNNN.h5
+  const double* x = nullptr;      // count x 3, row-major
+  const double* v = nullptr;      // count x 3
+  const double* F = nullptr;      // count x 3 x 3, row-major
+  const double* cov = nullptr;    // count x 3 x 3
+  const double* mass = nullptr;   // count
+  const double* volume = nullptr; // count
+  const int* material = nullptr;  // count
 };
 
 class FrameWriter {

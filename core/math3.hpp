@@ -21,13 +21,18 @@ struct Mat3 {
   KOKKOS_INLINE_FUNCTION const double& operator()(int i, int j) const { return m[i][j]; }
 };
 
-KOKKOS_INLINE_FUNCTION Vec3 vec3(double a, double b, double c) { return Vec3{{a, b, c}}; }
-KOKKOS_INLINE_FUNCTION Vec3 zero_vec3() { return Vec3{{0, 0, 0}}; }
+KOKKOS_INLINE_FUNCTION Vec3 vec3(double a, double b, double c) {
+  return Vec3{{a, b, c}};
+}
+KOKKOS_INLINE_FUNCTION Vec3 zero_vec3() {
+  return Vec3{{0, 0, 0}};
+}
 
 KOKKOS_INLINE_FUNCTION Mat3 zero_mat3() {
   Mat3 r{};
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) r.m[i][j] = 0.0;
+    for (int j = 0; j < 3; ++j)
+      r.m[i][j] = 0.0;
   return r;
 }
 KOKKOS_INLINE_FUNCTION Mat3 identity_mat3() {
@@ -55,19 +60,22 @@ KOKKOS_INLINE_FUNCTION Vec3 cross(const Vec3& a, const Vec3& b) {
 KOKKOS_INLINE_FUNCTION Mat3 operator+(const Mat3& a, const Mat3& b) {
   Mat3 r;
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) r.m[i][j] = a.m[i][j] + b.m[i][j];
+    for (int j = 0; j < 3; ++j)
+      r.m[i][j] = a.m[i][j] + b.m[i][j];
   return r;
 }
 KOKKOS_INLINE_FUNCTION Mat3 operator-(const Mat3& a, const Mat3& b) {
   Mat3 r;
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) r.m[i][j] = a.m[i][j] - b.m[i][j];
+    for (int j = 0; j < 3; ++j)
+      r.m[i][j] = a.m[i][j] - b.m[i][j];
   return r;
 }
 KOKKOS_INLINE_FUNCTION Mat3 operator*(double s, const Mat3& a) {
   Mat3 r;
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) r.m[i][j] = s * a.m[i][j];
+    for (int j = 0; j < 3; ++j)
+      r.m[i][j] = s * a.m[i][j];
   return r;
 }
 KOKKOS_INLINE_FUNCTION Mat3 operator*(const Mat3& a, const Mat3& b) {
@@ -79,28 +87,34 @@ KOKKOS_INLINE_FUNCTION Mat3 operator*(const Mat3& a, const Mat3& b) {
 }
 KOKKOS_INLINE_FUNCTION Vec3 operator*(const Mat3& a, const Vec3& v) {
   Vec3 r;
-  for (int i = 0; i < 3; ++i) r[i] = a.m[i][0] * v[0] + a.m[i][1] * v[1] + a.m[i][2] * v[2];
+  for (int i = 0; i < 3; ++i)
+    r[i] = a.m[i][0] * v[0] + a.m[i][1] * v[1] + a.m[i][2] * v[2];
   return r;
 }
 KOKKOS_INLINE_FUNCTION Mat3 transpose(const Mat3& a) {
   Mat3 r;
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) r.m[i][j] = a.m[j][i];
+    for (int j = 0; j < 3; ++j)
+      r.m[i][j] = a.m[j][i];
   return r;
 }
 // a b^T
 KOKKOS_INLINE_FUNCTION Mat3 outer(const Vec3& a, const Vec3& b) {
   Mat3 r;
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) r.m[i][j] = a[i] * b[j];
+    for (int j = 0; j < 3; ++j)
+      r.m[i][j] = a[i] * b[j];
   return r;
 }
-KOKKOS_INLINE_FUNCTION double trace(const Mat3& a) { return a.m[0][0] + a.m[1][1] + a.m[2][2]; }
+KOKKOS_INLINE_FUNCTION double trace(const Mat3& a) {
+  return a.m[0][0] + a.m[1][1] + a.m[2][2];
+}
 // A : B = sum_ij A_ij B_ij
 KOKKOS_INLINE_FUNCTION double ddot(const Mat3& a, const Mat3& b) {
   double s = 0;
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) s += a.m[i][j] * b.m[i][j];
+    for (int j = 0; j < 3; ++j)
+      s += a.m[i][j] * b.m[i][j];
   return s;
 }
 KOKKOS_INLINE_FUNCTION double determinant(const Mat3& a) {
@@ -125,8 +139,7 @@ KOKKOS_INLINE_FUNCTION Mat3 inverse(const Mat3& a) {
 }
 // Skew-symmetric W with W v = w x v  <->  axial vector w.
 KOKKOS_INLINE_FUNCTION Vec3 axial(const Mat3& w) {
-  return Vec3{{0.5 * (w.m[2][1] - w.m[1][2]), 0.5 * (w.m[0][2] - w.m[2][0]),
-               0.5 * (w.m[1][0] - w.m[0][1])}};
+  return Vec3{{0.5 * (w.m[2][1] - w.m[1][2]), 0.5 * (w.m[0][2] - w.m[2][0]), 0.5 * (w.m[1][0] - w.m[0][1])}};
 }
 KOKKOS_INLINE_FUNCTION Mat3 skew(const Vec3& w) {
   Mat3 r = zero_mat3();
@@ -160,8 +173,7 @@ KOKKOS_INLINE_FUNCTION void symmetric_eigen(const Mat3& a_in, Vec3& lambda, Mat3
         const double apq = a.m[p][q];
         if (apq == 0.0) continue;
         const double theta = (a.m[q][q] - a.m[p][p]) / (2.0 * apq);
-        const double t = (theta >= 0 ? 1.0 : -1.0) /
-                         (kmath::fabs(theta) + kmath::sqrt(theta * theta + 1.0));
+        const double t = (theta >= 0 ? 1.0 : -1.0) / (kmath::fabs(theta) + kmath::sqrt(theta * theta + 1.0));
         const double c = 1.0 / kmath::sqrt(t * t + 1.0), s = t * c;
         // A <- G^T A G with the rotation G in the (p, q) plane.
         for (int k = 0; k < 3; ++k) {
@@ -196,7 +208,8 @@ KOKKOS_INLINE_FUNCTION void symmetric_eigen(const Mat3& a_in, Vec3& lambda, Mat3
         }
       }
   if (determinant(v) < 0)
-    for (int k = 0; k < 3; ++k) v.m[k][2] = -v.m[k][2];
+    for (int k = 0; k < 3; ++k)
+      v.m[k][2] = -v.m[k][2];
 }
 
 // Rotation-variant SVD F = U diag(sigma) V^T with U, V proper rotations; sigma[2]
@@ -205,7 +218,8 @@ KOKKOS_INLINE_FUNCTION void svd3(const Mat3& f, Mat3& u, Vec3& sigma, Mat3& v) {
   Vec3 lambda;
   symmetric_eigen(transpose(f) * f, lambda, v);
   Vec3 col[3];
-  for (int j = 0; j < 3; ++j) col[j] = f * vec3(v.m[0][j], v.m[1][j], v.m[2][j]);
+  for (int j = 0; j < 3; ++j)
+    col[j] = f * vec3(v.m[0][j], v.m[1][j], v.m[2][j]);
   // u0 = F v0 / |F v0|, u1 orthogonalised against u0, u2 = u0 x u1.
   Vec3 u0 = col[0];
   double n0 = kmath::sqrt(dot(u0, u0));

@@ -9,8 +9,7 @@ bool inside_shape(const ShapeSource& s, const Vec3d& p) {
   const double dx = p[0] - s.center[0], dy = p[1] - s.center[1], dz = p[2] - s.center[2];
   switch (s.kind) {
   case ShapeKind::Box:
-    return std::abs(dx) <= s.half_size[0] && std::abs(dy) <= s.half_size[1] &&
-           std::abs(dz) <= s.half_size[2];
+    return std::abs(dx) <= s.half_size[0] && std::abs(dy) <= s.half_size[1] && std::abs(dz) <= s.half_size[2];
   case ShapeKind::Sphere:
     return dx * dx + dy * dy + dz * dz <= s.radius * s.radius;
   case ShapeKind::Cylinder: {
@@ -58,7 +57,8 @@ ParticleSet build_particles(const SceneDescription& scene) {
       const double spacing = h / shape.particles_per_cell;
       const Vec3d extent = shape_extent(shape);
       int count[3];
-      for (int d = 0; d < 3; ++d) count[d] = static_cast<int>(std::floor(2.0 * extent[d] / spacing + 1e-9));
+      for (int d = 0; d < 3; ++d)
+        count[d] = static_cast<int>(std::floor(2.0 * extent[d] / spacing + 1e-9));
       for (int i = 0; i < count[0]; ++i)
         for (int j = 0; j < count[1]; ++j)
           for (int k = 0; k < count[2]; ++k) {
@@ -126,7 +126,8 @@ ParticleSet build_particles(const SceneDescription& scene) {
     opacity(p) = 1.0f;
     // A colour per material, so that renders tell materials apart.
     const float palette[4][3] = {{0.85f, 0.3f, 0.35f}, {0.3f, 0.6f, 0.9f}, {0.4f, 0.8f, 0.4f}, {0.9f, 0.8f, 0.3f}};
-    for (int c = 0; c < 3; ++c) colour(p, c) = palette[hp.material % 4][c];
+    for (int c = 0; c < 3; ++c)
+      colour(p, c) = palette[hp.material % 4][c];
   }
   Kokkos::deep_copy(particles.x, x);
   Kokkos::deep_copy(particles.v, v);

@@ -1,5 +1,5 @@
-#include "core/grid.hpp"
 #include "core/particles.hpp"
+#include "core/grid.hpp"
 
 namespace ipg {
 

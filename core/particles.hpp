@@ -10,17 +10,17 @@ enum class ElasticModel;
 
 struct Particles {
   int count = 0;
-  int colour_coefficients = 3; // SH coefficients per particle (3 = RGB DC term only)
-  DeviceView<double* [3]> x, v, a; // position, velocity, acceleration (Newmark)
-  DeviceView<double* [3][3]> C;    // APIC affine velocity matrix
-  DeviceView<double* [3][3]> F;    // elastic deformation gradient
-  DeviceView<double*> plastic;     // plastic state slot (per model; unused by elastic)
+  int colour_coefficients = 3;    // SH coefficients per particle (3 = RGB DC term only)
+  DeviceView<double*[3]> x, v, a; // position, velocity, acceleration (Newmark)
+  DeviceView<double* [3][3]> C;   // APIC affine velocity matrix
+  DeviceView<double* [3][3]> F;   // elastic deformation gradient
+  DeviceView<double*> plastic;    // plastic state slot (per model; unused by elastic)
   DeviceView<double*> volume0, mass;
-  DeviceView<double*> mu, lambda;  // Lame parameters (regions may override per particle)
+  DeviceView<double*> mu, lambda; // Lame parameters (regions may override per particle)
   DeviceView<int*> material;
   DeviceView<double* [3][3]> cov0; // Gaussian rest covariance
   DeviceView<float*> opacity;
-  DeviceView<float**> colour;      // count x colour_coefficients
+  DeviceView<float**> colour;             // count x colour_coefficients
   DeviceView<double* [3]> external_force; // per-step particle forces (impulses)
   // Prescribed motion (enforce_particle_translation): flag and velocity, per step.
   DeviceView<int*> prescribed;

@@ -29,8 +29,7 @@ void append_u32_big_endian(std::string& out, std::uint32_t value) {
 }
 
 // Chunk layout: length, 4-byte type, data, CRC-32 over type + data.
-void append_chunk(std::string& out, const char (&type)[5], const unsigned char* data,
-                  std::size_t size) {
+void append_chunk(std::string& out, const char (&type)[5], const unsigned char* data, std::size_t size) {
   append_u32_big_endian(out, static_cast<std::uint32_t>(size));
   const std::size_t type_offset = out.size();
   out.append(type, 4);
@@ -42,17 +41,15 @@ void append_chunk(std::string& out, const char (&type)[5], const unsigned char* 
 
 } // namespace
 
-void write_png_rgb(const std::string& path, int width, int height,
-                   const std::vector<unsigned char>& rgb) {
+void write_png_rgb(const std::string& path, int width, int height, const std::vector<unsigned char>& rgb) {
   if (width <= 0 || height <= 0)
-    throw std::invalid_argument("write_png_rgb: image size must be positive, got " +
-                                std::to_string(width) + "x" + std::to_string(height));
+    throw std::invalid_argument("write_png_rgb: image size must be positive, got " + std::to_string(width) + "x" +
+                                std::to_string(height));
   const std::size_t row_bytes = static_cast<std::size_t>(width) * 3;
   const std::size_t pixel_bytes = row_bytes * static_cast<std::size_t>(height);
   if (rgb.size() != pixel_bytes)
-    throw std::invalid_argument("write_png_rgb: " + std::to_string(width) + "x" +
-                                std::to_string(height) + " RGB needs " +
-                                std::to_string(pixel_bytes) + " bytes, got " +
+    throw std::invalid_argument("write_png_rgb: " + std::to_string(width) + "x" + std::to_string(height) +
+                                " RGB needs " + std::to_string(pixel_bytes) + " bytes, got " +
                                 std::to_string(rgb.size()));
 
   // Each scanline is prefixed by its filter byte.
@@ -61,8 +58,7 @@ void write_png_rgb(const std::string& path, int width, int height,
   for (int row = 0; row < height; ++row) {
     scanlines.push_back(kFilterNone);
     const auto row_begin = rgb.begin() + static_cast<std::ptrdiff_t>(row * row_bytes);
-    scanlines.insert(scanlines.end(), row_begin,
-                     row_begin + static_cast<std::ptrdiff_t>(row_bytes));
+    scanlines.insert(scanlines.end(), row_begin, row_begin + static_cast<std::ptrdiff_t>(row_bytes));
   }
 
   uLongf compressed_size = compressBound(static_cast<uLong>(scanlines.size()));
@@ -70,8 +66,8 @@ void write_png_rgb(const std::string& path, int width, int height,
   const int status = compress2(compressed.data(), &compressed_size, scanlines.data(),
                                static_cast<uLong>(scanlines.size()), Z_DEFAULT_COMPRESSION);
   if (status != Z_OK)
-    throw std::runtime_error("write_png_rgb: zlib compress2 failed (" +
-                             std::to_string(status) + ") for '" + path + "'");
+    throw std::runtime_error("write_png_rgb: zlib compress2 failed (" + std::to_string(status) + ") for '" + path +
+                             "'");
 
   std::string header;
   append_u32_big_endian(header, static_cast<std::uint32_t>(width));
@@ -83,8 +79,7 @@ void write_png_rgb(const std::string& path, int width, int height,
   header.push_back(0); // no interlace
 
   std::string png(reinterpret_cast<const char*>(kPngSignature), sizeof kPngSignature);
-  append_chunk(png, "IHDR", reinterpret_cast<const unsigned char*>(header.data()),
-               header.size());
+  append_chunk(png, "IHDR", reinterpret_cast<const unsigned char*>(header.data()), header.size());
   for (std::size_t offset = 0; offset < compressed_size; offset += kMaxIdatChunkBytes) {
     const std::size_t chunk = std::min<std::size_t>(kMaxIdatChunkBytes, compressed_size - offset);
     append_chunk(png, "IDAT", compressed.data() + offset, chunk);

@@ -9,7 +9,6 @@ namespace ipg {
 // Writes a width x height image; `rgb` holds rows top to bottom, 3 bytes per pixel
 // (size must be exactly width * height * 3). Throws std::invalid_argument on bad sizes
 // and std::runtime_error on compression or file errors. Atomic: tmp file + rename.
-void write_png_rgb(const std::string& path, int width, int height,
-                   const std::vector<unsigned char>& rgb);
+void write_png_rgb(const std::string& path, int width, int height, const std::vector<unsigned char>& rgb);
 
 } // namespace ipg

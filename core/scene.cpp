@@ -35,7 +35,8 @@ void require_finite(double value, const std::string& key) {
 }
 
 void require_finite(const Vec3d& value, const std::string& key) {
-  for (int axis = 0; axis < 3; ++axis) require_finite(value[axis], key + "[" + std::to_string(axis) + "]");
+  for (int axis = 0; axis < 3; ++axis)
+    require_finite(value[axis], key + "[" + std::to_string(axis) + "]");
 }
 
 void require_positive(double value, const std::string& key) {
@@ -44,7 +45,8 @@ void require_positive(double value, const std::string& key) {
 }
 
 void require_positive(const Vec3d& value, const std::string& key) {
-  for (int axis = 0; axis < 3; ++axis) require_positive(value[axis], key + "[" + std::to_string(axis) + "]");
+  for (int axis = 0; axis < 3; ++axis)
+    require_positive(value[axis], key + "[" + std::to_string(axis) + "]");
 }
 
 void require_poisson_ratio(double nu, const std::string& key) {
@@ -62,8 +64,7 @@ void require_time_window(double start, double end, const std::string& prefix) {
           "end_time (" + format_number(end) + ") is before start_time (" + format_number(start) + ")");
 }
 
-void require_one_of(const std::string& value, std::initializer_list<const char*> allowed,
-                    const std::string& key) {
+void require_one_of(const std::string& value, std::initializer_list<const char*> allowed, const std::string& key) {
   std::string names;
   for (const char* name : allowed) {
     if (value == name) return;
@@ -88,8 +89,7 @@ void validate_material(const MaterialParams& material, std::size_t index) {
       throw SceneError(material_key(index, "material"),
                        "material '" + name + "' is not implemented yet; only jelly (elastic) is supported");
     throw SceneError(material_key(index, "material"),
-                     "unknown material '" + name +
-                         "'; valid: jelly, metal, sand, foam, snow, plasticine, fluid");
+                     "unknown material '" + name + "'; valid: jelly, metal, sand, foam, snow, plasticine, fluid");
   }
   require_positive(material.E, material_key(index, "E"));
   require_poisson_ratio(material.nu, material_key(index, "nu"));
@@ -114,8 +114,12 @@ void validate_region(const MaterialRegion& region, const std::string& prefix) {
 void shape_bounds(const ShapeSource& shape, Vec3d& lower, Vec3d& upper) {
   Vec3d extent{};
   switch (shape.kind) {
-  case ShapeKind::Box: extent = shape.half_size; break;
-  case ShapeKind::Sphere: extent = {shape.radius, shape.radius, shape.radius}; break;
+  case ShapeKind::Box:
+    extent = shape.half_size;
+    break;
+  case ShapeKind::Sphere:
+    extent = {shape.radius, shape.radius, shape.radius};
+    break;
   case ShapeKind::Cylinder:
     extent = {shape.radius, shape.radius, shape.radius};
     extent[shape.axis] = shape.half_height;
@@ -132,8 +136,12 @@ void validate_shape(const SceneDescription& scene, const ShapeSource& shape, con
   require_finite(shape.center, prefix + "center");
   require_finite(shape.velocity, prefix + "velocity");
   switch (shape.kind) {
-  case ShapeKind::Box: require_positive(shape.half_size, prefix + "half_size"); break;
-  case ShapeKind::Sphere: require_positive(shape.radius, prefix + "radius"); break;
+  case ShapeKind::Box:
+    require_positive(shape.half_size, prefix + "half_size");
+    break;
+  case ShapeKind::Sphere:
+    require_positive(shape.radius, prefix + "radius");
+    break;
   case ShapeKind::Cylinder:
     require_positive(shape.radius, prefix + "radius");
     require_positive(shape.half_height, prefix + "half_height");
@@ -179,8 +187,8 @@ void validate_boundary(const SceneDescription& scene, const BoundaryCondition& b
             "must be >= 1 and less than half of n_grid, got " + std::to_string(bc.layer_cells));
     break;
   case BoundaryKind::SurfaceCollider: {
-    const double length = std::sqrt(bc.normal[0] * bc.normal[0] + bc.normal[1] * bc.normal[1] +
-                                     bc.normal[2] * bc.normal[2]);
+    const double length =
+        std::sqrt(bc.normal[0] * bc.normal[0] + bc.normal[1] * bc.normal[1] + bc.normal[2] * bc.normal[2]);
     require(length > 0.0, prefix + "normal", "must not be the zero vector");
     require(bc.friction >= 0.0, prefix + "friction", "must be >= 0, got " + format_number(bc.friction));
     // A sticky wall has no tangential motion to resist (PhysGaussian rejects it too).
@@ -189,7 +197,9 @@ void validate_boundary(const SceneDescription& scene, const BoundaryCondition& b
     break;
   }
   case BoundaryKind::Cuboid:
-  case BoundaryKind::EnforceParticleTranslation: require_positive(bc.size, prefix + "size"); break;
+  case BoundaryKind::EnforceParticleTranslation:
+    require_positive(bc.size, prefix + "size");
+    break;
   case BoundaryKind::ParticleImpulse:
     if (bc.has_box) require_positive(bc.size, prefix + "size");
     require(bc.num_dt >= 1, prefix + "num_dt", "must be >= 1, got " + std::to_string(bc.num_dt));
@@ -254,7 +264,8 @@ void validate_scene(const SceneDescription& scene) {
   require(scene.cfl_number <= 1.0, "cfl_number", "must be <= 1, got " + format_number(scene.cfl_number));
 
   require(!scene.materials.empty(), "material", "the scene needs at least one material");
-  for (std::size_t i = 0; i < scene.materials.size(); ++i) validate_material(scene.materials[i], i);
+  for (std::size_t i = 0; i < scene.materials.size(); ++i)
+    validate_material(scene.materials[i], i);
   for (std::size_t i = 0; i < scene.material_regions.size(); ++i)
     validate_region(scene.material_regions[i], "additional_material_params[" + std::to_string(i) + "].");
   for (std::size_t i = 0; i < scene.shapes.size(); ++i)

@@ -2,8 +2,8 @@
 // The scene description: everything a run needs, in plain C++ (no Kokkos), filled
 // from a JSON scene file (scene_json.cpp) or composed in C++ by a driver.
 #include <array>
-#include <stdexcept>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -20,8 +20,8 @@ enum class Integrator { Explicit, Implicit };
 struct MaterialParams {
   std::string name = "jelly";
   ElasticModel elastic_model = ElasticModel::FixedCorotated;
-  double E = 2e6;  // Young's modulus [Pa]
-  double nu = 0.4; // Poisson ratio
+  double E = 2e6;         // Young's modulus [Pa]
+  double nu = 0.4;        // Poisson ratio
   double density = 200.0; // [kg/m^3]
   // Plastic parameters, kept for the plastic models.
   double yield_stress = 0.0, hardening = 0.0, xi = 0.0, friction_angle = 25.0;
@@ -49,8 +49,8 @@ struct ShapeSource {
   double half_height = 0.2;       // cylinder
   int axis = 2;                   // cylinder
   int particles_per_cell = 2;
-  Vec3d velocity{0, 0, 0};        // initial velocity
-  int material = 0;               // index into SceneDescription::materials
+  Vec3d velocity{0, 0, 0}; // initial velocity
+  int material = 0;        // index into SceneDescription::materials
 };
 
 enum class BoundaryKind {
@@ -71,26 +71,26 @@ struct BoundaryCondition {
   SurfaceType surface = SurfaceType::Sticky;
   double friction = 0.0;
   double start_time = 0.0, end_time = 1e30;
-  int num_dt = 1;       // particle_impulse
-  bool reset = false;   // cuboid
-  int layer_cells = 3;  // bounding_box: width of the wall layer in cells
+  int num_dt = 1;      // particle_impulse
+  bool reset = false;  // cuboid
+  int layer_cells = 3; // bounding_box: width of the wall layer in cells
 };
 
 struct ImplicitSettings {
   double beta = 0.25, gamma = 0.5;
-  std::string kinematics = "newmark";   // newmark | velocity
-  std::string jvp = "exact";            // exact | fd
-  double fd_scale = 1e-4;               // ||eps p||_inf for fd
-  bool carry_acceleration = true;       // false: a^n = 0
+  std::string kinematics = "newmark"; // newmark | velocity
+  std::string jvp = "exact";          // exact | fd
+  double fd_scale = 1e-4;             // ||eps p||_inf for fd
+  bool carry_acceleration = true;     // false: a^n = 0
   // a^n from the forces at t_n on the grid each step (one extra stress pass):
   // consistent with the explicit solver as dt -> 0, where the carried a_p is
   // smoothed by every P2G/G2P round trip. Overrides carry_acceleration.
   bool recompute_acceleration = false;
-  bool project_spd = false;             // PD projection of dP/dF
+  bool project_spd = false;                    // PD projection of dP/dF
   std::string preconditioner = "block_jacobi"; // paper_diagonal|block_jacobi|jacobi|ilu|chebyshev|schwarz|none
   int ilu_level = 0;
   std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
-  double linear_tolerance = 1e-4;       // constant forcing term
+  double linear_tolerance = 1e-4;           // constant forcing term
   double atol = 1e-10, rtol = 1e-8;
   int max_newton = 30;
   int gmres_restart = 50, gmres_max_iters = 500;
@@ -100,7 +100,7 @@ struct ImplicitSettings {
   // When the preconditioner is rebuilt: once per step (lagged over its Newton
   // iterations) or at every Newton iteration.
   std::string preconditioner_update = "step";
-  std::string parameter_file;     // optional XML/YAML ParameterList for NOX/Belos/Ifpack2
+  std::string parameter_file; // optional XML/YAML ParameterList for NOX/Belos/Ifpack2
   int max_step_halvings = 8;
   int easy_steps_to_grow = 4;
 };

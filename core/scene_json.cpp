@@ -41,8 +41,8 @@
 //   "implicit"        {beta, gamma, kinematics, jvp, fd_scale, carry_acceleration,
 //                      project_spd, preconditioner, ilu_level, forcing,
 //                      linear_tolerance, atol, rtol, max_newton, gmres_restart,
-//                      gmres_max_iters, merit, preconditioner_update, recompute_acceleration, parameter_file, max_step_halvings,
-//                      easy_steps_to_grow}: the fields of ImplicitSettings
+//                      gmres_max_iters, merit, preconditioner_update, recompute_acceleration, parameter_file,
+//                      max_step_halvings, easy_steps_to_grow}: the fields of ImplicitSettings
 //   "output"          {write_frames, write_xdmf, render_png, png_size}
 //   in a bounding_box boundary condition: "layer_cells" (wall layer width in cells)
 //
@@ -95,8 +95,12 @@ class ParsePosition {
 public:
   bool on_event(json::parse_event_t event, const json& parsed) {
     switch (event) {
-    case json::parse_event_t::object_start: frames_.push_back(Frame{false, {}, 0, {}}); break;
-    case json::parse_event_t::array_start: frames_.push_back(Frame{true, {}, 0, {}}); break;
+    case json::parse_event_t::object_start:
+      frames_.push_back(Frame{false, {}, 0, {}});
+      break;
+    case json::parse_event_t::array_start:
+      frames_.push_back(Frame{true, {}, 0, {}});
+      break;
     case json::parse_event_t::key: {
       Frame& object = frames_.back();
       object.key = parsed.get<std::string>();
@@ -110,7 +114,9 @@ public:
       frames_.pop_back();
       element_done();
       break;
-    case json::parse_event_t::value: element_done(); break;
+    case json::parse_event_t::value:
+      element_done();
+      break;
     }
     return true;
   }
@@ -129,8 +135,8 @@ public:
 private:
   struct Frame {
     bool is_array;
-    std::string key;         // objects: the key being parsed
-    std::size_t index;       // arrays: the element being parsed
+    std::string key;   // objects: the key being parsed
+    std::size_t index; // arrays: the element being parsed
     std::set<std::string> keys_seen;
   };
 
@@ -204,7 +210,8 @@ Vec3d to_vec3(const json& value, const std::string& path) {
   if (value.size() != 3)
     throw SceneError(path, "expected a 3-vector [x, y, z], got " + std::to_string(value.size()) + " element(s)");
   Vec3d result{};
-  for (std::size_t axis = 0; axis < 3; ++axis) result[axis] = to_number(value[axis], element_path(path, axis));
+  for (std::size_t axis = 0; axis < 3; ++axis)
+    result[axis] = to_number(value[axis], element_path(path, axis));
   return result;
 }
 
@@ -229,7 +236,8 @@ Enum lookup(const std::string& name, const std::vector<std::pair<std::string, En
 
 std::size_t edit_distance(const std::string& a, const std::string& b) {
   std::vector<std::size_t> previous(b.size() + 1), current(b.size() + 1);
-  for (std::size_t j = 0; j <= b.size(); ++j) previous[j] = j;
+  for (std::size_t j = 0; j <= b.size(); ++j)
+    previous[j] = j;
   for (std::size_t i = 1; i <= a.size(); ++i) {
     current[0] = i;
     for (std::size_t j = 1; j <= b.size(); ++j) {
@@ -396,8 +404,12 @@ ShapeSource read_shape(const json& value, const std::string& path, const Unknown
   reader.read("velocity", shape.velocity);
   reader.read("material", shape.material);
   switch (shape.kind) {
-  case ShapeKind::Box: reader.read("half_size", shape.half_size); break;
-  case ShapeKind::Sphere: reader.read("radius", shape.radius); break;
+  case ShapeKind::Box:
+    reader.read("half_size", shape.half_size);
+    break;
+  case ShapeKind::Sphere:
+    reader.read("radius", shape.radius);
+    break;
   case ShapeKind::Cylinder:
     reader.read("radius", shape.radius);
     reader.read("half_height", shape.half_height);
@@ -431,7 +443,9 @@ BoundaryCondition read_boundary(const json& value, const std::string& path, cons
                                   {"enforce_particle_translation", BoundaryKind::EnforceParticleTranslation}},
                                  type_path, "boundary condition type");
   switch (bc.kind) {
-  case BoundaryKind::BoundingBox: reader.read("layer_cells", bc.layer_cells); break;
+  case BoundaryKind::BoundingBox:
+    reader.read("layer_cells", bc.layer_cells);
+    break;
   case BoundaryKind::SurfaceCollider: {
     reader.read_required("point", bc.point);
     reader.read_required("normal", bc.normal);
@@ -442,7 +456,8 @@ BoundaryCondition read_boundary(const json& value, const std::string& path, cons
       // PhysGaussian's "cut" is a hard-coded special case for one of its demos.
       if (name == "cut") throw SceneError(surface_path, "surface 'cut' is not supported yet");
       bc.surface = lookup<SurfaceType>(
-          name, {{"sticky", SurfaceType::Sticky}, {"slip", SurfaceType::Slip}, {"separate", SurfaceType::Separate}},
+          name,
+          {{"sticky", SurfaceType::Sticky}, {"slip", SurfaceType::Slip}, {"separate", SurfaceType::Separate}},
           surface_path, "surface");
     }
     reader.read("friction", bc.friction);
@@ -548,8 +563,8 @@ SceneDescription read_scene(const json& root, const UnknownKeyPolicy& policy) {
   if (const json* name = top.find("shape_function")) {
     scene.shape_function = lookup<ShapeFunction>(
         to_string(*name, "shape_function"),
-        {{"quadratic", ShapeFunction::QuadraticBSpline}, {"cubic", ShapeFunction::CubicBSpline}},
-        "shape_function", "shape function");
+        {{"quadratic", ShapeFunction::QuadraticBSpline}, {"cubic", ShapeFunction::CubicBSpline}}, "shape_function",
+        "shape function");
   }
 
   top.read("g", scene.gravity); // missing: stays zero
@@ -602,9 +617,8 @@ SceneDescription read_scene(const json& root, const UnknownKeyPolicy& policy) {
               // read by PhysGaussian, unused by its solver
               "pic_damping",
               // orbit camera for rendering
-              "mpm_space_vertical_upward_axis", "mpm_space_viewpoint_center", "default_camera_index",
-              "show_hint", "init_azimuthm", "init_elevation", "init_radius", "move_camera", "delta_a", "delta_e",
-              "delta_r"});
+              "mpm_space_vertical_upward_axis", "mpm_space_viewpoint_center", "default_camera_index", "show_hint",
+              "init_azimuthm", "init_elevation", "init_radius", "move_camera", "delta_a", "delta_e", "delta_r"});
   top.finish();
 
   validate_scene(scene);

@@ -31,14 +31,13 @@ void write_file_atomically(const std::string& path, const std::string& contents)
     std::error_code ec;
     fs::create_directories(target.parent_path(), ec);
     if (ec)
-      throw std::runtime_error("cannot create directory '" + target.parent_path().string() +
-                               "' for '" + path + "': " + ec.message());
+      throw std::runtime_error("cannot create directory '" + target.parent_path().string() + "' for '" + path +
+                               "': " + ec.message());
   }
 
   std::ofstream out(tmp_path, std::ios::binary | std::ios::trunc);
   if (!out)
-    throw std::runtime_error("cannot open '" + tmp_path.string() +
-                             "' for writing: " + std::strerror(errno));
+    throw std::runtime_error("cannot open '" + tmp_path.string() + "' for writing: " + std::strerror(errno));
   out.write(contents.data(), static_cast<std::streamsize>(contents.size()));
   out.close(); // flushes; a full disk shows up here rather than in write()
   if (!out) {
@@ -51,8 +50,7 @@ void write_file_atomically(const std::string& path, const std::string& contents)
   fs::rename(tmp_path, target, ec);
   if (ec) {
     remove_temporary(tmp_path);
-    throw std::runtime_error("cannot rename '" + tmp_path.string() + "' to '" + path +
-                             "': " + ec.message());
+    throw std::runtime_error("cannot rename '" + tmp_path.string() + "' to '" + path + "': " + ec.message());
   }
 }
 

@@ -8,3 +8,4 @@ endfunction()
 
 ipg_driver(ipg-sim ipg_sim.cpp)
 ipg_driver(jelly_drop jelly_drop.cpp)
+ipg_driver(stiff_impulse stiff_impulse.cpp)

@@ -11,7 +11,8 @@ int main(int argc, char** argv) {
   try {
     std::vector<std::string> warnings;
     scene = ipg::load_scene_file(args.scene_file, args.allow_unknown_keys, &warnings);
-    for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+    for (const std::string& w : warnings)
+      std::fprintf(stderr, "warning: %s\n", w.c_str());
   } catch (const ipg::SceneError& e) {
     std::fprintf(stderr, "scene error in %s: %s\n", args.scene_file.c_str(), e.what());
     return 2;

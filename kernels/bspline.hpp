@@ -56,15 +56,13 @@ template <class Shape> struct Stencil {
   KOKKOS_INLINE_FUNCTION Stencil(const Vec3& x, double inv_h) {
     for (int d = 0; d < 3; ++d) {
       Shape::weights_1d(x[d] * inv_h, base[d], w[d], dw[d]);
-      for (int i = 0; i < S; ++i) dw[d][i] *= inv_h;
+      for (int i = 0; i < S; ++i)
+        dw[d][i] *= inv_h;
     }
   }
-  KOKKOS_INLINE_FUNCTION double weight(int a, int b, int c) const {
-    return w[0][a] * w[1][b] * w[2][c];
-  }
+  KOKKOS_INLINE_FUNCTION double weight(int a, int b, int c) const { return w[0][a] * w[1][b] * w[2][c]; }
   KOKKOS_INLINE_FUNCTION Vec3 gradient(int a, int b, int c) const {
-    return vec3(dw[0][a] * w[1][b] * w[2][c], w[0][a] * dw[1][b] * w[2][c],
-                w[0][a] * w[1][b] * dw[2][c]);
+    return vec3(dw[0][a] * w[1][b] * w[2][c], w[0][a] * dw[1][b] * w[2][c], w[0][a] * w[1][b] * dw[2][c]);
   }
 };
 

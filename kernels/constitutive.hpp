@@ -48,7 +48,8 @@ struct FixedCorotated {
     svd3(f, u, s, v);
     const double j = determinant(f);
     double e = 0;
-    for (int i = 0; i < 3; ++i) e += (s[i] - 1.0) * (s[i] - 1.0);
+    for (int i = 0; i < 3; ++i)
+      e += (s[i] - 1.0) * (s[i] - 1.0);
     return mu * e + 0.5 * lambda * (j - 1.0) * (j - 1.0);
   }
   KOKKOS_INLINE_FUNCTION static Mat3 first_piola(const Mat3& f, double mu, double lambda) {
@@ -59,29 +60,43 @@ struct FixedCorotated {
     const double j = determinant(f);
     return 2.0 * mu * (f - r) + (lambda * (j - 1.0)) * cofactor(f);
   }
+  // What the differential needs of F, computed once for many directions.
+  struct Linearisation {
+    Mat3 f, r, v, cof;
+    Vec3 sigma;
+    double j;
+  };
+  KOKKOS_INLINE_FUNCTION static Linearisation linearise(const Mat3& f) {
+    Linearisation l;
+    Mat3 u;
+    svd3(f, u, l.sigma, l.v);
+    l.f = f;
+    l.r = u * transpose(l.v);
+    l.cof = cofactor(f);
+    l.j = determinant(f);
+    return l;
+  }
   // dP = 2 mu (dF - dR) + lambda (cof:dF) cof + lambda (J - 1) dcof, with
   // dR = R W, W skew solving W S + S W = R^T dF - dF^T R (S = V Sigma V^T).
-  KOKKOS_INLINE_FUNCTION static Mat3 first_piola_differential(const Mat3& f, const Mat3& df,
-                                                              double mu, double lambda) {
-    Mat3 u, v;
-    Vec3 s;
-    svd3(f, u, s, v);
-    const Mat3 r = u * transpose(v);
-    const Mat3 rt_df = transpose(r) * df;
+  KOKKOS_INLINE_FUNCTION static Mat3 differential(const Linearisation& l, const Mat3& df, double mu,
+                                                  double lambda) {
+    const Mat3 rt_df = transpose(l.r) * df;
     const Vec3 a = axial(rt_df - transpose(rt_df));
     // (tr S I - S) w = a  in the frame of V: eigenvalues s_j + s_k.
-    const Vec3 a_local = transpose(v) * a;
+    const Vec3 a_local = transpose(l.v) * a;
     Vec3 w_local;
     for (int i = 0; i < 3; ++i) {
-      double denom = s[(i + 1) % 3] + s[(i + 2) % 3];
+      double denom = l.sigma[(i + 1) % 3] + l.sigma[(i + 2) % 3];
       if (kmath::fabs(denom) < 1e-12) denom = denom < 0 ? -1e-12 : 1e-12;
       w_local[i] = a_local[i] / denom;
     }
-    const Mat3 dr = r * skew(v * w_local);
-    const Mat3 cof = cofactor(f);
-    const double j = determinant(f);
-    return 2.0 * mu * (df - dr) + (lambda * ddot(cof, df)) * cof +
-           (lambda * (j - 1.0)) * cofactor_differential(f, df);
+    const Mat3 dr = l.r * skew(l.v * w_local);
+    return 2.0 * mu * (df - dr) + (lambda * ddot(l.cof, df)) * l.cof +
+           (lambda * (l.j - 1.0)) * cofactor_differential(l.f, df);
+  }
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola_differential(const Mat3& f, const Mat3& df, double mu,
+                                                              double lambda) {
+    return differential(linearise(f), df, mu, lambda);
   }
 };
 
@@ -100,26 +115,36 @@ struct NeoHookean {
     const Mat3 f_inv_t = transpose(inverse(f));
     return mu * (f - f_inv_t) + (lambda * kmath::log(j)) * f_inv_t;
   }
+  struct Linearisation {
+    Mat3 f_inv_t;
+    double log_j;
+  };
+  KOKKOS_INLINE_FUNCTION static Linearisation linearise(const Mat3& f) {
+    return Linearisation{transpose(inverse(f)), kmath::log(determinant(f))};
+  }
   // dP = mu dF + (mu - lambda log J) F^{-T} dF^T F^{-T} + lambda (F^{-T}:dF) F^{-T}
-  KOKKOS_INLINE_FUNCTION static Mat3 first_piola_differential(const Mat3& f, const Mat3& df,
-                                                              double mu, double lambda) {
-    const double j = determinant(f);
-    const Mat3 f_inv_t = transpose(inverse(f));
-    return mu * df + (mu - lambda * kmath::log(j)) * (f_inv_t * transpose(df) * f_inv_t) +
-           (lambda * ddot(f_inv_t, df)) * f_inv_t;
+  KOKKOS_INLINE_FUNCTION static Mat3 differential(const Linearisation& l, const Mat3& df, double mu,
+                                                  double lambda) {
+    return mu * df + (mu - lambda * l.log_j) * (l.f_inv_t * transpose(df) * l.f_inv_t) +
+           (lambda * ddot(l.f_inv_t, df)) * l.f_inv_t;
+  }
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola_differential(const Mat3& f, const Mat3& df, double mu,
+                                                              double lambda) {
+    return differential(linearise(f), df, mu, lambda);
   }
 };
 
 // The 9x9 tangent A[3i+j][3k+l] = dP_ij / dF_kl, built column by column from the
 // differential; for a hyperelastic model it is symmetric.
 template <class Model>
-KOKKOS_INLINE_FUNCTION void stress_tangent(const Mat3& f, double mu, double lambda,
-                                           double tangent[9][9]) {
+KOKKOS_INLINE_FUNCTION void stress_tangent(const Mat3& f, double mu, double lambda, double tangent[9][9]) {
+  const typename Model::Linearisation lin = Model::linearise(f);
   for (int kl = 0; kl < 9; ++kl) {
     Mat3 df = zero_mat3();
     df.m[kl / 3][kl % 3] = 1.0;
-    const Mat3 dp = Model::first_piola_differential(f, df, mu, lambda);
-    for (int ij = 0; ij < 9; ++ij) tangent[ij][kl] = dp.m[ij / 3][ij % 3];
+    const Mat3 dp = Model::differential(lin, df, mu, lambda);
+    for (int ij = 0; ij < 9; ++ij)
+      tangent[ij][kl] = dp.m[ij / 3][ij % 3];
   }
   // Symmetrise: removes round-off asymmetry so GMRES and the PD projection see a
   // symmetric operator.
@@ -135,12 +160,14 @@ KOKKOS_INLINE_FUNCTION void stress_tangent(const Mat3& f, double mu, double lamb
 KOKKOS_INLINE_FUNCTION void project_positive_definite(double a[9][9]) {
   double v[9][9];
   for (int i = 0; i < 9; ++i)
-    for (int j = 0; j < 9; ++j) v[i][j] = i == j ? 1.0 : 0.0;
+    for (int j = 0; j < 9; ++j)
+      v[i][j] = i == j ? 1.0 : 0.0;
   for (int sweep = 0; sweep < 30; ++sweep) {
     double off = 0, diag = 0;
     for (int i = 0; i < 9; ++i) {
       diag += a[i][i] * a[i][i];
-      for (int j = i + 1; j < 9; ++j) off += a[i][j] * a[i][j];
+      for (int j = i + 1; j < 9; ++j)
+        off += a[i][j] * a[i][j];
     }
     if (off <= 1e-28 * diag || off == 0.0) break;
     for (int p = 0; p < 8; ++p)
@@ -148,8 +175,7 @@ KOKKOS_INLINE_FUNCTION void project_positive_definite(double a[9][9]) {
         const double apq = a[p][q];
         if (kmath::fabs(apq) < 1e-300) continue;
         const double theta = (a[q][q] - a[p][p]) / (2.0 * apq);
-        const double t = (theta >= 0 ? 1.0 : -1.0) /
-                         (kmath::fabs(theta) + kmath::sqrt(theta * theta + 1.0));
+        const double t = (theta >= 0 ? 1.0 : -1.0) / (kmath::fabs(theta) + kmath::sqrt(theta * theta + 1.0));
         const double c = 1.0 / kmath::sqrt(t * t + 1.0), s = t * c;
         for (int k = 0; k < 9; ++k) {
           const double akp = a[k][p], akq = a[k][q];
@@ -169,11 +195,13 @@ KOKKOS_INLINE_FUNCTION void project_positive_definite(double a[9][9]) {
       }
   }
   double lam[9];
-  for (int i = 0; i < 9; ++i) lam[i] = a[i][i] > 0 ? a[i][i] : 0.0;
+  for (int i = 0; i < 9; ++i)
+    lam[i] = a[i][i] > 0 ? a[i][i] : 0.0;
   for (int i = 0; i < 9; ++i)
     for (int j = 0; j < 9; ++j) {
       double s = 0;
-      for (int k = 0; k < 9; ++k) s += v[i][k] * lam[k] * v[j][k];
+      for (int k = 0; k < 9; ++k)
+        s += v[i][k] * lam[k] * v[j][k];
       a[i][j] = s;
     }
 }

@@ -12,12 +12,14 @@ KOKKOS_INLINE_FUNCTION Vec3 row3(const DeviceView<double* [3]>& view, int i) {
 KOKKOS_INLINE_FUNCTION Mat3 mat3_at(const DeviceView<double* [3][3]>& view, int i) {
   Mat3 r;
   for (int a = 0; a < 3; ++a)
-    for (int b = 0; b < 3; ++b) r(a, b) = view(i, a, b);
+    for (int b = 0; b < 3; ++b)
+      r(a, b) = view(i, a, b);
   return r;
 }
 KOKKOS_INLINE_FUNCTION void store_mat3(const DeviceView<double* [3][3]>& view, int i, const Mat3& m) {
   for (int a = 0; a < 3; ++a)
-    for (int b = 0; b < 3; ++b) view(i, a, b) = m(a, b);
+    for (int b = 0; b < 3; ++b)
+      view(i, a, b) = m(a, b);
 }
 
 // Calls body(node, local_i, local_j, local_k, w, grad) over a particle's stencil.
@@ -45,13 +47,13 @@ template <class Function> void dispatch_model(ElasticModel model, Function&& f) 
     f(FixedCorotated{});
 }
 
-void scatter_free_to_nodes(const ImplicitGrid& ig, const ConstFreeVector& x, const DeviceView<double* [3]>& field) {
+void scatter_free_to_nodes(const ImplicitGrid& ig, const ConstFreeVector& x,
+                           const DeviceView<double* [3]>& field) {
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
   Kokkos::parallel_for(
       "ipg::scatter_free_to_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
       KOKKOS_LAMBDA(const int i) { field(node(i), comp(i)) = x(i); });
 }
-
 
 } // namespace
 
@@ -121,7 +123,8 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
       "ipg::classify_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int node) {
         const double m = mass(node);
         if (m <= 0) {
-          for (int d = 0; d < 3; ++d) dof(node, d) = kInactiveDof;
+          for (int d = 0; d < 3; ++d)
+            dof(node, d) = kInactiveDof;
           return;
         }
         int i, j, k;
@@ -131,7 +134,8 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
         bool fixed[3] = {false, false, false};
         double target[3] = {0, 0, 0};
         double predicted[3];
-        for (int d = 0; d < 3; ++d) predicted[d] = v_n(node, d) + dt * f_ext(node, d) / m;
+        for (int d = 0; d < 3; ++d)
+          predicted[d] = v_n(node, d) + dt * f_ext(node, d) / m;
         for (int b = 0; b < boundary_count; ++b) {
           const GridBoundary& bc = boundaries(b);
           switch (static_cast<BoundaryKind>(bc.kind)) {
@@ -171,7 +175,8 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
           }
           case BoundaryKind::Cuboid: {
             bool inside = true;
-            for (int d = 0; d < 3; ++d) inside = inside && kmath::fabs(xn[d] - bc.point[d]) <= bc.size[d];
+            for (int d = 0; d < 3; ++d)
+              inside = inside && kmath::fabs(xn[d] - bc.point[d]) <= bc.size[d];
             if (inside)
               for (int d = 0; d < 3; ++d) {
                 fixed[d] = true;
@@ -213,14 +218,16 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
       KOKKOS_LAMBDA(const int node, int& fixed_count, int& active_count) {
         if (dof(node, 0) == kInactiveDof) return;
         ++active_count;
-        for (int d = 0; d < 3; ++d) fixed_count += dof(node, d) == kFixedDof;
+        for (int d = 0; d < 3; ++d)
+          fixed_count += dof(node, d) == kFixedDof;
       },
       fixed_total, active_total);
   int changed = 0;
   Kokkos::parallel_reduce(
       "ipg::compare_dof_layout", Kokkos::RangePolicy<ExecSpace>(0, nodes),
       KOKKOS_LAMBDA(const int node, int& diff) {
-        for (int d = 0; d < 3; ++d) diff += (dof(node, d) >= 0) != (previous(node, d) >= 0);
+        for (int d = 0; d < 3; ++d)
+          diff += (dof(node, d) >= 0) != (previous(node, d) >= 0);
       },
       changed);
   const bool layout_changed = changed != 0 || free_total != ig.free_dofs;
@@ -269,9 +276,8 @@ void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& nm, con
   auto v_n = ig.v_n, a_n = ig.a_n;
   const double dt = nm.dt;
   Kokkos::parallel_for(
-      "ipg::implicit_predictor", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs), KOKKOS_LAMBDA(const int i) {
-        x(i) = dt * v_n(node(i), comp(i)) + 0.5 * dt * dt * a_n(node(i), comp(i));
-      });
+      "ipg::implicit_predictor", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
+      KOKKOS_LAMBDA(const int i) { x(i) = dt * v_n(node(i), comp(i)) + 0.5 * dt * dt * a_n(node(i), comp(i)); });
 }
 
 void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
@@ -299,8 +305,7 @@ namespace {
 // One particle pass of the gradient for particles [begin, end) of one model.
 template <class Shape, class Model>
 double internal_force_pass(const Grid grid, const Particles& particles, int begin, int end, ImplicitGrid& ig,
-                              ImplicitParticles& ip, const NewmarkParameters& nm, bool want_energy,
-                              double& energy) {
+                           ImplicitParticles& ip, const NewmarkParameters& nm, bool want_energy, double& energy) {
   auto x = particles.x;
   auto f_n = particles.F, f_trial = ip.F_trial, base = ip.base_gradient;
   auto volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
@@ -328,7 +333,8 @@ double internal_force_pass(const Grid grid, const Particles& particles, int begi
         const Mat3 pft = volume0(p) * (Model::first_piola(ft, mu(p), lambda(p)) * transpose(fn));
         for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
           const Vec3 f = pft * grad;
-          for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&force(node, d), f[d]);
+          for (int d = 0; d < 3; ++d)
+            Kokkos::atomic_add(&force(node, d), f[d]);
         });
       },
       Kokkos::Min<double>(min_j), e);
@@ -352,8 +358,8 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
       dispatch_model(range.model, [&](auto model_tag) {
         using Shape = decltype(shape_tag);
         using Model = decltype(model_tag);
-        const double min_j = internal_force_pass<Shape, Model>(grid, particles, range.begin, range.end, ig, ip,
-                                                               nm, want_energy, result.elastic_energy);
+        const double min_j = internal_force_pass<Shape, Model>(grid, particles, range.begin, range.end, ig, ip, nm,
+                                                               want_energy, result.elastic_energy);
         result.min_J = std::min(result.min_J, min_j);
       });
     });
@@ -394,8 +400,8 @@ double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& nm
   return kinetic + elastic_energy;
 }
 
-void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials, ImplicitParticles& ip,
-                      bool project_spd, bool also_projected) {
+void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials,
+                      ImplicitParticles& ip, bool project_spd, bool also_projected) {
   if (also_projected && ip.projected_tangent.extent(0) != ip.tangent.extent(0))
     ip.projected_tangent = decltype(ip.projected_tangent)("implicit.projected_tangent", ip.tangent.extent(0));
   auto f_trial = ip.F_trial;
@@ -411,11 +417,13 @@ void compute_tangents(const Particles& particles, const std::vector<MaterialRang
             stress_tangent<Model>(mat3_at(f_trial, p), mu(p), lambda(p), a);
             if (project_spd) project_positive_definite(a);
             for (int r = 0; r < 9; ++r)
-              for (int c = 0; c < 9; ++c) tangent(p, r, c) = a[r][c];
+              for (int c = 0; c < 9; ++c)
+                tangent(p, r, c) = a[r][c];
             if (!also_projected) return;
             if (!project_spd) project_positive_definite(a);
             for (int r = 0; r < 9; ++r)
-              for (int c = 0; c < 9; ++c) projected(p, r, c) = a[r][c];
+              for (int c = 0; c < 9; ++c)
+                projected(p, r, c) = a[r][c];
           });
     });
 }
@@ -426,7 +434,8 @@ KOKKOS_INLINE_FUNCTION Mat3 tangent_times(const DeviceView<double* [9][9]>& tang
   Mat3 dp;
   for (int r = 0; r < 9; ++r) {
     double s = 0;
-    for (int c = 0; c < 9; ++c) s += tangent(p, r, c) * df.m[c / 3][c % 3];
+    for (int c = 0; c < 9; ++c)
+      s += tangent(p, r, c) * df.m[c / 3][c % 3];
     dp.m[r / 3][r % 3] = s;
   }
   return dp;
@@ -460,7 +469,8 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
           const Mat3 dpft = volume0(p) * (dp * transpose(fn));
           for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
             const Vec3 f = dpft * grad;
-            for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&force(node, d), f[d]);
+            for (int d = 0; d < 3; ++d)
+              Kokkos::atomic_add(&force(node, d), f[d]);
           });
         });
   });
@@ -468,9 +478,8 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
   Kokkos::parallel_for(
-      "ipg::apply_hessian_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs), KOKKOS_LAMBDA(const int i) {
-        y(i) = mass(node(i)) * ms * p_free(i) + force(node(i), comp(i));
-      });
+      "ipg::apply_hessian_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
+      KOKKOS_LAMBDA(const int i) { y(i) = mass(node(i)) * ms * p_free(i) + force(node(i), comp(i)); });
 }
 
 void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
@@ -524,7 +533,8 @@ void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const
               for (int cc = 0; cc < 3; ++cc) {
                 double s = 0;
                 for (int b = 0; b < 3; ++b)
-                  for (int d = 0; d < 3; ++d) s += tangent(p, 3 * a + b, 3 * cc + d) * g[b] * g[d];
+                  for (int d = 0; d < 3; ++d)
+                    s += tangent(p, 3 * a + b, 3 * cc + d) * g[b] * g[d];
                 Kokkos::atomic_add(&block(node, a, cc), scale * s);
               }
           });
@@ -539,11 +549,13 @@ void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const
       KOKKOS_LAMBDA(const int fi) {
         const int node = free_nodes(fi);
         Mat3 b = mat3_at(block, node);
-        for (int a = 0; a < 3; ++a) b(a, a) += mass(node) * ms;
+        for (int a = 0; a < 3; ++a)
+          b(a, a) += mass(node) * ms;
         // Fixed components decouple: identity rows and columns.
         for (int a = 0; a < 3; ++a)
           if (dof(node, a) < 0)
-            for (int e = 0; e < 3; ++e) b(a, e) = b(e, a) = (a == e ? 1.0 : 0.0);
+            for (int e = 0; e < 3; ++e)
+              b(a, e) = b(e, a) = (a == e ? 1.0 : 0.0);
         store_mat3(block, node, inverse(b));
       });
 }
@@ -565,7 +577,8 @@ void apply_block_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector&
       KOKKOS_LAMBDA(const int fi) {
         const int node = free_nodes(fi);
         double in[3];
-        for (int a = 0; a < 3; ++a) in[a] = dof(node, a) >= 0 ? x(dof(node, a)) : 0.0;
+        for (int a = 0; a < 3; ++a)
+          in[a] = dof(node, a) >= 0 ? x(dof(node, a)) : 0.0;
         for (int a = 0; a < 3; ++a) {
           if (dof(node, a) < 0) continue;
           y(dof(node, a)) = block(node, a, 0) * in[0] + block(node, a, 1) * in[1] + block(node, a, 2) * in[2];
@@ -600,7 +613,8 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
           if (ni < 0 || nj < 0 || nk < 0 || ni > grid.n || nj > grid.n || nk > grid.n) continue;
           const int other = grid.node_index(ni, nj, nk);
           bool any = false;
-          for (int c = 0; c < 3; ++c) any = any || dof(other, c) >= 0;
+          for (int c = 0; c < 3; ++c)
+            any = any || dof(other, c) >= 0;
           if (!any) continue;
           offsets(fi, slot) = static_cast<int>(row_columns.size());
           for (int c = 0; c < 3; ++c)
@@ -616,7 +630,8 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
   pattern.nonzeros = columns.size();
   pattern.columns = DeviceView<int*>("implicit.columns", columns.size());
   auto cols = Kokkos::create_mirror_view(pattern.columns);
-  for (std::size_t n = 0; n < columns.size(); ++n) cols(n) = columns[n];
+  for (std::size_t n = 0; n < columns.size(); ++n)
+    cols(n) = columns[n];
   Kokkos::deep_copy(pattern.columns, cols);
   Kokkos::deep_copy(pattern.row_offsets, rows);
   Kokkos::deep_copy(pattern.neighbour_offset, offsets);
@@ -658,7 +673,8 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
             for (int a = 0; a < 3; ++a)
               for (int cd = 0; cd < 9; ++cd) {
                 double s = 0;
-                for (int b = 0; b < 3; ++b) s += tangent(p, 3 * a + b, cd) * g[n][b];
+                for (int b = 0; b < 3; ++b)
+                  s += tangent(p, 3 * a + b, cd) * g[n][b];
                 t[n][a][cd] = scale * s;
               }
             ++n;
@@ -680,7 +696,8 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
                   const int row = dof(row_node, a);
                   if (row < 0) continue;
                   double s = 0;
-                  for (int d = 0; d < 3; ++d) s += t[ni][a][3 * cc + d] * g[nj][d];
+                  for (int d = 0; d < 3; ++d)
+                    s += t[ni][a][3 * cc + d] * g[nj][d];
                   Kokkos::atomic_add(&values(rows(row) + base + rank), s);
                 }
                 ++rank;

@@ -24,7 +24,7 @@ struct NewmarkParameters {
   bool recompute_acceleration = false;
   // d F_trial / d(grad du): 1 (newmark kinematics) or gamma / beta (velocity).
   double deformation_scale() const { return velocity_kinematics ? gamma / beta : 1.0; }
-  double mass_scale() const { return 1.0 / (beta * dt * dt); } // m / (beta dt^2)
+  double mass_scale() const { return 1.0 / (beta * dt * dt); }  // m / (beta dt^2)
   double velocity_scale() const { return gamma / (beta * dt); } // S
 };
 
@@ -35,17 +35,17 @@ constexpr int kFixedDof = -1;
 // The grid side of one implicit step; node-indexed fields span the whole grid,
 // but kernels touch active nodes only.
 struct ImplicitGrid {
-  DeviceView<double*> mass;          // the P2G node mass (shared with GridFields)
-  DeviceView<double* [3]> v_n, a_n, f_ext, du_star, v_hist;
-  DeviceView<double* [3]> du;        // current trial increment (fixed DOFs prescribed)
-  DeviceView<double* [3]> direction; // a Krylov direction, scattered to nodes
-  DeviceView<double* [3]> force;     // scatter target: -f_int or its differential
-  DeviceView<int* [3]> dof;          // free index, kFixedDof or kInactiveDof
-  DeviceView<int*> free_node_index;  // node -> index among nodes with a free DOF, or -1
+  DeviceView<double*> mass; // the P2G node mass (shared with GridFields)
+  DeviceView<double*[3]> v_n, a_n, f_ext, du_star, v_hist;
+  DeviceView<double* [3]> du;                         // current trial increment (fixed DOFs prescribed)
+  DeviceView<double* [3]> direction;                  // a Krylov direction, scattered to nodes
+  DeviceView<double* [3]> force;                      // scatter target: -f_int or its differential
+  DeviceView<int* [3]> dof;                           // free index, kFixedDof or kInactiveDof
+  DeviceView<int*> free_node_index;                   // node -> index among nodes with a free DOF, or -1
   DeviceView<int*> free_dof_node, free_dof_component; // free DOF -> (node, component)
-  DeviceView<int*> free_nodes;       // nodes with at least one free DOF
-  DeviceView<double* [3][3]> block_inverse; // per free node (preconditioner)
-  DeviceView<double*> paper_diagonal;       // per node (preconditioner)
+  DeviceView<int*> free_nodes;                        // nodes with at least one free DOF
+  DeviceView<double* [3][3]> block_inverse;           // per free node (preconditioner)
+  DeviceView<double*> paper_diagonal;                 // per node (preconditioner)
   int free_dofs = 0, fixed_dofs = 0, active_nodes = 0, free_node_count = 0;
 
   void allocate(const Grid& grid);
@@ -76,9 +76,8 @@ void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitG
 // separate colliders only when the node's predicted velocity v^n + dt f^ext / m
 // points into the wall; enforce_particle_translation: nodes where the prescribed
 // particles carry at least half the mass (the explicit solver uses the same rule).
-bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
-                   const NewmarkParameters& newmark, const GridBoundaryList& boundaries,
-                   int boundary_count, bool prescribed);
+bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig, const NewmarkParameters& newmark,
+                   const GridBoundaryList& boundaries, int boundary_count, bool prescribed);
 
 // x_free = du^(0) = dt v^n + dt^2 / 2 a^n on free DOFs.
 void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& newmark, const FreeVector& x);
@@ -98,12 +97,11 @@ struct InternalForceResult {
 InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
                                       const std::vector<MaterialRange>& materials, ImplicitGrid& ig,
                                       ImplicitParticles& ip, const NewmarkParameters& newmark,
-                                      const ConstFreeVector& du, const FreeVector& gradient,
-                                      bool want_energy);
+                                      const ConstFreeVector& du, const FreeVector& gradient, bool want_energy);
 
 // The incremental potential E(du) given the elastic energy from implicit_gradient.
-double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& newmark,
-                             const ConstFreeVector& du, double elastic_energy);
+double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& newmark, const ConstFreeVector& du,
+                             double elastic_energy);
 
 // dP/dF at each particle's F_trial (optionally projected to positive definite),
 // and with `also_projected` its projection into ip.projected_tangent.
@@ -117,8 +115,8 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
 
 // The paper's diagonal W_I = m_I / (beta dt^2) + c sum V0 (lambda + 2 mu) |F^T grad w|^2
 // and the exact 3x3 node-block diagonal of H (inverted), both from the stored state.
-void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles,
-                            ImplicitGrid& ig, const NewmarkParameters& newmark);
+void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
+                            const NewmarkParameters& newmark);
 void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const Particles& particles,
                                     ImplicitGrid& ig, const ImplicitParticles& ip,
                                     const NewmarkParameters& newmark);
@@ -136,10 +134,9 @@ struct TangentPattern {
 };
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig);
 // Fills `values` (CSR order of the pattern) with H built from `tangent`.
-void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
-                      const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
-                      const NewmarkParameters& newmark, const TangentPattern& pattern,
-                      const DeviceView<double*>& values);
+void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, const ImplicitGrid& ig,
+                      const DeviceView<double* [9][9]>& tangent, const NewmarkParameters& newmark,
+                      const TangentPattern& pattern, const DeviceView<double*>& values);
 
 // Commits the converged step: grid v^{n+1}, a^{n+1}; G2P (v, C, a, x, F = F_trial).
 void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles, ImplicitGrid& ig,

@@ -11,30 +11,28 @@ KOKKOS_INLINE_FUNCTION Vec3 row3(const DeviceView<double* [3]>& view, int i) {
 KOKKOS_INLINE_FUNCTION Mat3 mat3_at(const DeviceView<double* [3][3]>& view, int i) {
   Mat3 r;
   for (int a = 0; a < 3; ++a)
-    for (int b = 0; b < 3; ++b) r(a, b) = view(i, a, b);
+    for (int b = 0; b < 3; ++b)
+      r(a, b) = view(i, a, b);
   return r;
 }
 
 // Kirchhoff stress tau = P F^T; no-op model for grids without stress.
 struct NoStress {};
-template <class Model>
-KOKKOS_INLINE_FUNCTION Mat3 kirchhoff_stress(const Mat3& f, double mu, double lambda) {
+template <class Model> KOKKOS_INLINE_FUNCTION Mat3 kirchhoff_stress(const Mat3& f, double mu, double lambda) {
   return Model::first_piola(f, mu, lambda) * transpose(f);
 }
 
 template <class Shape, class Model>
-void p2g_range(const Grid grid, const Particles& particles, int begin, int end,
-               GridFields& fields, const P2GOptions options) {
+void p2g_range(const Grid grid, const Particles& particles, int begin, int end, GridFields& fields,
+               const P2GOptions options) {
   constexpr int S = Shape::support;
   auto x = particles.x, v = particles.v, a = particles.a, pv = particles.prescribed_velocity,
        fext = particles.external_force;
   auto c_apic = particles.C, f_def = particles.F;
-  auto mass = particles.mass, volume0 = particles.volume0, mu = particles.mu,
-       lambda = particles.lambda;
+  auto mass = particles.mass, volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
   auto prescribed = particles.prescribed;
   auto gm = fields.mass, gpm = fields.prescribed_mass;
-  auto gp = fields.momentum, gf = fields.force, ga = fields.acceleration,
-       gpp = fields.prescribed_momentum;
+  auto gp = fields.momentum, gf = fields.force, ga = fields.acceleration, gpp = fields.prescribed_momentum;
   Kokkos::parallel_for(
       "ipg::p2g_apic", Kokkos::RangePolicy<ExecSpace>(begin, end), KOKKOS_LAMBDA(const int p) {
         const Vec3 xp = row3(x, p);
@@ -53,32 +51,34 @@ void p2g_range(const Grid grid, const Particles& particles, int begin, int end,
             for (int k = 0; k < S; ++k) {
               const int node = grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k);
               const double w = st.weight(i, j, k);
-              const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0],
-                                   (st.base[1] + j) * grid.h - xp[1],
+              const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
                                    (st.base[2] + k) * grid.h - xp[2]);
               const Vec3 affine = vp + cp * dx;
               Kokkos::atomic_add(&gm(node), w * mp);
-              for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&gp(node, d), w * mp * affine[d]);
+              for (int d = 0; d < 3; ++d)
+                Kokkos::atomic_add(&gp(node, d), w * mp * affine[d]);
               if (options.stress_force || options.external_force) {
                 Vec3 f = zero_vec3();
                 if (options.stress_force) f = stress_term * st.gradient(i, j, k);
                 if (options.external_force) f = f + w * row3(fext, p);
-                for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&gf(node, d), f[d]);
+                for (int d = 0; d < 3; ++d)
+                  Kokkos::atomic_add(&gf(node, d), f[d]);
               }
               if (options.acceleration)
-                for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&ga(node, d), w * mp * a(p, d));
+                for (int d = 0; d < 3; ++d)
+                  Kokkos::atomic_add(&ga(node, d), w * mp * a(p, d));
               if (is_prescribed) {
                 Kokkos::atomic_add(&gpm(node), w * mp);
-                for (int d = 0; d < 3; ++d) Kokkos::atomic_add(&gpp(node, d), w * mp * pv(p, d));
+                for (int d = 0; d < 3; ++d)
+                  Kokkos::atomic_add(&gpp(node, d), w * mp * pv(p, d));
               }
             }
       });
 }
 
 template <class Shape>
-void p2g_shape(const Grid& grid, const Particles& particles,
-               const std::vector<MaterialRange>& materials, GridFields& fields,
-               const P2GOptions& options) {
+void p2g_shape(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
+               GridFields& fields, const P2GOptions& options) {
   for (const MaterialRange& range : materials) {
     if (!options.stress_force)
       p2g_range<Shape, NoStress>(grid, particles, range.begin, range.end, fields, options);
@@ -90,8 +90,8 @@ void p2g_shape(const Grid& grid, const Particles& particles,
 }
 
 // One boundary condition at one node; v is the node's velocity.
-KOKKOS_INLINE_FUNCTION void apply_boundary_at_node(const Grid& grid, int i, int j, int k,
-                                                   const GridBoundary& b, double v[3]) {
+KOKKOS_INLINE_FUNCTION void apply_boundary_at_node(const Grid& grid, int i, int j, int k, const GridBoundary& b,
+                                                   double v[3]) {
   const int idx[3] = {i, j, k};
   const double xn[3] = {i * grid.h, j * grid.h, k * grid.h};
   switch (static_cast<BoundaryKind>(b.kind)) {
@@ -114,19 +114,23 @@ KOKKOS_INLINE_FUNCTION void apply_boundary_at_node(const Grid& grid, int i, int 
       break;
     }
     if (surface == SurfaceType::Separate && vn >= 0) break; // moving away: free
-    for (int d = 0; d < 3; ++d) v[d] -= vn * b.normal[d];
+    for (int d = 0; d < 3; ++d)
+      v[d] -= vn * b.normal[d];
     if (b.friction > 0 && vn < 0) { // Coulomb: tangential speed drops by mu |vn|
       const double vt = kmath::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
       const double scale = vt > 0 ? kmath::fmax(0.0, 1.0 - b.friction * (-vn) / vt) : 0.0;
-      for (int d = 0; d < 3; ++d) v[d] *= scale;
+      for (int d = 0; d < 3; ++d)
+        v[d] *= scale;
     }
     break;
   }
   case BoundaryKind::Cuboid: {
     bool inside = true;
-    for (int d = 0; d < 3; ++d) inside = inside && kmath::fabs(xn[d] - b.point[d]) <= b.size[d];
+    for (int d = 0; d < 3; ++d)
+      inside = inside && kmath::fabs(xn[d] - b.point[d]) <= b.size[d];
     if (inside)
-      for (int d = 0; d < 3; ++d) v[d] = b.velocity[d];
+      for (int d = 0; d < 3; ++d)
+        v[d] = b.velocity[d];
     break;
   }
   default:
@@ -148,8 +152,7 @@ void clear_grid(GridFields& fields, const P2GOptions& options) {
 }
 
 void p2g_apic(const Grid& grid, ShapeFunction shape, const Particles& particles,
-              const std::vector<MaterialRange>& materials, GridFields& fields,
-              const P2GOptions& options) {
+              const std::vector<MaterialRange>& materials, GridFields& fields, const P2GOptions& options) {
   if (shape == ShapeFunction::CubicBSpline)
     p2g_shape<CubicBSpline>(grid, particles, materials, fields, options);
   else
@@ -157,8 +160,8 @@ void p2g_apic(const Grid& grid, ShapeFunction shape, const Particles& particles,
 }
 
 void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,
-                           const DeviceView<double* [3]>& velocity,
-                           const GridBoundaryList& boundaries, int boundary_count) {
+                           const DeviceView<double* [3]>& velocity, const GridBoundaryList& boundaries,
+                           int boundary_count) {
   if (boundary_count == 0) return;
   Kokkos::parallel_for(
       "ipg::apply_grid_boundaries", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
@@ -167,14 +170,15 @@ void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,
         int i, j, k;
         grid.node_ijk(node, i, j, k);
         double vel[3] = {velocity(node, 0), velocity(node, 1), velocity(node, 2)};
-        for (int b = 0; b < boundary_count; ++b) apply_boundary_at_node(grid, i, j, k, boundaries(b), vel);
-        for (int d = 0; d < 3; ++d) velocity(node, d) = vel[d];
+        for (int b = 0; b < boundary_count; ++b)
+          apply_boundary_at_node(grid, i, j, k, boundaries(b), vel);
+        for (int d = 0; d < 3; ++d)
+          velocity(node, d) = vel[d];
       });
 }
 
-void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const Vec3& gravity,
-                          double damping, bool prescribed, const GridBoundaryList& boundaries,
-                          int boundary_count) {
+void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const Vec3& gravity, double damping,
+                          bool prescribed, const GridBoundaryList& boundaries, int boundary_count) {
   auto gm = fields.mass, gpm = fields.prescribed_mass;
   auto gp = fields.momentum, gf = fields.force, gpp = fields.prescribed_momentum;
   const double damp = damping < 1.0 ? damping : 1.0;
@@ -183,27 +187,31 @@ void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const
       KOKKOS_LAMBDA(const int node) {
         const double m = gm(node);
         if (m <= 0) {
-          for (int d = 0; d < 3; ++d) gp(node, d) = 0;
+          for (int d = 0; d < 3; ++d)
+            gp(node, d) = 0;
           return;
         }
         double vel[3];
-        for (int d = 0; d < 3; ++d) vel[d] = damp * ((gp(node, d) + dt * gf(node, d)) / m + dt * gravity[d]);
+        for (int d = 0; d < 3; ++d)
+          vel[d] = damp * ((gp(node, d) + dt * gf(node, d)) / m + dt * gravity[d]);
         // A node governed by prescribed particles (they carry at least half its
         // mass) moves with them; the same rule makes it Dirichlet in the implicit solver.
         if (prescribed && gpm(node) >= 0.5 * m)
-          for (int d = 0; d < 3; ++d) vel[d] = gpp(node, d) / gpm(node);
+          for (int d = 0; d < 3; ++d)
+            vel[d] = gpp(node, d) / gpm(node);
         int i, j, k;
         grid.node_ijk(node, i, j, k);
-        for (int b = 0; b < boundary_count; ++b) apply_boundary_at_node(grid, i, j, k, boundaries(b), vel);
-        for (int d = 0; d < 3; ++d) gp(node, d) = vel[d];
+        for (int b = 0; b < boundary_count; ++b)
+          apply_boundary_at_node(grid, i, j, k, boundaries(b), vel);
+        for (int d = 0; d < 3; ++d)
+          gp(node, d) = vel[d];
       });
 }
 
 namespace {
 template <class Shape>
 void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [3]>& velocity,
-               const DeviceView<double* [3]>& position_field,
-               const DeviceView<double* [3]>& deformation_field,
+               const DeviceView<double* [3]>& position_field, const DeviceView<double* [3]>& deformation_field,
                const DeviceView<double* [3]>& acceleration, const G2POptions options) {
   constexpr int S = Shape::support;
   auto x = particles.x, v = particles.v, a = particles.a;
@@ -221,8 +229,7 @@ void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [
               const int node = grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k);
               const double w = st.weight(i, j, k);
               const Vec3 vi = row3(velocity, node);
-              const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0],
-                                   (st.base[1] + j) * grid.h - xp[1],
+              const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
                                    (st.base[2] + k) * grid.h - xp[2]);
               vp = vp + w * vi;
               b = b + w * outer(vi, dx);
@@ -231,7 +238,8 @@ void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [
               if (options.store_acceleration) ap = ap + w * row3(acceleration, node);
             }
         if (options.acceleration_only) {
-          for (int d = 0; d < 3; ++d) a(p, d) = ap[d];
+          for (int d = 0; d < 3; ++d)
+            a(p, d) = ap[d];
           return;
         }
         for (int d = 0; d < 3; ++d) {
@@ -241,35 +249,37 @@ void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [
         }
         const Mat3 cp = options.apic ? c_factor * b : zero_mat3();
         for (int r = 0; r < 3; ++r)
-          for (int c = 0; c < 3; ++c) c_apic(p, r, c) = cp(r, c);
+          for (int c = 0; c < 3; ++c)
+            c_apic(p, r, c) = cp(r, c);
         if (options.update_F) {
           const Mat3 fn = (identity_mat3() + options.deformation_scale * grad) * mat3_at(f_def, p);
           for (int r = 0; r < 3; ++r)
-            for (int c = 0; c < 3; ++c) f_def(p, r, c) = fn(r, c);
+            for (int c = 0; c < 3; ++c)
+              f_def(p, r, c) = fn(r, c);
         }
       });
 }
 } // namespace
 
-void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles,
-              const DeviceView<double* [3]>& velocity, const DeviceView<double* [3]>& position_field,
-              const DeviceView<double* [3]>& deformation_field,
+void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles, const DeviceView<double* [3]>& velocity,
+              const DeviceView<double* [3]>& position_field, const DeviceView<double* [3]>& deformation_field,
               const DeviceView<double* [3]>& acceleration, const G2POptions& options) {
   if (shape == ShapeFunction::CubicBSpline)
-    g2p_shape<CubicBSpline>(grid, particles, velocity, position_field, deformation_field,
-                            acceleration, options);
+    g2p_shape<CubicBSpline>(grid, particles, velocity, position_field, deformation_field, acceleration, options);
   else
-    g2p_shape<QuadraticBSpline>(grid, particles, velocity, position_field, deformation_field,
-                                acceleration, options);
+    g2p_shape<QuadraticBSpline>(grid, particles, velocity, position_field, deformation_field, acceleration,
+                                options);
 }
 
 void grid_acceleration(const Grid& grid, GridFields& fields, const Vec3& gravity) {
   auto gm = fields.mass;
   auto gf = fields.force, ga = fields.acceleration;
   Kokkos::parallel_for(
-      "ipg::grid_acceleration", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()), KOKKOS_LAMBDA(const int node) {
+      "ipg::grid_acceleration", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
+      KOKKOS_LAMBDA(const int node) {
         const double m = gm(node);
-        for (int d = 0; d < 3; ++d) ga(node, d) = m > 0 ? gf(node, d) / m + gravity[d] : 0.0;
+        for (int d = 0; d < 3; ++d)
+          ga(node, d) = m > 0 ? gf(node, d) / m + gravity[d] : 0.0;
       });
 }
 
@@ -302,15 +312,18 @@ namespace {
 struct Totals {
   double v[7];
   KOKKOS_INLINE_FUNCTION Totals() {
-    for (int i = 0; i < 7; ++i) v[i] = 0;
+    for (int i = 0; i < 7; ++i)
+      v[i] = 0;
   }
   KOKKOS_INLINE_FUNCTION Totals& operator+=(const Totals& o) {
-    for (int i = 0; i < 7; ++i) v[i] += o.v[i];
+    for (int i = 0; i < 7; ++i)
+      v[i] += o.v[i];
     return *this;
   }
   // Kokkos 3.4 joins reduction values through volatile references.
   KOKKOS_INLINE_FUNCTION void operator+=(const volatile Totals& o) volatile {
-    for (int i = 0; i < 7; ++i) v[i] += o.v[i];
+    for (int i = 0; i < 7; ++i)
+      v[i] += o.v[i];
   }
 };
 MomentumTotals to_totals(const Totals& t) {
@@ -359,9 +372,9 @@ MomentumTotals particle_momentum(const Particles& particles, ShapeFunction shape
   auto x = particles.x, v = particles.v;
   auto c_apic = particles.C;
   auto mass = particles.mass;
-  const double d_factor = h * h /
-      (shape == ShapeFunction::CubicBSpline ? CubicBSpline::inverse_D_factor
-                                            : QuadraticBSpline::inverse_D_factor);
+  const double d_factor =
+      h * h /
+      (shape == ShapeFunction::CubicBSpline ? CubicBSpline::inverse_D_factor : QuadraticBSpline::inverse_D_factor);
   Totals totals;
   Kokkos::parallel_reduce(
       "ipg::particle_momentum", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
@@ -408,7 +421,9 @@ double elastic_energy(const Particles& particles, const std::vector<MaterialRang
       using Model = decltype(model_tag);
       Kokkos::parallel_reduce(
           "ipg::elastic_energy", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
-          KOKKOS_LAMBDA(const int p, double& sum) { sum += volume0(p) * Model::energy(mat3_at(f, p), mu(p), lambda(p)); },
+          KOKKOS_LAMBDA(const int p, double& sum) {
+            sum += volume0(p) * Model::energy(mat3_at(f, p), mu(p), lambda(p));
+          },
           part);
     };
     if (range.model == ElasticModel::NeoHookean)
@@ -424,7 +439,8 @@ double kinetic_energy(const Particles& particles, ShapeFunction shape, double h)
   auto v = particles.v;
   auto c_apic = particles.C;
   auto mass = particles.mass;
-  const double d_factor = h * h /
+  const double d_factor =
+      h * h /
       (shape == ShapeFunction::CubicBSpline ? CubicBSpline::inverse_D_factor : QuadraticBSpline::inverse_D_factor);
   double total = 0;
   Kokkos::parallel_reduce(
@@ -433,7 +449,8 @@ double kinetic_energy(const Particles& particles, ShapeFunction shape, double h)
         double e = 0;
         for (int a = 0; a < 3; ++a) {
           e += v(p, a) * v(p, a);
-          for (int b = 0; b < 3; ++b) e += d_factor * c_apic(p, a, b) * c_apic(p, a, b);
+          for (int b = 0; b < 3; ++b)
+            e += d_factor * c_apic(p, a, b) * c_apic(p, a, b);
         }
         sum += 0.5 * mass(p) * e;
       },

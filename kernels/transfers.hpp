@@ -11,11 +11,11 @@
 namespace ipg {
 
 struct P2GOptions {
-  bool stress_force = true;        // explicit: f_I -= V0 tau grad w
-  bool external_force = false;     // particles carry forces (impulses)
-  bool acceleration = false;       // implicit: m_I a_I = sum w m_p a_p
-  bool prescribed = false;         // enforce_particle_translation is active
-  bool apic = true;                // false: PIC (C ignored)
+  bool stress_force = true;    // explicit: f_I -= V0 tau grad w
+  bool external_force = false; // particles carry forces (impulses)
+  bool acceleration = false;   // implicit: m_I a_I = sum w m_p a_p
+  bool prescribed = false;     // enforce_particle_translation is active
+  bool apic = true;            // false: PIC (C ignored)
 };
 
 // Zeroes the grid fields P2G accumulates into.
@@ -24,8 +24,7 @@ void clear_grid(GridFields& fields, const P2GOptions& options);
 // Scatters mass, momentum (APIC), and per options stress and external forces,
 // accelerations and prescribed-particle masses. Leaves momentum (not velocity).
 void p2g_apic(const Grid& grid, ShapeFunction shape, const Particles& particles,
-              const std::vector<MaterialRange>& materials, GridFields& fields,
-              const P2GOptions& options);
+              const std::vector<MaterialRange>& materials, GridFields& fields, const P2GOptions& options);
 
 // Grid boundary conditions in a kernel-friendly form (only those active now).
 struct GridBoundary {
@@ -40,15 +39,14 @@ using GridBoundaryList = DeviceView<GridBoundary*>;
 
 // Explicit grid update: v = (p + dt f) / m + dt g, damping, prescribed-particle
 // nodes, boundary conditions. Overwrites `momentum` with velocity.
-void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const Vec3& gravity,
-                          double damping, bool prescribed, const GridBoundaryList& boundaries,
-                          int boundary_count);
+void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const Vec3& gravity, double damping,
+                          bool prescribed, const GridBoundaryList& boundaries, int boundary_count);
 
 // Applies the boundary conditions to a grid velocity field in place (shared by both
 // integrators' G2P paths).
 void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,
-                           const DeviceView<double* [3]>& velocity,
-                           const GridBoundaryList& boundaries, int boundary_count);
+                           const DeviceView<double* [3]>& velocity, const GridBoundaryList& boundaries,
+                           int boundary_count);
 
 struct G2POptions {
   // Particle position advances by position_scale * sum w field_x; F by
@@ -58,14 +56,13 @@ struct G2POptions {
   bool apic = true;
   bool store_acceleration = false; // a_p = sum w a_I (implicit)
   bool update_F = true;
-  bool acceleration_only = false;  // gather a_p only (consistent initial acceleration)
+  bool acceleration_only = false; // gather a_p only (consistent initial acceleration)
 };
 
 // Gathers grid velocity (and optional acceleration) to particles, updates C, F, x.
 // `position_field` and `deformation_field` may alias `velocity` (explicit: dt v).
-void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles,
-              const DeviceView<double* [3]>& velocity, const DeviceView<double* [3]>& position_field,
-              const DeviceView<double* [3]>& deformation_field,
+void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles, const DeviceView<double* [3]>& velocity,
+              const DeviceView<double* [3]>& position_field, const DeviceView<double* [3]>& deformation_field,
               const DeviceView<double* [3]>& acceleration, const G2POptions& options);
 
 // Grid acceleration f / m + g from P2G's mass and force (into fields.acceleration).

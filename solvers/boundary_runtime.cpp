@@ -9,12 +9,14 @@ DeviceView<int*> select_in_box(const Particles& particles, const BoundaryConditi
   std::vector<int> chosen;
   for (int p = 0; p < particles.count; ++p) {
     bool inside = true;
-    for (int d = 0; d < 3 && !all; ++d) inside = inside && std::abs(x(p, d) - bc.point[d]) <= bc.size[d];
+    for (int d = 0; d < 3 && !all; ++d)
+      inside = inside && std::abs(x(p, d) - bc.point[d]) <= bc.size[d];
     if (inside) chosen.push_back(p);
   }
   DeviceView<int*> list("boundary.selection", chosen.size());
   auto host = Kokkos::create_mirror_view(list);
-  for (std::size_t i = 0; i < chosen.size(); ++i) host(i) = chosen[i];
+  for (std::size_t i = 0; i < chosen.size(); ++i)
+    host(i) = chosen[i];
   Kokkos::deep_copy(list, host);
   return list;
 }
@@ -43,8 +45,7 @@ BoundaryRuntime::BoundaryRuntime(const SceneDescription& scene, const Particles&
   active_mask_.assign(grid_conditions_.size(), false);
 }
 
-BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& particles, double t,
-                                                                  double dt) {
+BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& particles, double t, double dt) {
   ParticleState state;
   // An impulse acts over num_dt of the scene's base steps, whatever step the
   // integrator takes, so a retried (halved) step keeps the total impulse.
@@ -63,7 +64,8 @@ BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& par
       Kokkos::parallel_for(
           "ipg::apply_particle_impulse", Kokkos::RangePolicy<ExecSpace>(0, list.extent(0)),
           KOKKOS_LAMBDA(const int i) {
-            for (int d = 0; d < 3; ++d) force(list(i), d) += f[d];
+            for (int d = 0; d < 3; ++d)
+              force(list(i), d) += f[d];
           });
     }
   }
@@ -89,7 +91,8 @@ BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& par
             for (int d = 0; d < 3; ++d) {
               pv(p, d) = vel[d];
               v(p, d) = vel[d];
-              for (int e = 0; e < 3; ++e) c_apic(p, d, e) = 0.0;
+              for (int e = 0; e < 3; ++e)
+                c_apic(p, d, e) = 0.0;
             }
           });
     }
@@ -100,7 +103,8 @@ BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& par
 
 const GridBoundaryList& BoundaryRuntime::grid_boundaries(double t, int& count) {
   std::vector<bool> mask(grid_conditions_.size());
-  for (std::size_t i = 0; i < grid_conditions_.size(); ++i) mask[i] = in_window(grid_conditions_[i], t);
+  for (std::size_t i = 0; i < grid_conditions_.size(); ++i)
+    mask[i] = in_window(grid_conditions_[i], t);
   if (mask != active_mask_ || t == 0.0) {
     auto host = Kokkos::create_mirror_view(active_list_);
     int n = 0;
@@ -115,8 +119,10 @@ const GridBoundaryList& BoundaryRuntime::grid_boundaries(double t, int& count) {
         g.normal[d] = bc.normal[d];
         g.velocity[d] = bc.velocity[d];
       }
-      const double norm = std::sqrt(g.normal[0] * g.normal[0] + g.normal[1] * g.normal[1] + g.normal[2] * g.normal[2]);
-      for (int d = 0; d < 3 && norm > 0; ++d) g.normal[d] /= norm;
+      const double norm =
+          std::sqrt(g.normal[0] * g.normal[0] + g.normal[1] * g.normal[1] + g.normal[2] * g.normal[2]);
+      for (int d = 0; d < 3 && norm > 0; ++d)
+        g.normal[d] /= norm;
       g.surface = static_cast<int>(bc.surface);
       g.friction = bc.friction;
       g.layer_cells = bc.layer_cells;

@@ -46,8 +46,8 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     auto timer = timers_.scope("grid_update");
     int boundary_count = 0;
     const GridBoundaryList& boundaries = s.boundaries->grid_boundaries(t, boundary_count);
-    grid_update_explicit(s.grid, s.fields, dt, s.gravity, s.scene.grid_v_damping_scale,
-                         particle_state.prescribed, boundaries, boundary_count);
+    grid_update_explicit(s.grid, s.fields, dt, s.gravity, s.scene.grid_v_damping_scale, particle_state.prescribed,
+                         boundaries, boundary_count);
     Kokkos::fence();
   }
   StepOutcome outcome;
@@ -56,8 +56,8 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     G2POptions g2p;
     g2p.position_scale = dt;
     g2p.deformation_scale = dt;
-    g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum,
-             s.fields.momentum, s.fields.acceleration, g2p);
+    g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum, s.fields.momentum,
+             s.fields.acceleration, g2p);
     outcome.clamped_mass = clamp_particles_to_grid(s.grid, s.particles);
     Kokkos::fence();
   }

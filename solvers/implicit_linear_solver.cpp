@@ -158,7 +158,9 @@ ImplicitLinearSolver::ImplicitLinearSolver(NewmarkProblem& problem, const Implic
 
 ImplicitLinearSolver::~ImplicitLinearSolver() = default;
 
-Teuchos::RCP<const TpetraMap> ImplicitLinearSolver::map() const { return impl_->map; }
+Teuchos::RCP<const TpetraMap> ImplicitLinearSolver::map() const {
+  return impl_->map;
+}
 
 void ImplicitLinearSolver::rebuild_layout() {
   Impl& m = *impl_;
@@ -210,7 +212,8 @@ LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVecto
   auto timer = m.timers.scope("linear_solve");
   auto x_mv = Teuchos::rcpFromRef(static_cast<TpetraMultiVector&>(x));
   auto b_mv = Teuchos::rcpFromRef(static_cast<const TpetraMultiVector&>(b));
-  auto problem = Teuchos::rcp(new Belos::LinearProblem<double, TpetraMultiVector, TpetraOperator>(m.hessian, x_mv, b_mv));
+  auto problem =
+      Teuchos::rcp(new Belos::LinearProblem<double, TpetraMultiVector, TpetraOperator>(m.hessian, x_mv, b_mv));
   if (!m.preconditioner.is_null()) problem->setRightPrec(m.preconditioner);
   problem->setProblem();
   auto params = Teuchos::rcp(new Teuchos::ParameterList());

@@ -173,7 +173,8 @@ public:
     // With lagged updates the preconditioner is built at the step's first Newton
     // iteration only; the Jacobian product is always the current one.
     const bool rebuild = context_.settings->preconditioner_update == "newton" || !context_.preconditioner_ready;
-    context_.problem->setup_jacobian(local_view(x_->tpetra()), rebuild ? context_.settings->preconditioner : "none");
+    context_.problem->setup_jacobian(local_view(x_->tpetra()),
+                                     rebuild ? context_.settings->preconditioner : "none");
     if (rebuild) context_.linear->update_preconditioner();
     context_.preconditioner_ready = true;
     is_jacobian_ = true;
@@ -261,7 +262,8 @@ public:
   bool reset(const Teuchos::RCP<NOX::GlobalData>& gd, Teuchos::ParameterList& params) override {
     return newton_.reset(gd, params);
   }
-  bool compute(NOX::Abstract::Vector& dir, NOX::Abstract::Group& grp, const NOX::Solver::Generic& solver) override {
+  bool compute(NOX::Abstract::Vector& dir, NOX::Abstract::Group& grp,
+               const NOX::Solver::Generic& solver) override {
     context_.residual_history.push_back(grp.getNormF());
     bool ok = true;
     try {
@@ -349,7 +351,8 @@ private:
 
 Teuchos::ParameterList read_parameter_file(const std::string& path) {
   if (path.empty()) return Teuchos::ParameterList();
-  const bool yaml = path.size() > 5 && (path.substr(path.size() - 5) == ".yaml" || path.substr(path.size() - 4) == ".yml");
+  const bool yaml =
+      path.size() > 5 && (path.substr(path.size() - 5) == ".yaml" || path.substr(path.size() - 4) == ".yml");
   try {
     return yaml ? *Teuchos::getParametersFromYamlFile(path) : *Teuchos::getParametersFromXmlFile(path);
   } catch (const std::exception& e) {
@@ -366,7 +369,8 @@ public:
     for (const BoundaryCondition& bc : state.scene.boundary_conditions)
       if (bc.kind == BoundaryKind::SurfaceCollider && bc.surface != SurfaceType::Sticky) {
         int axes = 0;
-        for (double n : bc.normal) axes += std::abs(n) > 1e-12;
+        for (double n : bc.normal)
+          axes += std::abs(n) > 1e-12;
         if (axes != 1)
           throw SceneError("boundary_conditions", "the implicit solver supports slip/separate colliders with "
                                                   "axis-aligned normals only");
@@ -417,7 +421,8 @@ public:
       auto solver = NOX::Solver::buildSolver(group, tests, params);
       status = solver->solve();
       newton_iterations = solver->getNumIterations();
-      solution = Teuchos::rcp_dynamic_cast<const NewmarkGroup>(Teuchos::rcpFromRef(solver->getSolutionGroup()), true);
+      solution =
+          Teuchos::rcp_dynamic_cast<const NewmarkGroup>(Teuchos::rcpFromRef(solver->getSolutionGroup()), true);
       const auto& ls = params->sublist("Line Search").sublist("Output");
       if (ls.isParameter("Total Number of Line Search Inner Iterations"))
         outcome.line_search_backtracks = ls.get<int>("Total Number of Line Search Inner Iterations");
@@ -486,7 +491,8 @@ private:
     poly.set("Force Interpolation", false);
     if (context.energy_merit) {
       p->sublist("Solver Options")
-          .set("User Defined Merit Function", Teuchos::RCP<NOX::MeritFunction::Generic>(new IncrementalPotentialMerit(context)));
+          .set("User Defined Merit Function",
+               Teuchos::RCP<NOX::MeritFunction::Generic>(new IncrementalPotentialMerit(context)));
     }
     if (overrides_.isSublist("NOX")) p->setParameters(overrides_.sublist("NOX"));
     return p;

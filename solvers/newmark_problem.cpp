@@ -67,27 +67,33 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     auto timer = timers_.scope("dof_setup");
     int boundary_count = 0;
     const GridBoundaryList& boundaries = s.boundaries->grid_boundaries(t, boundary_count);
-    changed = classify_dofs(s.grid, s.fields, grid_, newmark_, boundaries, boundary_count,
-                            particle_state.prescribed);
-    if (newmark_.velocity_kinematics) compute_base_gradient(s.grid, s.scene.shape_function, s.particles, grid_, particles_);
+    changed =
+        classify_dofs(s.grid, s.fields, grid_, newmark_, boundaries, boundary_count, particle_state.prescribed);
+    if (newmark_.velocity_kinematics)
+      compute_base_gradient(s.grid, s.scene.shape_function, s.particles, grid_, particles_);
     if (static_cast<int>(scratch_.extent(0)) != grid_.free_dofs) {
       fd_base_ = FreeVector("implicit.fd_base", grid_.free_dofs);
       fd_plus_ = FreeVector("implicit.fd_plus", grid_.free_dofs);
       fd_minus_ = FreeVector("implicit.fd_minus", grid_.free_dofs);
       scratch_ = FreeVector("implicit.scratch", grid_.free_dofs);
+      trial_x_ = FreeVector("implicit.trial_x", grid_.free_dofs);
     }
     Kokkos::fence();
   }
-  tangents_ready_ = false;
+  trial_valid_ = false;
   return changed;
 }
 
-void NewmarkProblem::predictor(const FreeVector& x) const { implicit_predictor(grid_, newmark_, x); }
+void NewmarkProblem::predictor(const FreeVector& x) const {
+  implicit_predictor(grid_, newmark_, x);
+}
 
 InternalForceResult NewmarkProblem::gradient(const ConstFreeVector& x, const FreeVector& g, bool want_energy) {
   auto timer = timers_.scope("residual");
   InternalForceResult r = implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles,
                                             state_.materials, grid_, particles_, newmark_, x, g, want_energy);
+  Kokkos::deep_copy(trial_x_, x);
+  trial_valid_ = true;
   Kokkos::fence();
   return r;
 }
@@ -102,12 +108,10 @@ void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string&
   const bool needs_tangent = exact || (preconditioner != "paper_diagonal" && preconditioner != "none");
   if (!exact) Kokkos::deep_copy(fd_base_, x);
   if (needs_tangent) {
-    // F_trial may belong to a line-search trial point: recompute it at x.
-    implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_,
-                      particles_, newmark_, x, scratch_, false);
+    // F_trial may belong to another point (a line-search trial, an FD product).
+    if (!trial_state_is(x)) gradient(x, scratch_, false);
     compute_tangents(state_.particles, state_.materials, particles_, settings_.project_spd,
                      is_assembled_preconditioner(preconditioner) && !settings_.project_spd);
-    tangents_ready_ = true;
   }
   if (preconditioner == "paper_diagonal")
     compute_paper_diagonal(state_.grid, state_.scene.shape_function, state_.particles, grid_, newmark_);
@@ -129,7 +133,8 @@ void NewmarkProblem::apply_jacobian(const ConstFreeVector& p, const FreeVector& 
   double p_max = 0;
   Kokkos::parallel_reduce(
       "ipg::fd_norm", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs),
-      KOKKOS_LAMBDA(const int i, double& m) { m = kmath::fmax(m, kmath::fabs(p(i))); }, Kokkos::Max<double>(p_max));
+      KOKKOS_LAMBDA(const int i, double& m) { m = kmath::fmax(m, kmath::fabs(p(i))); },
+      Kokkos::Max<double>(p_max));
   if (p_max == 0) {
     Kokkos::deep_copy(y, 0.0);
     return;
@@ -141,10 +146,11 @@ void NewmarkProblem::apply_jacobian(const ConstFreeVector& p, const FreeVector& 
         plus(i) = base(i) + eps * p(i);
         minus(i) = base(i) - eps * p(i);
       });
-  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_, particles_,
-                    newmark_, plus, y, false);
-  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_, particles_,
-                    newmark_, minus, scratch_, false);
+  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_,
+                    particles_, newmark_, plus, y, false);
+  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_,
+                    particles_, newmark_, minus, scratch_, false);
+  trial_valid_ = false;
   auto g_minus = scratch_;
   Kokkos::parallel_for(
       "ipg::fd_difference", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs),
@@ -170,10 +176,19 @@ void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<do
                    values);
 }
 
+bool NewmarkProblem::trial_state_is(const ConstFreeVector& x) const {
+  if (!trial_valid_) return false;
+  auto last = trial_x_;
+  int differ = 0;
+  Kokkos::parallel_reduce(
+      "ipg::compare_trial_state", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs),
+      KOKKOS_LAMBDA(const int i, int& n) { n += x(i) != last(i); }, differ);
+  return differ == 0;
+}
+
 void NewmarkProblem::commit(const ConstFreeVector& x) {
+  if (!trial_state_is(x)) gradient(x, scratch_, false);
   auto timer = timers_.scope("g2p");
-  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_, particles_,
-                    newmark_, x, scratch_, false);
   implicit_commit(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_, newmark_,
                   state_.scene.grid_v_damping_scale, x);
   Kokkos::fence();

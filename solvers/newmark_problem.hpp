@@ -49,7 +49,9 @@ private:
   ImplicitGrid grid_;
   ImplicitParticles particles_;
   FreeVector fd_base_, fd_plus_, fd_minus_, scratch_;
-  bool tangents_ready_ = false;
+  FreeVector trial_x_; // the x that the particles' F_trial belongs to
+  bool trial_valid_ = false;
+  bool trial_state_is(const ConstFreeVector& x) const;
   bool acceleration_initialised_ = false;
   int jacobian_products_ = 0;
 };

@@ -38,9 +38,9 @@ void write_step_csv(const std::string& path, const std::vector<StepRecord>& reco
                      "rejected_before,residual_ratio,wall_seconds\n";
   char line[256];
   for (const StepRecord& r : records) {
-    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.3e,%.6f\n", r.step, r.time, r.dt,
-                  r.bmf, r.newton_iterations, r.linear_iterations, r.backtracks, r.rejected_before,
-                  r.residual_ratio, r.wall_seconds);
+    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.3e,%.6f\n", r.step, r.time, r.dt, r.bmf,
+                  r.newton_iterations, r.linear_iterations, r.backtracks, r.rejected_before, r.residual_ratio,
+                  r.wall_seconds);
     text += line;
   }
   write_file_atomically(path, text);
@@ -68,8 +68,8 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
 
 } // namespace
 
-void write_state_frame(const SimulationState& state, const std::string& /*out_dir*/, int index,
-                       double time, FrameWriter& writer) {
+void write_state_frame(const SimulationState& state, const std::string& /*out_dir*/, int index, double time,
+                       FrameWriter& writer) {
   const Particles& p = state.particles;
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
   auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.v);
@@ -90,7 +90,8 @@ void write_state_frame(const SimulationState& state, const std::string& /*out_di
       }
     const Mat3 c = fm * c0 * transpose(fm);
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) cov[9 * i + 3 * a + b] = c(a, b);
+      for (int b = 0; b < 3; ++b)
+        cov[9 * i + 3 * a + b] = c(a, b);
     volume[i] = determinant(fm) * vol0(i);
   }
   FrameData frame;

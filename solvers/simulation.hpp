@@ -14,8 +14,8 @@ namespace ipg {
 struct SimulationState;
 
 struct RunOptions {
-  std::string out_dir;          // empty: write nothing
-  bool progress = true;         // progress lines on stderr
+  std::string out_dir;            // empty: write nothing
+  bool progress = true;           // progress lines on stderr
   bool stop_on_divergence = true; // explicit: stop at the first non-finite state
   // Called after every accepted step (benchmarks read the state here).
   std::function<void(const SimulationState&, double t)> on_step;
@@ -44,7 +44,7 @@ struct RunSummary {
 RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options);
 
 // Writes frame `index` of the state to out_dir (HDF5, and PNG when asked).
-void write_state_frame(const SimulationState& state, const std::string& out_dir, int index,
-                       double time, class FrameWriter& writer);
+void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
+                       class FrameWriter& writer);
 
 } // namespace ipg

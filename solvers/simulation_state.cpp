@@ -16,7 +16,8 @@ SimulationState::SimulationState(const SceneDescription& description)
 
 double SimulationState::max_wave_speed() const {
   double c = 0;
-  for (const MaterialRange& range : materials) c = std::max(c, range.max_wave_speed);
+  for (const MaterialRange& range : materials)
+    c = std::max(c, range.max_wave_speed);
   return c;
 }
 

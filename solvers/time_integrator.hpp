@@ -36,13 +36,13 @@ private:
 };
 
 struct StepOutcome {
-  bool converged = true;       // false: the step must be rejected (state untouched)
-  std::string failure;         // why it failed
-  double clamped_mass = 0;     // mass clamped back into the grid this step (BMF numerator)
+  bool converged = true;   // false: the step must be rejected (state untouched)
+  std::string failure;     // why it failed
+  double clamped_mass = 0; // mass clamped back into the grid this step (BMF numerator)
   int newton_iterations = 0;
   int linear_iterations = 0;
   int line_search_backtracks = 0;
-  double residual_ratio = 0;   // final ||R|| / ||R0||
+  double residual_ratio = 0; // final ||R|| / ||R0||
   double residual_norm = 0;
   int steepest_descent_fallbacks = 0;
   std::vector<double> residual_history; // |R| per Newton iterate, then the final one

@@ -32,8 +32,12 @@ template <class Shape> void check_partition_and_gradients() {
   }
 }
 
-TEST(BSpline, QuadraticPartitionOfUnityAndZeroGradientSum) { check_partition_and_gradients<QuadraticBSpline>(); }
-TEST(BSpline, CubicPartitionOfUnityAndZeroGradientSum) { check_partition_and_gradients<CubicBSpline>(); }
+TEST(BSpline, QuadraticPartitionOfUnityAndZeroGradientSum) {
+  check_partition_and_gradients<QuadraticBSpline>();
+}
+TEST(BSpline, CubicPartitionOfUnityAndZeroGradientSum) {
+  check_partition_and_gradients<CubicBSpline>();
+}
 
 // The weight gradient against central differences of the weight of a fixed node.
 template <class Shape> void check_gradient_fd() {
@@ -60,8 +64,12 @@ template <class Shape> void check_gradient_fd() {
         }
       }
 }
-TEST(BSpline, QuadraticGradientMatchesFiniteDifferences) { check_gradient_fd<QuadraticBSpline>(); }
-TEST(BSpline, CubicGradientMatchesFiniteDifferences) { check_gradient_fd<CubicBSpline>(); }
+TEST(BSpline, QuadraticGradientMatchesFiniteDifferences) {
+  check_gradient_fd<QuadraticBSpline>();
+}
+TEST(BSpline, CubicGradientMatchesFiniteDifferences) {
+  check_gradient_fd<CubicBSpline>();
+}
 
 // The APIC inertia tensor: sum w (x_I - x_p)(x_I - x_p)^T = D = h^2 / factor I.
 template <class Shape> void check_inertia() {
@@ -72,12 +80,17 @@ template <class Shape> void check_inertia() {
   for (int i = 0; i < Shape::support; ++i)
     for (int j = 0; j < Shape::support; ++j)
       for (int k = 0; k < Shape::support; ++k) {
-        const Vec3 dx = vec3((st.base[0] + i) * h - x[0], (st.base[1] + j) * h - x[1], (st.base[2] + k) * h - x[2]);
+        const Vec3 dx =
+            vec3((st.base[0] + i) * h - x[0], (st.base[1] + j) * h - x[1], (st.base[2] + k) * h - x[2]);
         d = d + st.weight(i, j, k) * outer(dx, dx);
       }
   for (int a = 0; a < 3; ++a)
     for (int b = 0; b < 3; ++b)
       EXPECT_NEAR(d(a, b), a == b ? h * h / Shape::inverse_D_factor : 0.0, 1e-15);
 }
-TEST(BSpline, QuadraticApicInertia) { check_inertia<QuadraticBSpline>(); }
-TEST(BSpline, CubicApicInertia) { check_inertia<CubicBSpline>(); }
+TEST(BSpline, QuadraticApicInertia) {
+  check_inertia<QuadraticBSpline>();
+}
+TEST(BSpline, CubicApicInertia) {
+  check_inertia<CubicBSpline>();
+}

@@ -10,7 +10,8 @@ Mat3 random_deformation(std::mt19937& rng, double amplitude) {
   std::uniform_real_distribution<double> u(-amplitude, amplitude);
   Mat3 f = identity_mat3();
   for (int a = 0; a < 3; ++a)
-    for (int b = 0; b < 3; ++b) f(a, b) += u(rng);
+    for (int b = 0; b < 3; ++b)
+      f(a, b) += u(rng);
   return f;
 }
 
@@ -40,8 +41,8 @@ template <class Model> void check_differential_against_fd() {
     const Mat3 f = random_deformation(rng, 0.3);
     const Mat3 df = random_deformation(rng, 1.0) - identity_mat3();
     const Mat3 exact = Model::first_piola_differential(f, df, mu, lambda);
-    const Mat3 fd = (1.0 / (2 * eps)) * (Model::first_piola(f + eps * df, mu, lambda) -
-                                         Model::first_piola(f - eps * df, mu, lambda));
+    const Mat3 fd = (1.0 / (2 * eps)) *
+                    (Model::first_piola(f + eps * df, mu, lambda) - Model::first_piola(f - eps * df, mu, lambda));
     const double err = std::sqrt(ddot(exact - fd, exact - fd)) / std::sqrt(ddot(fd, fd));
     worst = std::max(worst, err);
   }
@@ -50,12 +51,18 @@ template <class Model> void check_differential_against_fd() {
 
 } // namespace
 
-TEST(Constitutive, FixedCorotatedStressIsEnergyGradient) { check_stress_is_energy_gradient<FixedCorotated>(); }
-TEST(Constitutive, NeoHookeanStressIsEnergyGradient) { check_stress_is_energy_gradient<NeoHookean>(); }
+TEST(Constitutive, FixedCorotatedStressIsEnergyGradient) {
+  check_stress_is_energy_gradient<FixedCorotated>();
+}
+TEST(Constitutive, NeoHookeanStressIsEnergyGradient) {
+  check_stress_is_energy_gradient<NeoHookean>();
+}
 TEST(Constitutive, FixedCorotatedDifferentialMatchesFiniteDifferences) {
   check_differential_against_fd<FixedCorotated>();
 }
-TEST(Constitutive, NeoHookeanDifferentialMatchesFiniteDifferences) { check_differential_against_fd<NeoHookean>(); }
+TEST(Constitutive, NeoHookeanDifferentialMatchesFiniteDifferences) {
+  check_differential_against_fd<NeoHookean>();
+}
 
 TEST(Constitutive, StressFreeAtRestAndUnderRotation) {
   const double mu = 1e5, lambda = 2e5, c = std::cos(0.7), s = std::sin(0.7);
@@ -98,16 +105,19 @@ TEST(Constitutive, TangentIsSymmetricAndProjectionMakesItPositive) {
   const Mat3 dp = FixedCorotated::first_piola_differential(f, df, 1e5, 4e5);
   for (int ij = 0; ij < 9; ++ij) {
     double s = 0;
-    for (int kl = 0; kl < 9; ++kl) s += a[ij][kl] * df.m[kl / 3][kl % 3];
+    for (int kl = 0; kl < 9; ++kl)
+      s += a[ij][kl] * df.m[kl / 3][kl % 3];
     EXPECT_NEAR(s, dp.m[ij / 3][ij % 3], 1e-6 * 5e5);
   }
   project_positive_definite(a);
   for (int trial = 0; trial < 100; ++trial) {
     double z[9], q = 0;
     std::normal_distribution<double> n(0, 1);
-    for (double& zi : z) zi = n(rng);
+    for (double& zi : z)
+      zi = n(rng);
     for (int i = 0; i < 9; ++i)
-      for (int j = 0; j < 9; ++j) q += z[i] * a[i][j] * z[j];
+      for (int j = 0; j < 9; ++j)
+        q += z[i] * a[i][j] * z[j];
     EXPECT_GE(q, -1e-8 * 5e5);
   }
 }

@@ -22,7 +22,8 @@ TEST(Explicit, FreeFallMatchesKinematics) {
   const std::vector<double> x0 = host_positions(state.particles);
   const int steps = 200;
   const double dt = scene.substep_dt;
-  for (int n = 0; n < steps; ++n) ASSERT_TRUE(solver.step(n * dt, dt).converged);
+  for (int n = 0; n < steps; ++n)
+    ASSERT_TRUE(solver.step(n * dt, dt).converged);
   const double t = steps * dt;
   const std::vector<double> x = host_positions(state.particles);
   const double v0[3] = {0.3, -0.2, 0.5}, g[3] = {0, 0, -9.8};
@@ -43,10 +44,12 @@ TEST(Explicit, StressFreeBodyWithoutGravityStaysAtRest) {
   SimulationState state(scene);
   ExplicitSolver solver(state);
   const std::vector<double> x0 = host_positions(state.particles);
-  for (int n = 0; n < 100; ++n) ASSERT_TRUE(solver.step(n * 1e-3, 1e-3).converged);
+  for (int n = 0; n < 100; ++n)
+    ASSERT_TRUE(solver.step(n * 1e-3, 1e-3).converged);
   const std::vector<double> x = host_positions(state.particles);
   double worst = 0;
-  for (std::size_t i = 0; i < x.size(); ++i) worst = std::max(worst, std::abs(x[i] - x0[i]));
+  for (std::size_t i = 0; i < x.size(); ++i)
+    worst = std::max(worst, std::abs(x[i] - x0[i]));
   EXPECT_LT(worst, 1e-12);
   EXPECT_LT(max_particle_speed(state.particles), 1e-12);
 }
@@ -61,13 +64,16 @@ TEST(Explicit, ElasticOscillationConservesLinearMomentum) {
   auto f = Kokkos::create_mirror_view(state.particles.F);
   for (int i = 0; i < state.particles.count; ++i)
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) f(i, a, b) = a == b ? 1.05 : 0.0;
+      for (int b = 0; b < 3; ++b)
+        f(i, a, b) = a == b ? 1.05 : 0.0;
   Kokkos::deep_copy(state.particles.F, f);
   ExplicitSolver solver(state);
   const MomentumTotals before = particle_momentum(state.particles, scene.shape_function, state.grid.h);
-  for (int n = 0; n < 100; ++n) ASSERT_TRUE(solver.step(n * 5e-4, 5e-4).converged);
+  for (int n = 0; n < 100; ++n)
+    ASSERT_TRUE(solver.step(n * 5e-4, 5e-4).converged);
   const MomentumTotals after = particle_momentum(state.particles, scene.shape_function, state.grid.h);
-  for (int d = 0; d < 3; ++d) EXPECT_NEAR(after.linear[d], before.linear[d], 1e-10 * before.mass);
+  for (int d = 0; d < 3; ++d)
+    EXPECT_NEAR(after.linear[d], before.linear[d], 1e-10 * before.mass);
   EXPECT_GT(max_particle_speed(state.particles), 0.11); // the stress did something
 }
 
@@ -83,12 +89,14 @@ TEST(Explicit, DivergenceIsReportedNotHidden) {
   auto f = Kokkos::create_mirror_view(state.particles.F);
   for (int i = 0; i < state.particles.count; ++i)
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) f(i, a, b) = a == b ? 1.01 + 0.001 * (i % 7) : 0.0;
+      for (int b = 0; b < 3; ++b)
+        f(i, a, b) = a == b ? 1.01 + 0.001 * (i % 7) : 0.0;
   Kokkos::deep_copy(state.particles.F, f);
   ExplicitSolver solver(state);
   EXPECT_LT(solver.cfl_dt(), 1e-3);
   bool failed = false;
-  for (int n = 0; n < 200 && !failed; ++n) failed = !solver.step(n * 1e-2, 1e-2).converged;
+  for (int n = 0; n < 200 && !failed; ++n)
+    failed = !solver.step(n * 1e-2, 1e-2).converged;
   EXPECT_TRUE(failed);
 }
 
@@ -99,10 +107,12 @@ TEST(Explicit, AutoSubstepKeepsStiffBodyStable) {
   auto f = Kokkos::create_mirror_view(state.particles.F);
   for (int i = 0; i < state.particles.count; ++i)
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) f(i, a, b) = a == b ? 1.01 : 0.0;
+      for (int b = 0; b < 3; ++b)
+        f(i, a, b) = a == b ? 1.01 : 0.0;
   Kokkos::deep_copy(state.particles.F, f);
   ExplicitSolver solver(state);
-  for (int n = 0; n < 5; ++n) ASSERT_TRUE(solver.step(n * 1e-3, 1e-3).converged);
+  for (int n = 0; n < 5; ++n)
+    ASSERT_TRUE(solver.step(n * 1e-3, 1e-3).converged);
   EXPECT_GT(solver.substeps_taken(), 5);
   EXPECT_LT(max_particle_speed(state.particles), 10.0);
 }

@@ -3,8 +3,8 @@
 #include "solvers/newmark_problem.hpp"
 #include "solvers/simulation.hpp"
 #include "test/test_helpers.hpp"
-#include <gtest/gtest.h>
 #include <cmath>
+#include <gtest/gtest.h>
 #include <map>
 #include <random>
 
@@ -21,7 +21,8 @@ void set_uniform_stretch(Particles& particles, double s) {
   auto f = Kokkos::create_mirror_view(particles.F);
   for (int i = 0; i < particles.count; ++i)
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) f(i, a, b) = a == b ? s : 0.0;
+      for (int b = 0; b < 3; ++b)
+        f(i, a, b) = a == b ? s : 0.0;
   Kokkos::deep_copy(particles.F, f);
 }
 
@@ -34,7 +35,8 @@ void randomise_state(Particles& particles, unsigned seed) {
   for (int i = 0; i < particles.count; ++i)
     for (int a = 0; a < 3; ++a) {
       v(i, a) = vel(rng);
-      for (int b = 0; b < 3; ++b) f(i, a, b) = (a == b ? 1.0 : 0.0) + u(rng);
+      for (int b = 0; b < 3; ++b)
+        f(i, a, b) = (a == b ? 1.0 : 0.0) + u(rng);
     }
   Kokkos::deep_copy(particles.F, f);
   Kokkos::deep_copy(particles.v, v);
@@ -89,17 +91,18 @@ TEST_P(JacobianCheck, ExactProductMatchesCentralDifferences) {
   problem.gradient(xp, g_plus, false);
   problem.gradient(xm, g_minus, false);
   FreeVector diff("diff", n);
-  for (int i = 0; i < n; ++i) diff(i) = (g_plus(i) - g_minus(i)) / (2 * eps) - jp(i);
+  for (int i = 0; i < n; ++i)
+    diff(i) = (g_plus(i) - g_minus(i)) / (2 * eps) - jp(i);
   const double relative = norm2(diff) / norm2(jp);
   std::printf("relative error of the exact Jacobian product: %.3e\n", relative);
   EXPECT_LT(relative, 1e-6);
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Materials, JacobianCheck,
-    ::testing::Values(std::make_tuple(ElasticModel::FixedCorotated, std::string("newmark")),
-                      std::make_tuple(ElasticModel::NeoHookean, std::string("newmark")),
-                      std::make_tuple(ElasticModel::FixedCorotated, std::string("velocity"))));
+INSTANTIATE_TEST_SUITE_P(Materials, JacobianCheck,
+                         ::testing::Values(std::make_tuple(ElasticModel::FixedCorotated, std::string("newmark")),
+                                           std::make_tuple(ElasticModel::NeoHookean, std::string("newmark")),
+                                           std::make_tuple(ElasticModel::FixedCorotated,
+                                                           std::string("velocity"))));
 
 TEST(Implicit, ResidualVanishesForBodyAtRestInEquilibrium) {
   SceneDescription scene = test_support::cube_scene(1e5, 5e-3);
@@ -133,7 +136,8 @@ TEST(Implicit, NewtonConvergesQuadraticallyOnElasticStep) {
   const auto& r = out.residual_history;
   ASSERT_GE(r.size(), 4u);
   std::printf("Newton residual history:");
-  for (double v : r) std::printf(" %.3e", v);
+  for (double v : r)
+    std::printf(" %.3e", v);
   std::printf("\n");
   // Order estimates log(r_{k+1}/r_k) / log(r_k/r_{k-1}) while above round-off.
   double best_order = 0;
@@ -183,7 +187,8 @@ TEST(Implicit, TinyStepMatchesExplicit) {
     differences.push_back(diff);
   }
   EXPECT_GT(motion, 1e-3);
-  for (std::size_t k = 1; k < differences.size(); ++k) EXPECT_LT(differences[k], 0.7 * differences[k - 1]);
+  for (std::size_t k = 1; k < differences.size(); ++k)
+    EXPECT_LT(differences[k], 0.7 * differences[k - 1]);
   EXPECT_LT(differences.back(), 1e-2 * motion);
 }
 
@@ -196,7 +201,8 @@ TEST(Implicit, FreeFallIsExact) {
   auto solver = make_implicit_solver(state);
   const std::vector<double> x0 = host_positions(state.particles);
   const int steps = 20;
-  for (int n = 0; n < steps; ++n) ASSERT_TRUE(solver->step(n * 1e-2, 1e-2).converged);
+  for (int n = 0; n < steps; ++n)
+    ASSERT_TRUE(solver->step(n * 1e-2, 1e-2).converged);
   const double t = steps * 1e-2, v0[3] = {0.3, -0.2, 0.5}, g[3] = {0, 0, -9.8};
   const std::vector<double> x = host_positions(state.particles);
   double worst = 0;
@@ -234,8 +240,8 @@ TEST(Implicit, EnergyStaysBoundedAtTwentyTimesCfl) {
   }
   std::printf("dt = %.3e s (20x CFL), %d steps over ~10 periods: energy in [%.4f, %.4f] x E0\n", dt, steps,
               e_min / e0, e_max / e0);
-  EXPECT_LE(e_max, 1.01 * e0);  // never grows (APIC transfers only dissipate)
-  EXPECT_GT(e_min, 0.15 * e0);  // and is not numerically annihilated
+  EXPECT_LE(e_max, 1.01 * e0); // never grows (APIC transfers only dissipate)
+  EXPECT_GT(e_min, 0.15 * e0); // and is not numerically annihilated
   // The explicit solver cannot take this step at all.
   SimulationState explicit_state(scene);
   set_uniform_stretch(explicit_state.particles, 1.05);
@@ -266,7 +272,8 @@ TEST(Implicit, DirichletNodesMoveExactlyAsPrescribed) {
   auto solver = make_implicit_solver(state);
   const std::vector<double> x0 = host_positions(state.particles);
   const int steps = 10;
-  for (int n = 0; n < steps; ++n) ASSERT_TRUE(solver->step(n * 2e-3, 2e-3).converged);
+  for (int n = 0; n < steps; ++n)
+    ASSERT_TRUE(solver->step(n * 2e-3, 2e-3).converged);
   const std::vector<double> x = host_positions(state.particles);
   auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
   auto c = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.C);
@@ -274,12 +281,14 @@ TEST(Implicit, DirichletNodesMoveExactlyAsPrescribed) {
   const double t = steps * 2e-3, inner = 0.2 - 2.0 * state.grid.h - 0.3 * 0.3 * t;
   for (int i = 0; i < state.particles.count; ++i) {
     bool deep_inside = true;
-    for (int d = 0; d < 3; ++d) deep_inside = deep_inside && std::abs(x0[3 * i + d] - cuboid.point[d]) < inner;
+    for (int d = 0; d < 3; ++d)
+      deep_inside = deep_inside && std::abs(x0[3 * i + d] - cuboid.point[d]) < inner;
     if (!deep_inside) continue;
     ++checked;
     for (int d = 0; d < 3; ++d) {
       EXPECT_NEAR(v(i, d), cuboid.velocity[d], 1e-12);
-      for (int e = 0; e < 3; ++e) EXPECT_NEAR(c(i, d, e), 0.0, 1e-9);
+      for (int e = 0; e < 3; ++e)
+        EXPECT_NEAR(c(i, d, e), 0.0, 1e-9);
       EXPECT_NEAR(x[3 * i + d] - x0[3 * i + d], cuboid.velocity[d] * (t - 0.5 * 2e-3), 2e-2 * 0.3 * t);
     }
   }
@@ -322,7 +331,8 @@ TEST(Implicit, StiffSceneAtTwentyTimesBaseStepConvergesEveryStep) {
   EXPECT_FALSE(summary.diverged) << summary.failure;
   EXPECT_EQ(summary.rejected_steps, 0);
   EXPECT_EQ(summary.steps, 30);
-  for (const StepRecord& r : summary.records) EXPECT_LT(r.residual_ratio, 1e-5);
+  for (const StepRecord& r : summary.records)
+    EXPECT_LT(r.residual_ratio, 1e-5);
   std::printf("stiff scene: %d steps, %lld Newton, %lld GMRES iterations\n", summary.steps, summary.total_newton,
               summary.total_linear);
 }
@@ -333,7 +343,7 @@ TEST(Implicit, FailedStepIsRejectedAndRetriedWithSmallerStep) {
   scene.integrator = Integrator::Implicit;
   scene.frame_dt = 2e-2;
   scene.frame_num = 2;
-  scene.implicit.max_newton = 2;   // too few for the big first step
+  scene.implicit.max_newton = 2; // too few for the big first step
   scene.implicit.rtol = 1e-10;
   scene.shapes[0].velocity = {0, 0, -2.0};
   scene.gravity = {0, 0, -9.8};
@@ -376,7 +386,8 @@ TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
     problem.predictor(x);
     std::mt19937 rng(4);
     std::normal_distribution<double> normal(0, 1);
-    for (int i = 0; i < n; ++i) p(i) = normal(rng);
+    for (int i = 0; i < n; ++i)
+      p(i) = normal(rng);
     problem.setup_jacobian(x, "none");
     problem.apply_jacobian(p, y);
     const TangentPattern pattern = problem.tangent_pattern();
@@ -397,7 +408,8 @@ TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
       ref += y(r) * y(r);
     }
     for (int r = 0; r < n; ++r)
-      for (const auto& [c, v] : rows[r]) asym = std::max(asym, std::abs(v - rows[c][r]) / (std::abs(v) + 1e-300));
+      for (const auto& [c, v] : rows[r])
+        asym = std::max(asym, std::abs(v - rows[c][r]) / (std::abs(v) + 1e-300));
     std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max relative asymmetry %.2e\n",
                 std::sqrt(err / ref), pattern.nonzeros, asym);
     EXPECT_LT(std::sqrt(err / ref), 1e-12);

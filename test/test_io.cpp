@@ -47,8 +47,8 @@ struct FrameArrays {
   }
 
   FrameData view(double time, int frame_index) const {
-    return FrameData{count, time, frame_index, x.data(), v.data(), F.data(), cov.data(),
-                     mass.data(), volume.data(), material.data()};
+    return FrameData{count,    time,       frame_index, x.data(),      v.data(),
+                     F.data(), cov.data(), mass.data(), volume.data(), material.data()};
   }
 };
 
@@ -93,8 +93,7 @@ class IoTest : public ::testing::Test {
 protected:
   void SetUp() override {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    root_ = fs::temp_directory_path() /
-            ("ipg_test_io_" + std::to_string(::getpid()) + "_" + info->name());
+    root_ = fs::temp_directory_path() / ("ipg_test_io_" + std::to_string(::getpid()) + "_" + info->name());
     fs::remove_all(root_);
     fs::create_directories(root_);
   }
@@ -117,7 +116,8 @@ TEST_F(IoTest, FramesReadBackExactlyUnderTheirNumberedNames) {
   const std::vector<std::string> expected_files = {(out / "frames" / "frame_000000.h5").string(),
                                                    (out / "frames" / "frame_000012.h5").string()};
   EXPECT_EQ(writer.files(), expected_files);
-  for (const auto& file : expected_files) EXPECT_TRUE(fs::is_regular_file(file)) << file;
+  for (const auto& file : expected_files)
+    EXPECT_TRUE(fs::is_regular_file(file)) << file;
   EXPECT_FALSE(any_tmp_file_under(out));
 
   expect_frame_equals(read_frame(expected_files[0]), first, 0.0);
@@ -183,8 +183,7 @@ TEST_F(IoTest, FailedWriteLeavesEarlierFramesAndIndexIntact) {
     writer.write(replacement.view(1.0, 1));
     FAIL() << "expected std::runtime_error";
   } catch (const std::runtime_error& error) {
-    EXPECT_NE(std::string(error.what()).find("frame_000001.h5.tmp"), std::string::npos)
-        << error.what();
+    EXPECT_NE(std::string(error.what()).find("frame_000001.h5.tmp"), std::string::npos) << error.what();
   }
 
   // Overwriting frame 0 fails the same way and must not touch the existing file.
@@ -238,8 +237,7 @@ TEST_F(IoTest, MisshapenDatasetThrowsNamingFileAndDataset) {
   const hsize_t dims[2] = {2, 4};
   const std::vector<double> values(8, 0.5);
   const hid_t space = H5Screate_simple(2, dims, nullptr);
-  const hid_t dataset =
-      H5Dcreate2(file, "x", H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  const hid_t dataset = H5Dcreate2(file, "x", H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
   H5Dwrite(dataset, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data());
   H5Dclose(dataset);
   H5Sclose(space);
@@ -260,7 +258,8 @@ TEST_F(IoTest, MisshapenDatasetThrowsNamingFileAndDataset) {
 TEST_F(IoTest, PngHasSignatureHeaderAndPixelsThatRoundTrip) {
   const int width = 5, height = 3; // non-square, so a swapped width/height is caught
   std::vector<unsigned char> rgb(static_cast<std::size_t>(width * height * 3));
-  for (std::size_t i = 0; i < rgb.size(); ++i) rgb[i] = static_cast<unsigned char>(i * 37 + 11);
+  for (std::size_t i = 0; i < rgb.size(); ++i)
+    rgb[i] = static_cast<unsigned char>(i * 37 + 11);
   const fs::path path = root_ / "preview" / "image.png";
   write_png_rgb(path.string(), width, height, rgb);
   EXPECT_FALSE(fs::exists(path.string() + ".tmp"));
@@ -297,16 +296,14 @@ TEST_F(IoTest, PngHasSignatureHeaderAndPixelsThatRoundTrip) {
   const std::size_t row_bytes = static_cast<std::size_t>(width) * 3;
   std::vector<unsigned char> scanlines(static_cast<std::size_t>(height) * (1 + row_bytes));
   uLongf scanline_size = scanlines.size();
-  ASSERT_EQ(uncompress(scanlines.data(), &scanline_size,
-                       reinterpret_cast<const Bytef*>(idat.data()), idat.size()),
+  ASSERT_EQ(uncompress(scanlines.data(), &scanline_size, reinterpret_cast<const Bytef*>(idat.data()), idat.size()),
             Z_OK);
   ASSERT_EQ(scanline_size, scanlines.size());
   std::vector<unsigned char> decoded;
   for (int row = 0; row < height; ++row) {
     const auto row_begin = scanlines.begin() + static_cast<std::ptrdiff_t>(row * (1 + row_bytes));
     EXPECT_EQ(*row_begin, 0) << "filter type of row " << row;
-    decoded.insert(decoded.end(), row_begin + 1,
-                   row_begin + 1 + static_cast<std::ptrdiff_t>(row_bytes));
+    decoded.insert(decoded.end(), row_begin + 1, row_begin + 1 + static_cast<std::ptrdiff_t>(row_bytes));
   }
   EXPECT_EQ(decoded, rgb);
 }

@@ -51,10 +51,16 @@ SceneError error_of(const std::string& text) {
   return SceneError("(none)", "");
 }
 
-SceneError error_of(const char* text) { return error_of(std::string(text)); }
-SceneError error_of(const json& scene) { return error_of(scene.dump()); }
+SceneError error_of(const char* text) {
+  return error_of(std::string(text));
+}
+SceneError error_of(const json& scene) {
+  return error_of(scene.dump());
+}
 
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+bool contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
 
 // Scene files live next to this test's directory; run the test from the repository
 // root (or build with -DIPG_SOURCE_DIR=...) to find them.
@@ -69,7 +75,9 @@ std::string repository_file(const std::string& relative) {
 #endif
 }
 
-bool file_exists(const std::string& path) { return std::ifstream(path).good(); }
+bool file_exists(const std::string& path) {
+  return std::ifstream(path).good();
+}
 
 TEST(SceneJson, FicusExampleParses) {
   const SceneDescription scene = parse_scene_json(kFicus);
@@ -119,7 +127,8 @@ TEST(SceneJson, FicusExampleParses) {
 TEST(SceneJson, SceneFilesLoad) {
   const std::string ficus_path = repository_file("scenes/ficus_physgaussian.json");
   const std::string jelly_path = repository_file("scenes/jelly_drop.json");
-  if (!file_exists(ficus_path) || !file_exists(jelly_path)) GTEST_SKIP() << "scene files not found from " << ficus_path;
+  if (!file_exists(ficus_path) || !file_exists(jelly_path))
+    GTEST_SKIP() << "scene files not found from " << ficus_path;
 
   const SceneDescription ficus = load_scene_file(ficus_path);
   EXPECT_EQ(ficus.steps_per_frame(), 400);
@@ -156,7 +165,9 @@ TEST(SceneJson, MalformedJsonGivesBytePosition) {
   EXPECT_TRUE(contains(error.what(), "byte 18")) << error.what();
 }
 
-TEST(SceneJson, TopLevelMustBeAnObject) { EXPECT_EQ(error_of("[1, 2]").key, "(json)"); }
+TEST(SceneJson, TopLevelMustBeAnObject) {
+  EXPECT_EQ(error_of("[1, 2]").key, "(json)");
+}
 
 TEST(SceneJson, HugeNumberIsNotFinite) {
   const SceneError error = error_of(R"({"E": 1e999})");
@@ -183,8 +194,8 @@ TEST(SceneJson, UnknownKeyIsAnErrorWithSuggestion) {
 
 TEST(SceneJson, UnknownKeyInsideNestedObjects) {
   json scene = jelly_drop();
-  scene["boundary_conditions"].push_back({{"type", "cuboid"}, {"point", {1, 1, 1}}, {"size", {1, 1, 1}},
-                                          {"velocity", {0, 0, 0}}, {"rest", 1}});
+  scene["boundary_conditions"].push_back(
+      {{"type", "cuboid"}, {"point", {1, 1, 1}}, {"size", {1, 1, 1}}, {"velocity", {0, 0, 0}}, {"rest", 1}});
   const SceneError error = error_of(scene);
   EXPECT_EQ(error.key, "boundary_conditions[1].rest");
   EXPECT_TRUE(contains(error.what(), "did you mean 'reset'")) << error.what();
@@ -219,8 +230,12 @@ TEST(SceneJson, UnknownKeysBecomeWarningsWhenAllowed) {
 
 TEST(SceneJson, RecognisedPhysGaussianKeysAreAccepted) {
   json scene = jelly_drop();
-  scene["particle_filling"] = {{"n_grid", 200}, {"max_partciels_per_cell", 1}, {"max_particles_per_cell", 1},
-                               {"density_threshold", 5.0}, {"boundary", {0, 2, 0, 2, 0, 2}}, {"visualize", false}};
+  scene["particle_filling"] = {{"n_grid", 200},
+                               {"max_partciels_per_cell", 1},
+                               {"max_particles_per_cell", 1},
+                               {"density_threshold", 5.0},
+                               {"boundary", {0, 2, 0, 2, 0, 2}},
+                               {"visualize", false}};
   scene["mpm_space_viewpoint_center"] = {1, 1, 1};
   scene["init_azimuthm"] = -76.8;
   scene["sim_area"] = {-1, 1, -1, 1, -1, 1};
@@ -399,8 +414,13 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   json scene = jelly_drop();
   scene["integrator"] = "implicit";
   scene["shape_function"] = "cubic";
-  scene["implicit"] = {{"beta", 0.3}, {"gamma", 0.6}, {"jvp", "fd"}, {"preconditioner", "ilu"},
-                       {"ilu_level", 1}, {"max_newton", 12}, {"carry_acceleration", false}};
+  scene["implicit"] = {{"beta", 0.3},
+                       {"gamma", 0.6},
+                       {"jvp", "fd"},
+                       {"preconditioner", "ilu"},
+                       {"ilu_level", 1},
+                       {"max_newton", 12},
+                       {"carry_acceleration", false}};
   scene["output"] = {{"render_png", true}, {"png_size", 512}};
   const SceneDescription parsed = parse_scene_json(scene.dump());
   EXPECT_EQ(parsed.integrator, Integrator::Implicit);

@@ -38,7 +38,8 @@ std::vector<double> load(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   std::vector<double> data;
   double value;
-  while (in.read(reinterpret_cast<char*>(&value), sizeof value)) data.push_back(value);
+  while (in.read(reinterpret_cast<char*>(&value), sizeof value))
+    data.push_back(value);
   return data;
 }
 

@@ -18,7 +18,8 @@ TEST_P(Transfers, P2GConservesMassAndLinearMomentum) {
   const MomentumTotals g = grid_momentum(grid, fields, false);
   const MomentumTotals q = particle_momentum(p, GetParam(), grid.h);
   EXPECT_NEAR(g.mass, q.mass, 1e-12 * q.mass);
-  for (int d = 0; d < 3; ++d) EXPECT_NEAR(g.linear[d], q.linear[d], 1e-12 * q.mass);
+  for (int d = 0; d < 3; ++d)
+    EXPECT_NEAR(g.linear[d], q.linear[d], 1e-12 * q.mass);
 }
 
 TEST_P(Transfers, ApicReproducesAffineVelocityField) {
@@ -61,7 +62,8 @@ TEST_P(Transfers, ApicReproducesAffineVelocityField) {
   for (int i = 0; i < p.count; ++i)
     for (int r = 0; r < 3; ++r) {
       worst_v = std::max(worst_v, std::abs(v2(i, r) - v(i, r)));
-      for (int s = 0; s < 3; ++s) worst_c = std::max(worst_c, std::abs(c2(i, r, s) - a[r][s]));
+      for (int s = 0; s < 3; ++s)
+        worst_c = std::max(worst_c, std::abs(c2(i, r, s) - a[r][s]));
     }
   EXPECT_LT(worst_v, 1e-12);
   EXPECT_LT(worst_c, 1e-10);
