@@ -37,12 +37,15 @@ def scene_variant(ppc, sim_time, workdir):
     return path
 
 
-def run(scene, out, dt, integrator, preconditioner=None, jvp=None):
+def run(scene, out, dt, integrator, preconditioner, jvp, timeout):
     cmd = [RUNNER, scene, "--out", out, "--quiet", "--dt", repr(dt), "--integrator", integrator]
     if preconditioner:
         cmd += ["--preconditioner", preconditioner, "--jvp", jvp]
     env = dict(os.environ, OMP_PROC_BIND="false")
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    try:
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return None
     with open(os.path.join(out, "summary.json")) as f:
         summary = json.load(f)
     summary["exit_code"] = proc.returncode
@@ -54,19 +57,31 @@ def main():
     parser.add_argument("--ppc", type=int, default=1, help="particles per cell per axis")
     parser.add_argument("--time", type=float, default=0.01, help="simulated seconds per run")
     parser.add_argument("--repeats", type=int, default=1, help="runs per case (median wall time)")
+    parser.add_argument("--dts", type=float, nargs="+", default=DTS, help="step sizes to sweep")
+    parser.add_argument("--timeout", type=float, default=600, help="seconds before a run is abandoned")
     args = parser.parse_args()
     os.makedirs(OUT, exist_ok=True)
     rows = []
     with tempfile.TemporaryDirectory() as work:
         scene = scene_variant(args.ppc, args.time, work)
         cases = [("explicit", None, None)] + [("implicit", p, j) for p in PRECONDITIONERS for j in JVPS]
-        for dt in DTS:
+        for dt in args.dts:
             for integrator, pc, jvp in cases:
                 walls, summary = [], None
                 for r in range(args.repeats):
                     out = os.path.join(work, "run")
-                    summary = run(scene, out, dt, integrator, pc, jvp)
+                    summary = run(scene, out, dt, integrator, pc, jvp, args.timeout)
+                    if summary is None:
+                        break
                     walls.append(summary["wall_seconds"])
+                if summary is None:
+                    print("dt=%g %-8s %-15s %-5s TIMEOUT after %g s" % (dt, integrator, pc or "", jvp or "",
+                                                                      args.timeout), flush=True)
+                    rows.append({"dt": dt, "integrator": integrator, "preconditioner": pc or "", "jvp": jvp or "",
+                                 "particles": 0, "steps": 0, "rejected": 0, "diverged": "timeout",
+                                 "newton_per_step": 0, "gmres_per_step": 0, "wall_per_step_ms": 0,
+                                 "wall_total_s": args.timeout})
+                    continue
                 steps = max(summary["steps"], 1)
                 row = {
                     "dt": dt, "integrator": integrator, "preconditioner": pc or "", "jvp": jvp or "",
@@ -88,11 +103,11 @@ def main():
         writer.writerows(rows)
     with open(os.path.join(OUT, "implicit_sweep.md"), "w") as f:
         f.write("Stiff impulse (E = 2e6), %d particles, %.3g s simulated, median of %d run(s)\n\n"
-                % (rows[0]["particles"], args.time, args.repeats))
+                % (max(r["particles"] for r in rows), args.time, args.repeats))
         f.write("| dt | integrator | preconditioner | jvp | steps | rejected | Newton/step | GMRES/step | ms/step |\n")
         f.write("|---|---|---|---|---|---|---|---|---|\n")
         for r in rows:
-            status = " (diverged)" if r["diverged"] else ""
+            status = {True: " (diverged)", "timeout": " (timeout)"}.get(r["diverged"], "")
             f.write("| %g | %s%s | %s | %s | %d | %d | %.2f | %.1f | %.1f |\n"
                     % (r["dt"], r["integrator"], status, r["preconditioner"], r["jvp"], r["steps"], r["rejected"],
                        r["newton_per_step"], r["gmres_per_step"], r["wall_per_step_ms"]))

@@ -52,6 +52,7 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   j["integrator"] = s.integrator;
   j["particles"] = s.particle_count;
   j["dt"] = s.base_dt;
+  j["cfl_dt_estimate"] = s.cfl_dt;
   j["min_dt"] = s.min_dt;
   j["steps"] = s.steps;
   j["rejected_steps"] = s.rejected_steps;
@@ -120,6 +121,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   summary.base_dt = scene.substep_dt;
   summary.min_dt = scene.substep_dt;
   summary.particle_count = state.particles.count;
+  summary.cfl_dt = integrator->cfl_dt();
   const double mass_total = total_mass(state.particles);
   const bool writing = !options.out_dir.empty() && scene.output.write_frames;
   std::unique_ptr<FrameWriter> writer;

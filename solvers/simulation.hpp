@@ -32,6 +32,7 @@ struct StepRecord {
 struct RunSummary {
   std::string integrator;
   double base_dt = 0, min_dt = 0, simulated_time = 0, wall_seconds = 0;
+  double cfl_dt = 0; // the explicit CFL step estimate of the initial state
   int steps = 0, rejected_steps = 0, frames_written = 0;
   bool diverged = false;
   std::string failure;

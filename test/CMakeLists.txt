@@ -41,3 +41,9 @@ ipg_bad_scene(cli_outside_grid bad_outside_grid.json "scene error.*particles\\[0
 # The default scene runs end to end and writes its frames.
 add_test(NAME cli_jelly_drop_short COMMAND jelly_drop --frames 3 --quiet --out ${CMAKE_CURRENT_BINARY_DIR}/jelly_short)
 set_tests_properties(cli_jelly_drop_short PROPERTIES PASS_REGULAR_EXPRESSION "ok: [0-9]+ steps, 4 frames" LABELS cli)
+
+# The stiff-impulse scene file runs with the implicit integrator at 20x the base step.
+add_test(NAME cli_stiff_impulse_implicit
+         COMMAND ipg-sim ${PROJECT_SOURCE_DIR}/scenes/stiff_impulse.json --dt 2e-3 --frames 1 --quiet
+                 --out ${CMAKE_CURRENT_BINARY_DIR}/stiff_impulse)
+set_tests_properties(cli_stiff_impulse_implicit PROPERTIES PASS_REGULAR_EXPRESSION "ok: 20 steps, 2 frames" LABELS cli)

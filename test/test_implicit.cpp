@@ -4,6 +4,7 @@
 #include "solvers/simulation.hpp"
 #include "test/test_helpers.hpp"
 #include <cmath>
+#include <fstream>
 #include <gtest/gtest.h>
 #include <map>
 #include <random>
@@ -413,5 +414,81 @@ TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
     std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max relative asymmetry %.2e\n",
                 std::sqrt(err / ref), pattern.nonzeros, asym);
     EXPECT_LT(std::sqrt(err / ref), 1e-12);
+  }
+}
+
+// A raw ParameterList file reaches Belos: capping GMRES at one iteration per solve
+// shows in the telemetry. A broken file is reported naming the key.
+TEST(Implicit, ParameterFilePassesThroughToBelos) {
+  const std::string path = "implicit_overrides.xml";
+  {
+    std::ofstream xml(path);
+    xml << "<ParameterList name=\"overrides\">\n"
+           "  <ParameterList name=\"Belos\">\n"
+           "    <Parameter name=\"Maximum Iterations\" type=\"int\" value=\"1\"/>\n"
+           "  </ParameterList>\n"
+           "</ParameterList>\n";
+  }
+  SceneDescription scene = test_support::cube_scene(1e5, 1e-2);
+  scene.integrator = Integrator::Implicit;
+  scene.implicit.parameter_file = path;
+  scene.implicit.max_newton = 60;
+  scene.shapes[0].velocity = {0, 0, -0.5};
+  SimulationState state(scene);
+  set_uniform_stretch(state.particles, 1.05);
+  auto solver = make_implicit_solver(state);
+  const StepOutcome out = solver->step(0.0, scene.substep_dt);
+  EXPECT_GT(out.newton_iterations, 0);
+  EXPECT_LE(out.linear_iterations, out.newton_iterations);
+
+  std::ofstream(path) << "<ParameterList name=\"broken\"><Parameter name=";
+  SimulationState other(scene);
+  try {
+    make_implicit_solver(other);
+    FAIL() << "a malformed parameter file was accepted";
+  } catch (const SceneError& e) {
+    EXPECT_EQ(e.key, "implicit.parameter_file");
+  }
+}
+
+// enforce_particle_translation: the selected particles move with the prescribed
+// velocity in both integrators (the implicit one makes their nodes Dirichlet).
+TEST(Implicit, PrescribedParticleTranslationInBothIntegrators) {
+  for (Integrator integrator : {Integrator::Explicit, Integrator::Implicit}) {
+    SceneDescription scene = test_support::cube_scene(1e4, 1e-3);
+    scene.integrator = integrator;
+    scene.n_grid = 40;
+    scene.shapes[0].half_size = {0.3, 0.15, 0.15};
+    BoundaryCondition pull;
+    pull.kind = BoundaryKind::EnforceParticleTranslation;
+    pull.point = {1.2, 1.0, 1.2};
+    pull.size = {0.1, 0.2, 0.2};
+    pull.velocity = {0.2, 0.0, 0.0};
+    scene.boundary_conditions = {pull};
+    SimulationState state(scene);
+    auto solver = integrator == Integrator::Implicit ? make_implicit_solver(state)
+                                                     : std::unique_ptr<TimeIntegrator>(new ExplicitSolver(state));
+    const std::vector<double> x0 = host_positions(state.particles);
+    for (int n = 0; n < 50; ++n)
+      ASSERT_TRUE(solver->step(n * 1e-3, 1e-3).converged);
+    const std::vector<double> x = host_positions(state.particles);
+    double pulled = 0, far = 0;
+    int n_pulled = 0, n_far = 0;
+    for (int i = 0; i < state.particles.count; ++i) {
+      const double dx = x[3 * i] - x0[3 * i];
+      if (std::abs(x0[3 * i] - 1.25) < 0.03) {
+        pulled += dx;
+        ++n_pulled;
+      }
+      if (x0[3 * i] < 0.75) {
+        far += dx;
+        ++n_far;
+      }
+    }
+    ASSERT_GT(n_pulled, 0);
+    ASSERT_GT(n_far, 0);
+    // The held end moves 0.2 m/s x 0.05 s = 1 cm; the free end lags behind.
+    EXPECT_NEAR(pulled / n_pulled, 0.01, 1.5e-3) << (integrator == Integrator::Implicit ? "implicit" : "explicit");
+    EXPECT_LT(far / n_far, 0.8 * pulled / n_pulled);
   }
 }
