@@ -1,20 +1,10 @@
 #include "kernels/transfers.hpp"
 #include "kernels/bspline.hpp"
 #include "kernels/constitutive.hpp"
+#include "kernels/view_access.hpp"
 
 namespace ipg {
 namespace {
-
-KOKKOS_INLINE_FUNCTION Vec3 row3(const DeviceView<double* [3]>& view, int i) {
-  return vec3(view(i, 0), view(i, 1), view(i, 2));
-}
-KOKKOS_INLINE_FUNCTION Mat3 mat3_at(const DeviceView<double* [3][3]>& view, int i) {
-  Mat3 r;
-  for (int a = 0; a < 3; ++a)
-    for (int b = 0; b < 3; ++b)
-      r(a, b) = view(i, a, b);
-  return r;
-}
 
 // Kirchhoff stress tau = P F^T; no-op model for grids without stress.
 struct NoStress {};

@@ -37,10 +37,8 @@ public:
     v_->putScalar(gamma);
     return *this;
   }
-  NOX::Abstract::Vector& random(bool use_seed, int seed) override {
-    if (use_seed) v_->randomize(-1.0, 1.0); // Tpetra seeds internally; seed kept for the interface
-    (void)seed;
-    v_->randomize();
+  NOX::Abstract::Vector& random(bool /*use_seed*/, int /*seed*/) override {
+    v_->randomize(); // Tpetra seeds its own generator
     return *this;
   }
   NOX::Abstract::Vector& abs(const NOX::Abstract::Vector& y) override {

@@ -421,7 +421,7 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
                        {"ilu_level", 1},
                        {"max_newton", 12},
                        {"carry_acceleration", false}};
-  scene["output"] = {{"render_png", true}, {"png_size", 512}};
+  scene["output"] = {{"write_xdmf", false}, {"png_size", 512}};
   const SceneDescription parsed = parse_scene_json(scene.dump());
   EXPECT_EQ(parsed.integrator, Integrator::Implicit);
   EXPECT_EQ(parsed.shape_function, ShapeFunction::CubicBSpline);
@@ -432,8 +432,12 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   EXPECT_EQ(parsed.implicit.ilu_level, 1);
   EXPECT_EQ(parsed.implicit.max_newton, 12);
   EXPECT_FALSE(parsed.implicit.carry_acceleration);
-  EXPECT_TRUE(parsed.output.render_png);
+  EXPECT_FALSE(parsed.output.write_xdmf);
   EXPECT_EQ(parsed.output.png_size, 512);
+
+  json render = scene; // rendering is not built yet: a clear error, not silence
+  render["output"]["render_png"] = true;
+  EXPECT_EQ(error_of(render).key, "output.render_png");
 
   json beta = scene;
   beta["implicit"]["beta"] = 0.0;
