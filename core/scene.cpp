@@ -245,8 +245,8 @@ void validate_implicit(const ImplicitSettings& implicit) {
 } // namespace
 
 void validate_scene(const SceneDescription& scene) {
-  // Rendering is not built yet: say so instead of silently writing no images.
-  require(!scene.output.render_png, "output.render_png", "frame rendering to PNG is not implemented yet");
+  require(scene.output.png_size >= 16 && scene.output.png_size <= 8192, "output.png_size",
+          "must be in [16, 8192]");
   require(!scene.name.empty(), "name", "must not be empty");
 
   require_positive(scene.substep_dt, "substep_dt");

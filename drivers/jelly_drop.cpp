@@ -27,6 +27,7 @@ ipg::SceneDescription jelly_drop() {
   ipg::BoundaryCondition walls;
   walls.kind = ipg::BoundaryKind::BoundingBox;
   scene.boundary_conditions = {walls};
+  scene.output.render_png = true; // images/frame_NNNNNN.png: a side view of the drop
   return scene;
 }
 

@@ -60,6 +60,7 @@ ipg::SceneDescription stiff_impulse() {
   ipg::BoundaryCondition walls;
   walls.kind = ipg::BoundaryKind::BoundingBox;
   scene.boundary_conditions = {fixed_pot, strike, walls};
+  scene.output.render_png = true;
   return scene;
 }
 

@@ -1,5 +1,7 @@
 #include "solvers/simulation.hpp"
 #include "core/frame_writer.hpp"
+#include "core/png_writer.hpp"
+#include "core/splat_preview.hpp"
 #include "core/summary_writer.hpp"
 #include "solvers/integrator_factory.hpp"
 #include "solvers/simulation_state.hpp"
@@ -69,7 +71,7 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
 
 } // namespace
 
-void write_state_frame(const SimulationState& state, const std::string& /*out_dir*/, int index, double time,
+void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
                        FrameWriter& writer) {
   const Particles& p = state.particles;
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
@@ -107,6 +109,23 @@ void write_state_frame(const SimulationState& state, const std::string& /*out_di
   frame.volume = volume.data();
   frame.material = material.data();
   writer.write(frame);
+  if (state.scene.output.render_png) {
+    auto colour = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.colour);
+    auto opacity = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.opacity);
+    SplatInput splats;
+    splats.count = p.count;
+    splats.x = x.data();
+    splats.cov = cov.data();
+    splats.colour = colour.data();
+    splats.colour_stride = p.colour_coefficients;
+    splats.opacity = opacity.data();
+    splats.domain = state.grid.lim;
+    const int size = state.scene.output.png_size;
+    char name[64];
+    std::snprintf(name, sizeof name, "/images/frame_%06d.png", index);
+    std::filesystem::create_directories(out_dir + "/images");
+    write_png_rgb(out_dir + name, size, size, render_splat_preview(splats, size));
+  }
 }
 
 RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options) {

@@ -15,6 +15,7 @@
 
 #include "core/frame_writer.hpp"
 #include "core/png_writer.hpp"
+#include "core/splat_preview.hpp"
 #include "core/summary_writer.hpp"
 
 namespace fs = std::filesystem;
@@ -336,4 +337,33 @@ TEST_F(IoTest, SummaryJsonRoundTripsPrettyPrinted) {
   // Rewriting replaces the file whole.
   write_json_atomically(path.string(), nlohmann::json{{"frames", 1}});
   EXPECT_EQ(nlohmann::json::parse(read_file(path)), (nlohmann::json{{"frames", 1}}));
+}
+
+// The splat preview draws a particle where it is, in its colour, over white.
+TEST(SplatPreview, DrawsParticleAtItsProjectedPosition) {
+  const double x[6] = {0.5, 1.0, 1.5, 1.5, 1.9, 0.5}; // two particles (x, y, z)
+  double cov[18] = {};
+  for (int p = 0; p < 2; ++p)
+    for (int d = 0; d < 3; ++d)
+      cov[9 * p + 4 * d] = 0.08 * 0.08;
+  const float colour[6] = {1.0f, 0.0f, 0.0f, 0.0f, 0.0f, 1.0f};
+  ipg::SplatInput in;
+  in.count = 2;
+  in.x = x;
+  in.cov = cov;
+  in.colour = colour;
+  in.domain = 2.0;
+  const int w = 64;
+  const std::vector<unsigned char> img = ipg::render_splat_preview(in, w);
+  ASSERT_EQ(img.size(), static_cast<std::size_t>(3 * w * w));
+  auto pixel = [&](double px, double pz, int k) {
+    const int col = static_cast<int>(px / 2.0 * w), row = static_cast<int>((2.0 - pz) / 2.0 * w);
+    return img[3 * (row * w + col) + k];
+  };
+  EXPECT_GT(pixel(0.5, 1.5, 0), 200); // red particle: red stays,
+  EXPECT_LT(pixel(0.5, 1.5, 1), 60);  // green and blue go
+  EXPECT_GT(pixel(1.5, 0.5, 2), 200); // blue particle
+  EXPECT_LT(pixel(1.5, 0.5, 0), 60);
+  EXPECT_EQ(pixel(1.0, 1.0, 0), 255); // empty space is white
+  EXPECT_EQ(pixel(1.0, 1.0, 2), 255);
 }

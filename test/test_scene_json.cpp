@@ -435,9 +435,9 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   EXPECT_FALSE(parsed.output.write_xdmf);
   EXPECT_EQ(parsed.output.png_size, 512);
 
-  json render = scene; // rendering is not built yet: a clear error, not silence
-  render["output"]["render_png"] = true;
-  EXPECT_EQ(error_of(render).key, "output.render_png");
+  json render = scene;
+  render["output"]["png_size"] = 4;
+  EXPECT_EQ(error_of(render).key, "output.png_size");
 
   json beta = scene;
   beta["implicit"]["beta"] = 0.0;
