@@ -12,7 +12,6 @@ struct Grid {
 
   Grid() = default;
   Grid(int cells, double domain) : n(cells), lim(domain), h(domain / cells), inv_h(cells / domain) {}
-  KOKKOS_INLINE_FUNCTION int nodes_per_axis() const { return n + 1; }
   KOKKOS_INLINE_FUNCTION int node_count() const { return (n + 1) * (n + 1) * (n + 1); }
   KOKKOS_INLINE_FUNCTION int node_index(int i, int j, int k) const { return (i * (n + 1) + j) * (n + 1) + k; }
   KOKKOS_INLINE_FUNCTION void node_ijk(int id, int& i, int& j, int& k) const {

@@ -40,6 +40,15 @@ void scatter_free_to_nodes(const ImplicitGrid& ig, const ConstFreeVector& x,
       KOKKOS_LAMBDA(const int i) { field(node(i), comp(i)) = x(i); });
 }
 
+// Zeroes a node field at the free DOFs only: scatters may leave other entries
+// stale, but nothing reads them.
+void zero_free_entries(const ImplicitGrid& ig, const DeviceView<double* [3]>& field) {
+  auto node = ig.free_dof_node, comp = ig.free_dof_component;
+  Kokkos::parallel_for(
+      "ipg::zero_free_entries", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
+      KOKKOS_LAMBDA(const int i) { field(node(i), comp(i)) = 0.0; });
+}
+
 } // namespace
 
 void ImplicitGrid::allocate(const Grid& grid) {
@@ -54,6 +63,7 @@ void ImplicitGrid::allocate(const Grid& grid) {
   force = decltype(force)("implicit.force", n);
   dof = decltype(dof)("implicit.dof", n);
   Kokkos::deep_copy(dof, kInactiveDof);
+  previous_dof = decltype(previous_dof)("implicit.previous_dof", n);
   free_node_index = decltype(free_node_index)("implicit.free_node_index", n);
   block_inverse = decltype(block_inverse)("implicit.block_inverse", n);
   paper_diagonal = decltype(paper_diagonal)("implicit.paper_diagonal", n);
@@ -97,8 +107,10 @@ void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitG
 bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig, const NewmarkParameters& nm,
                    const GridBoundaryList& boundaries, int boundary_count, bool prescribed) {
   const int nodes = grid.node_count();
-  DeviceView<int* [3]> previous("implicit.previous_dof", nodes);
-  Kokkos::deep_copy(previous, ig.dof);
+  Kokkos::deep_copy(ig.previous_dof, ig.dof);
+  auto previous = ig.previous_dof;
+  // Directions are scattered onto free DOFs only; the rest stay zero all step.
+  Kokkos::deep_copy(ig.direction, 0.0);
   auto mass = fields.mass, pmass = fields.prescribed_mass;
   auto pmomentum = fields.prescribed_momentum;
   auto v_n = ig.v_n, f_ext = ig.f_ext, v_hist = ig.v_hist, du = ig.du;
@@ -197,16 +209,6 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
         if (is_free) ++offset;
       },
       free_total);
-  int fixed_total = 0, active_total = 0;
-  Kokkos::parallel_reduce(
-      "ipg::count_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes),
-      KOKKOS_LAMBDA(const int node, int& fixed_count, int& active_count) {
-        if (dof(node, 0) == kInactiveDof) return;
-        ++active_count;
-        for (int d = 0; d < 3; ++d)
-          fixed_count += dof(node, d) == kFixedDof;
-      },
-      fixed_total, active_total);
   int changed = 0;
   Kokkos::parallel_reduce(
       "ipg::compare_dof_layout", Kokkos::RangePolicy<ExecSpace>(0, nodes),
@@ -217,8 +219,6 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
       changed);
   const bool layout_changed = changed != 0 || free_total != ig.free_dofs;
   ig.free_dofs = free_total;
-  ig.fixed_dofs = fixed_total;
-  ig.active_nodes = active_total;
   if (layout_changed || ig.free_dof_node.extent(0) != static_cast<std::size_t>(free_total)) {
     ig.free_dof_node = DeviceView<int*>("implicit.free_dof_node", free_total);
     ig.free_dof_component = DeviceView<int*>("implicit.free_dof_component", free_total);
@@ -335,7 +335,7 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
                                       const ConstFreeVector& du_free, const FreeVector& gradient,
                                       bool want_energy) {
   scatter_free_to_nodes(ig, du_free, ig.du);
-  Kokkos::deep_copy(ig.force, 0.0);
+  zero_free_entries(ig, ig.force);
   InternalForceResult result;
   result.min_J = 1e300;
   for (const MaterialRange& range : materials) {
@@ -430,9 +430,8 @@ KOKKOS_INLINE_FUNCTION Mat3 tangent_times(const DeviceView<double* [9][9]>& tang
 void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
                    const ImplicitParticles& ip, const NewmarkParameters& nm, const ConstFreeVector& p_free,
                    const FreeVector& y) {
-  Kokkos::deep_copy(ig.direction, 0.0); // fixed DOFs carry no direction
-  scatter_free_to_nodes(ig, p_free, ig.direction);
-  Kokkos::deep_copy(ig.force, 0.0);
+  scatter_free_to_nodes(ig, p_free, ig.direction); // zero elsewhere (classify_dofs)
+  zero_free_entries(ig, ig.force);
   auto x = particles.x;
   auto f_n = particles.F;
   auto volume0 = particles.volume0;

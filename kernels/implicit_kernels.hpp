@@ -37,16 +37,19 @@ constexpr int kFixedDof = -1;
 struct ImplicitGrid {
   DeviceView<double*> mass; // the P2G node mass (shared with GridFields)
   DeviceView<double*[3]> v_n, a_n, f_ext, du_star, v_hist;
-  DeviceView<double* [3]> du;                         // current trial increment (fixed DOFs prescribed)
-  DeviceView<double* [3]> direction;                  // a Krylov direction, scattered to nodes
-  DeviceView<double* [3]> force;                      // scatter target: -f_int or its differential
+  DeviceView<double* [3]> du; // current trial increment (fixed DOFs prescribed)
+  // A Krylov direction scattered to nodes; zero off the free DOFs (set per step).
+  DeviceView<double* [3]> direction;
+  // Scatter target: -f_int or its differential; only free-DOF entries are read.
+  DeviceView<double* [3]> force;
   DeviceView<int* [3]> dof;                           // free index, kFixedDof or kInactiveDof
+  DeviceView<int* [3]> previous_dof;                  // the previous step's, to detect layout changes
   DeviceView<int*> free_node_index;                   // node -> index among nodes with a free DOF, or -1
   DeviceView<int*> free_dof_node, free_dof_component; // free DOF -> (node, component)
   DeviceView<int*> free_nodes;                        // nodes with at least one free DOF
   DeviceView<double* [3][3]> block_inverse;           // per free node (preconditioner)
   DeviceView<double*> paper_diagonal;                 // per node (preconditioner)
-  int free_dofs = 0, fixed_dofs = 0, active_nodes = 0, free_node_count = 0;
+  int free_dofs = 0, free_node_count = 0;
 
   void allocate(const Grid& grid);
 };

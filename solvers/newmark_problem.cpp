@@ -123,7 +123,6 @@ void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string&
 
 void NewmarkProblem::apply_jacobian(const ConstFreeVector& p, const FreeVector& y) {
   auto timer = timers_.scope("jacobian_products");
-  ++jacobian_products_;
   if (settings_.jvp == "exact") {
     apply_hessian(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_, newmark_, p, y);
     Kokkos::fence();

@@ -17,8 +17,6 @@ public:
   // free-DOF layout changed since the previous step.
   bool begin_step(double t, double dt);
   int free_dofs() const { return grid_.free_dofs; }
-  const ImplicitGrid& grid_state() const { return grid_; }
-  const NewmarkParameters& newmark() const { return newmark_; }
 
   void predictor(const FreeVector& x) const;
   // g = G(x); also leaves F_trial at x on the particles' trial state.
@@ -39,8 +37,6 @@ public:
   // G2P with the converged increment (recomputes F_trial at x first).
   void commit(const ConstFreeVector& x);
 
-  int jacobian_products() const { return jacobian_products_; }
-
 private:
   SimulationState& state_;
   PhaseTimers& timers_;
@@ -53,7 +49,6 @@ private:
   bool trial_valid_ = false;
   bool trial_state_is(const ConstFreeVector& x) const;
   bool acceleration_initialised_ = false;
-  int jacobian_products_ = 0;
 };
 
 } // namespace ipg

@@ -172,12 +172,8 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
           summary.failure = "step at t = " + std::to_string(t) + " s failed: " + outcome.failure;
           if (summary.integrator != "explicit")
             summary.failure += " (after " + std::to_string(halvings) + " step halvings)";
-          if (summary.integrator == "explicit" && !options.stop_on_divergence) {
-            // Benchmarks keep going on a diverged explicit run to measure BMF.
-          } else {
-            summary.diverged = true;
-            break;
-          }
+          summary.diverged = true;
+          break;
         } else {
           ++summary.rejected_steps;
           ++rejected_since_accept;

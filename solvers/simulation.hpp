@@ -14,9 +14,8 @@ namespace ipg {
 struct SimulationState;
 
 struct RunOptions {
-  std::string out_dir;            // empty: write nothing
-  bool progress = true;           // progress lines on stderr
-  bool stop_on_divergence = true; // explicit: stop at the first non-finite state
+  std::string out_dir;  // empty: write nothing
+  bool progress = true; // progress lines on stderr
   // Called after every accepted step (benchmarks read the state here).
   std::function<void(const SimulationState&, double t)> on_step;
 };
