@@ -1,2 +1,10 @@
-add_executable(explicit_throughput explicit_throughput.cpp)
-target_link_libraries(explicit_throughput PRIVATE ipg_solvers ipg_warnings)
+# The benchmark harness (benchmarks/README.md): shared metrics, reference problems,
+# and one executable per experiment. None of it includes the Trilinos solvers.
+add_library(ipg_bench STATIC bench_common.cpp reference_problems.cpp)
+target_include_directories(ipg_bench PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(ipg_bench PUBLIC ipg_solvers ipg_scenes PRIVATE ipg_warnings)
+
+foreach(name stability_sweep bar_vibration cantilever rigid_motion scaling)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE ipg_bench ipg_warnings)
+endforeach()

@@ -17,6 +17,16 @@ int SceneDescription::steps_per_frame() const {
   return static_cast<int>(steps);
 }
 
+void rescale_time_step(SceneDescription& scene, double dt) {
+  if (!(dt > 0)) throw SceneError("substep_dt", "must be > 0");
+  const double scale = scene.substep_dt / dt;
+  for (BoundaryCondition& bc : scene.boundary_conditions)
+    if (bc.kind == BoundaryKind::ParticleImpulse)
+      for (double& f : bc.force)
+        f *= scale;
+  scene.substep_dt = dt;
+}
+
 namespace {
 
 // Keeps a one-line check per rule below.

@@ -147,6 +147,10 @@ struct SceneError : std::runtime_error {
       : std::runtime_error(key_path + ": " + message), key(key_path) {}
 };
 
+// Sets the base step to dt keeping each impulse's total impulse: an impulse acts for
+// num_dt steps, so its force scales by old/new dt (the paper's time-step sweep).
+void rescale_time_step(SceneDescription& scene, double dt);
+
 // Checks values (E > 0, 0 <= nu < 0.5, dt > 0, ...) independent of the source.
 void validate_scene(const SceneDescription& scene);
 

@@ -1,5 +1,9 @@
+# The scenes modelled on the paper's (shared by the drivers and the benchmarks).
+add_library(ipg_scenes STATIC scenes.cpp)
+target_link_libraries(ipg_scenes PUBLIC ipg_core PRIVATE ipg_warnings)
+
 add_library(ipg_driver_common STATIC driver_common.cpp)
-target_link_libraries(ipg_driver_common PUBLIC ipg_solvers PRIVATE ipg_warnings)
+target_link_libraries(ipg_driver_common PUBLIC ipg_solvers ipg_scenes PRIVATE ipg_warnings)
 
 function(ipg_driver name source)
   add_executable(${name} ${source})
@@ -9,3 +13,5 @@ endfunction()
 ipg_driver(ipg-sim ipg_sim.cpp)
 ipg_driver(jelly_drop jelly_drop.cpp)
 ipg_driver(stiff_impulse stiff_impulse.cpp)
+ipg_driver(pillow_drop pillow_drop.cpp)
+ipg_driver(bread_tear bread_tear.cpp)

@@ -74,16 +74,7 @@ void apply_overrides(SceneDescription& scene, const DriverArguments& args) {
     scene.integrator = Integrator::Implicit;
   else if (!args.integrator.empty())
     throw SceneError("--integrator", "expected explicit or implicit, got '" + args.integrator + "'");
-  if (args.dt != 0 && args.dt != scene.substep_dt) {
-    // An impulse acts for num_dt steps: scale its force by old/new dt so that the
-    // total impulse stays the same (the paper's time-step sweep protocol).
-    const double scale = scene.substep_dt / args.dt;
-    for (BoundaryCondition& bc : scene.boundary_conditions)
-      if (bc.kind == BoundaryKind::ParticleImpulse)
-        for (double& f : bc.force)
-          f *= scale;
-    scene.substep_dt = args.dt;
-  }
+  if (args.dt != 0) rescale_time_step(scene, args.dt);
   if (args.frames >= 0) scene.frame_num = args.frames;
   if (!args.preconditioner.empty()) scene.implicit.preconditioner = args.preconditioner;
   if (!args.jvp.empty()) scene.implicit.jvp = args.jvp;

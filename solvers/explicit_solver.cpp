@@ -65,7 +65,8 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
   if (!std::isfinite(vmax)) {
     outcome.converged = false;
     outcome.failure = "explicit step produced non-finite velocities (dt = " + std::to_string(dt) +
-                      " s exceeds the stable step; CFL estimate " + std::to_string(cfl_dt()) + " s)";
+                      " s exceeds the stable step; initial CFL estimate " + std::to_string(initial_cfl_dt_) +
+                      " s)";
   }
   return outcome;
 }

@@ -7,7 +7,7 @@ namespace ipg {
 
 class ExplicitSolver : public TimeIntegrator {
 public:
-  explicit ExplicitSolver(SimulationState& state) : state_(state) {}
+  explicit ExplicitSolver(SimulationState& state) : state_(state), initial_cfl_dt_(state.cfl_dt()) {}
   std::string name() const override { return "explicit"; }
   // One step of size dt; with scene.auto_substep it sub-steps to a CFL-safe size.
   StepOutcome step(double t, double dt) override;
@@ -17,6 +17,7 @@ public:
 private:
   StepOutcome single_step(double t, double dt);
   SimulationState& state_;
+  double initial_cfl_dt_; // for messages: a diverged state has no CFL estimate
   int substeps_ = 0;
 };
 

@@ -65,6 +65,7 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   j["newton_iterations"] = s.total_newton;
   j["linear_iterations"] = s.total_linear;
   j["diverged"] = s.diverged;
+  j["timed_out"] = s.timed_out;
   if (!s.failure.empty()) j["failure"] = s.failure;
   return j;
 }
@@ -134,6 +135,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   };
   SimulationState state(scene);
+  if (options.initialise) options.initialise(state);
   std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
   RunSummary summary;
   summary.integrator = integrator->name();
@@ -150,6 +152,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
     write_state_frame(state, options.out_dir, 0, 0.0, *writer);
     ++summary.frames_written;
   }
+  if (options.on_frame) options.on_frame(state, 0, 0.0);
   if (options.progress)
     std::fprintf(stderr, "[ipg] %s: %d particles, %s integrator, dt %.3g s (CFL estimate %.3g s), %d frames\n",
                  scene.name.c_str(), state.particles.count, summary.integrator.c_str(), scene.substep_dt,
@@ -160,9 +163,14 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   int easy_steps = 0, halvings = 0, rejected_since_accept = 0;
   double last_report = -1;
   const double t_final = scene.frame_num * scene.frame_dt;
-  for (int frame = 1; frame <= scene.frame_num && !summary.diverged; ++frame) {
+  for (int frame = 1; frame <= scene.frame_num && !summary.diverged && !summary.timed_out; ++frame) {
     const double t_frame = frame * scene.frame_dt;
     while (t < t_frame - 1e-9 * scene.frame_dt) {
+      if (options.wall_limit_seconds > 0 && elapsed() > options.wall_limit_seconds) {
+        summary.timed_out = true;
+        summary.failure = "stopped at the wall-time limit of " + std::to_string(options.wall_limit_seconds) + " s";
+        break;
+      }
       const double step_dt = std::min(dt, t_frame - t);
       const auto step_start = std::chrono::steady_clock::now();
       StepOutcome outcome = integrator->step(t, step_dt);
@@ -220,7 +228,8 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
                      format_seconds(eta).c_str());
       }
     }
-    if (summary.diverged) break;
+    if (summary.diverged || summary.timed_out) break;
+    if (options.on_frame) options.on_frame(state, frame, t);
     if (writing) {
       auto timer = integrator->timers().scope("output");
       write_state_frame(state, options.out_dir, frame, t, *writer);
@@ -237,8 +246,8 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   }
   if (options.progress) {
     std::fprintf(stderr, "[ipg] %s after %d steps (%d rejected), t = %.4f s, %.2f s wall\n",
-                 summary.diverged ? "STOPPED" : "done", summary.steps, summary.rejected_steps, t,
-                 summary.wall_seconds);
+                 summary.diverged || summary.timed_out ? "STOPPED" : "done", summary.steps, summary.rejected_steps,
+                 t, summary.wall_seconds);
     if (!summary.failure.empty()) std::fprintf(stderr, "[ipg] %s\n", summary.failure.c_str());
   }
   return summary;

@@ -16,8 +16,14 @@ struct SimulationState;
 struct RunOptions {
   std::string out_dir;  // empty: write nothing
   bool progress = true; // progress lines on stderr
-  // Called after every accepted step (benchmarks read the state here).
+  // Called once before the first step, before the integrator sees the state (a
+  // benchmark sets an initial velocity field here).
+  std::function<void(SimulationState&)> initialise;
+  // Called after every accepted step, and at every frame time (frame 0 included).
   std::function<void(const SimulationState&, double t)> on_step;
+  std::function<void(const SimulationState&, int frame, double t)> on_frame;
+  // Stop (summary.timed_out) once a run has taken this many wall seconds; 0: no limit.
+  double wall_limit_seconds = 0;
 };
 
 struct StepRecord {
@@ -33,7 +39,8 @@ struct RunSummary {
   double base_dt = 0, min_dt = 0, simulated_time = 0, wall_seconds = 0;
   double cfl_dt = 0; // the explicit CFL step estimate of the initial state
   int steps = 0, rejected_steps = 0, frames_written = 0;
-  bool diverged = false;
+  bool diverged = false;  // a step failed for good: the run stopped early
+  bool timed_out = false; // stopped at RunOptions::wall_limit_seconds
   std::string failure;
   std::map<std::string, double> phase_seconds;
   std::vector<StepRecord> records;

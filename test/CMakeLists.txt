@@ -47,3 +47,9 @@ add_test(NAME cli_stiff_impulse_implicit
          COMMAND ipg-sim ${PROJECT_SOURCE_DIR}/scenes/stiff_impulse.json --dt 2e-3 --frames 1 --quiet
                  --out ${CMAKE_CURRENT_BINARY_DIR}/stiff_impulse)
 set_tests_properties(cli_stiff_impulse_implicit PROPERTIES PASS_REGULAR_EXPRESSION "ok: 20 steps, 2 frames" LABELS cli)
+
+# Performance checks: the harness's stability and convergence claims, kept short.
+add_executable(perf_checks perf_checks.cpp)
+target_link_libraries(perf_checks PRIVATE ipg_test_main ipg_bench ipg_warnings)
+add_test(NAME perf_checks COMMAND perf_checks)
+set_tests_properties(perf_checks PROPERTIES ENVIRONMENT "OMP_PROC_BIND=false" LABELS perf)

@@ -1,0 +1,122 @@
+// Axial vibration of an elastic bar against the analytic first mode, over grid
+// spacings h and Courant numbers c dt / h, for each method:
+//   bar_vibration --out DIR [--method SPEC]... [--h 0.1,0.05,0.025]
+//       [--courant 8,4,2,1,0.5,0.25] [--ppc 2] [--periods 2]
+// Writes DIR/bar.csv (error norms per run), DIR/bar_orders.csv (observed orders in
+// time, against the same grid's smallest step, and in space at a fixed Courant
+// number, against the analytic solution) and DIR/bar_history/*.csv (q(t)).
+#include "benchmarks/reference_problems.hpp"
+#include <Tpetra_Core.hpp>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+namespace {
+
+using namespace ipg;
+using namespace ipg::bench;
+
+int run(const Flags& flags) {
+  const std::string out = flags.get("out", "");
+  if (out.empty()) flags.fail("--out is required");
+  std::vector<std::string> specs = flags.all("method");
+  if (specs.empty()) specs = {"explicit", "implicit"};
+  const std::vector<double> hs = parse_list(flags.get("h", "0.1,0.05,0.025"), "--h");
+  const std::vector<double> courants = parse_list(flags.get("courant", "8,4,2,1,0.5,0.25"), "--courant");
+  std::filesystem::create_directories(out + "/bar_history");
+  CsvTable table(out + "/bar.csv", {"method", "h", "courant", "dt", "steps_per_period", "status", "max_error",
+                                    "rms_error", "period_error", "time_error", "wall_seconds", "steps", "rejected",
+                                    "newton", "gmres", "particles"});
+  CsvTable orders(out + "/bar_orders.csv", {"method", "kind", "fixed", "order", "points"});
+  for (std::size_t mi = 0; mi < specs.size(); ++mi) {
+    const Method method = parse_method(specs[mi]);
+    std::map<double, std::vector<std::pair<double, double>>> space_errors; // courant -> (h, error)
+    for (double h : hs) {
+      std::vector<BarResult> results;
+      for (double courant : courants) {
+        BarSetup setup;
+        setup.method = method;
+        setup.h = h;
+        setup.courant = courant;
+        setup.particles_per_cell = static_cast<int>(flags.number("ppc", 2));
+        setup.periods = flags.number("periods", 2);
+        std::fprintf(stderr, "[bar] %s h = %g courant = %g\n", method.label.c_str(), h, courant);
+        results.push_back(run_bar(setup));
+        const BarResult& r = results.back();
+        char name[128];
+        std::snprintf(name, sizeof name, "/bar_history/m%zu_h%g_c%g.csv", mi, h, courant);
+        CsvTable history(out + name, {"t", "q", "q_exact"});
+        for (const auto& [t, q, exact] : r.history)
+          history.add({{"t", format_number(t)}, {"q", format_number(q)}, {"q_exact", format_number(exact)}});
+        if (!r.summary.diverged) space_errors[courant].emplace_back(h, r.max_error);
+      }
+      // Temporal error: against the same method on the same grid at the smallest step.
+      std::size_t finest = 0;
+      for (std::size_t i = 0; i < results.size(); ++i)
+        if (results[i].dt < results[finest].dt) finest = i;
+      std::vector<double> dts, time_errors;
+      for (std::size_t i = 0; i < results.size(); ++i) {
+        const BarResult& r = results[i];
+        const bool ok = !r.summary.diverged;
+        std::map<std::string, std::string> row = {{"method", method.label},
+                                                  {"h", format_number(h)},
+                                                  {"courant", format_number(courants[i])},
+                                                  {"dt", format_number(r.dt)},
+                                                  {"steps_per_period", format_number(r.period_exact / r.dt)},
+                                                  {"status", ok ? "ok" : "diverged"},
+                                                  {"wall_seconds", format_number(r.summary.wall_seconds)},
+                                                  {"steps", std::to_string(r.summary.steps)},
+                                                  {"rejected", std::to_string(r.summary.rejected_steps)},
+                                                  {"newton", std::to_string(r.summary.total_newton)},
+                                                  {"gmres", std::to_string(r.summary.total_linear)},
+                                                  {"particles", std::to_string(r.summary.particle_count)}};
+        if (ok) {
+          row["max_error"] = format_number(r.max_error);
+          row["rms_error"] = format_number(r.rms_error);
+          if (std::isfinite(r.period_measured))
+            row["period_error"] = format_number(r.period_measured / r.period_exact - 1);
+          if (i != finest && !results[finest].summary.diverged) {
+            const double e = bar_difference(r, results[finest]);
+            row["time_error"] = format_number(e);
+            dts.push_back(r.dt);
+            time_errors.push_back(e);
+          }
+        }
+        table.add(row);
+      }
+      orders.add({{"method", method.label},
+                  {"kind", "time"},
+                  {"fixed", "h=" + format_number(h)},
+                  {"order", format_number(fitted_order(dts, time_errors))},
+                  {"points", std::to_string(dts.size())}});
+    }
+    for (const auto& [courant, points] : space_errors) {
+      std::vector<double> h, e;
+      for (const auto& [hi, ei] : points) {
+        h.push_back(hi);
+        e.push_back(ei);
+      }
+      orders.add({{"method", method.label},
+                  {"kind", "space"},
+                  {"fixed", "courant=" + format_number(courant)},
+                  {"order", format_number(fitted_order(h, e))},
+                  {"points", std::to_string(h.size())}});
+    }
+  }
+  std::fprintf(stderr, "[bar] wrote %s/bar.csv, %s/bar_orders.csv\n", out.c_str(), out.c_str());
+  return 0;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+  Tpetra::ScopeGuard tpetra(&argc, &argv);
+  const Flags flags(argc, argv, {"out", "method", "h", "courant", "ppc", "periods"},
+                    "--out DIR [--method SPEC]... [--h LIST] [--courant LIST] [--ppc N] [--periods P]");
+  try {
+    return run(flags);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,113 @@
+#!/usr/bin/env bash
+# The benchmark harness. One command per experiment, or all of them:
+#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|scaling|report]...
+# Results (CSV), the markdown summary and PNG plots go to benchmarks/results (or
+# $IPG_BENCH_OUT). QUICK=1 runs every experiment at a token size (a smoke test).
+# Runs use $THREADS OpenMP threads (default 2); TIMEOUT caps each stability run [s].
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BUILD="${IPG_BUILD_DIR:-$ROOT/build}"
+BIN="$BUILD/benchmarks"
+OUT="${IPG_BENCH_OUT:-$ROOT/benchmarks/results}"
+THREADS="${THREADS:-2}"
+TIMEOUT="${TIMEOUT:-300}"
+QUICK="${QUICK:-0}"
+REPEATS="${REPEATS:-3}"
+export OMP_PROC_BIND=false
+[[ -x "$BIN/stability_sweep" ]] || bash "$ROOT/scripts/build.sh"
+K=(--kokkos-threads="$THREADS")
+quick() { [[ "$QUICK" == 1 ]]; }
+log() { echo "[bench $(date +%H:%M:%S)] $*"; }
+
+reference() {
+  log "reference problems: bar, cantilever, free fall and spin"
+  if quick; then
+    "$BIN/bar_vibration" --out "$OUT/reference" --h 0.1,0.05 --courant 4,2 --periods 1 "${K[@]}"
+    "$BIN/cantilever" --out "$OUT/reference" --h 0.04 --dt 1e-2 --duration 0.2 "${K[@]}"
+    "$BIN/cantilever" --out "$OUT/reference/explicit" --method explicit --h 0.04 --dt 2.5e-5 --duration 0.02 "${K[@]}"
+    "$BIN/rigid_motion" --out "$OUT/reference" --method implicit --dt 2e-3,1e-3 --duration 0.05 "${K[@]}"
+    "$BIN/rigid_motion" --out "$OUT/reference/explicit" --method explicit --dt 2.5e-4,1.25e-4 --duration 0.05 "${K[@]}"
+    return
+  fi
+  "$BIN/bar_vibration" --out "$OUT/reference" "${K[@]}"
+  "$BIN/cantilever" --out "$OUT/reference" --method implicit --h 0.04,0.02 --dt 5e-3 --duration 0.5 \
+    --damping 30 "${K[@]}"
+  "$BIN/cantilever" --out "$OUT/reference/explicit" --method explicit --h 0.04 --dt 2.5e-5 --duration 0.5 \
+    --damping 30 "${K[@]}"
+  # Each integrator over the steps it can take (explicit: below its stable step).
+  "$BIN/rigid_motion" --out "$OUT/reference" --method implicit --dt 4e-3,2e-3,1e-3,5e-4 --duration 0.25 "${K[@]}"
+  "$BIN/rigid_motion" --out "$OUT/reference/explicit" --method explicit --dt 2.5e-4,1.25e-4,6.25e-5 \
+    --duration 0.25 "${K[@]}"
+}
+
+stability() {
+  local ks="1,2,4,6,8,10,12,14,16,18,20,40,100,200" frames=()
+  quick && ks="1,20" && frames=(--frames 1)
+  for scene in stiff_impulse pillow_drop bread_tear; do
+    log "stability protocol: $scene"
+    "$BIN/stability_sweep" --scene "$scene" --out "$OUT/stability/$scene" --method explicit --method implicit \
+      --ks "$ks" --timeout "$TIMEOUT" "${frames[@]}" "${K[@]}"
+  done
+}
+
+pareto() {
+  # The implicit options as separate curves (the default implicit and explicit
+  # curves come from the stability sweep of the same scene).
+  local ks="2,5,10,20,50" frames=()
+  quick && ks="20" && frames=(--frames 1)
+  log "run time against error: implicit options on stiff_impulse"
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/pareto/stiff_impulse" --ks "$ks" --timeout "$TIMEOUT" \
+    --method implicit:preconditioner=paper_diagonal --method implicit:preconditioner=chebyshev \
+    --method implicit:jvp=fd,preconditioner=chebyshev --method implicit:forcing=constant,linear_tolerance=1e-6 \
+    --method implicit:recompute_acceleration=true \
+    "${frames[@]}" "${K[@]}"
+}
+
+stiffness() {
+  local E="1e3,1e4,1e5,1e6,1e7,1e8" frames=(--frames 3)
+  quick && E="1e4,1e6" && frames=(--frames 1)
+  log "stiffness sweep at dt = 1e-3 on stiff_impulse"
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/stiffness" --ks 10 --E "$E" --timeout "$TIMEOUT" \
+    --method explicit --method implicit "${frames[@]}" "${K[@]}"
+}
+
+scaling() {
+  log "scaling: particles x threads, both integrators (median of $REPEATS)"
+  local sizes=(1e4 1e5 1e6) repeats="$REPEATS"
+  quick && sizes=(1e4) && repeats=1
+  mkdir -p "$OUT/scaling"
+  local csv="$OUT/scaling/scaling.csv"
+  echo "integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres" >"$csv.tmp"
+  for n in "${sizes[@]}"; do
+    for integrator in explicit implicit; do
+      local steps=20
+      [[ $integrator == implicit ]] && steps=5
+      [[ $n == 1e6 ]] && steps=$((steps / 5 > 0 ? steps / 5 : 1))
+      for t in 1 2; do
+        local rows=()
+        for _ in $(seq "$repeats"); do
+          rows+=("$("$BIN/scaling" "$n" "$steps" --integrator "$integrator" --kokkos-threads="$t")")
+        done
+        local median
+        median=$(printf '%s\n' "${rows[@]}" | sort -t, -k6 -g | sed -n "$(((repeats + 1) / 2))p")
+        echo "$median" >>"$csv.tmp"
+        log "$median"
+      done
+    done
+  done
+  mv "$csv.tmp" "$csv"
+}
+
+report() {
+  log "report: $OUT/SUMMARY.md and PNG plots"
+  python3 "$ROOT/benchmarks/report.py" "$OUT"
+}
+
+[[ $# -eq 0 ]] && set -- all
+for experiment in "$@"; do
+  case "$experiment" in
+  all) reference && stability && pareto && stiffness && scaling && report ;;
+  reference | stability | pareto | stiffness | scaling | report) "$experiment" ;;
+  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness scaling report)" >&2; exit 2 ;;
+  esac
+done

@@ -1,0 +1,25 @@
+#pragma once
+// The scenes modelled on the paper's test scenes, built from primitive shapes (no
+// 3DGS model needed). The drivers run them; the benchmarks sweep them.
+//   stiff_impulse: PhysGaussian's ficus: a stiff plant (E = 2e6) with a fixed pot,
+//                  struck once sideways.
+//   pillow_drop:   pillow2sofa: a soft heavy cushion (E = 1e4, nu = 0.3, density
+//                  2000) falling under g = -5 onto a fixed slab.
+//   bread_tear:    bread: a soft block (E = 2e3, nu = 0.3, density 200) whose ends
+//                  are pulled apart at +-0.2 m/s.
+#include "core/scene.hpp"
+#include <string>
+#include <vector>
+
+namespace ipg {
+
+// `particles_per_cell` per axis: 2 is the drivers' resolution, 1 the benchmarks'.
+SceneDescription stiff_impulse_scene(int particles_per_cell = 2);
+SceneDescription pillow_drop_scene(int particles_per_cell = 2);
+SceneDescription bread_tear_scene(int particles_per_cell = 2);
+
+// By name, for the benchmark tools; throws std::invalid_argument on an unknown one.
+SceneDescription stability_scene(const std::string& name, int particles_per_cell);
+std::vector<std::string> stability_scene_names();
+
+} // namespace ipg
