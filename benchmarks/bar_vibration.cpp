@@ -6,7 +6,6 @@
 // time, against the same grid's smallest step, and in space at a fixed Courant
 // number, against the analytic solution) and DIR/bar_history/*.csv (q(t)).
 #include "benchmarks/reference_problems.hpp"
-#include <Tpetra_Core.hpp>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -63,13 +62,8 @@ int run(const Flags& flags) {
                                                   {"courant", format_number(courants[i])},
                                                   {"dt", format_number(r.dt)},
                                                   {"steps_per_period", format_number(r.period_exact / r.dt)},
-                                                  {"status", ok ? "ok" : "diverged"},
-                                                  {"wall_seconds", format_number(r.summary.wall_seconds)},
-                                                  {"steps", std::to_string(r.summary.steps)},
-                                                  {"rejected", std::to_string(r.summary.rejected_steps)},
-                                                  {"newton", std::to_string(r.summary.total_newton)},
-                                                  {"gmres", std::to_string(r.summary.total_linear)},
-                                                  {"particles", std::to_string(r.summary.particle_count)}};
+                                                  {"status", ok ? "ok" : "diverged"}};
+        row.merge(cost_columns(r.summary));
         if (ok) {
           row["max_error"] = format_number(r.max_error);
           row["rms_error"] = format_number(r.rms_error);
@@ -110,13 +104,7 @@ int run(const Flags& flags) {
 } // namespace
 
 int main(int argc, char** argv) {
-  Tpetra::ScopeGuard tpetra(&argc, &argv);
-  const Flags flags(argc, argv, {"out", "method", "h", "courant", "ppc", "periods"},
-                    "--out DIR [--method SPEC]... [--h LIST] [--courant LIST] [--ppc N] [--periods P]");
-  try {
-    return run(flags);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
-  }
+  return ipg::bench::tool_main(argc, argv, {"out", "method", "h", "courant", "ppc", "periods"},
+                               "--out DIR [--method SPEC]... [--h LIST] [--courant LIST] [--ppc N] [--periods P]",
+                               run);
 }

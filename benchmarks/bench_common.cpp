@@ -1,6 +1,7 @@
 #include "benchmarks/bench_common.hpp"
 #include "core/summary_writer.hpp"
 #include "solvers/simulation_state.hpp"
+#include <Tpetra_Core.hpp>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -245,6 +246,24 @@ void Flags::fail(const std::string& problem) const {
   if (!problem.empty()) std::fprintf(stderr, "error: %s\n", problem.c_str());
   std::fprintf(stderr, "%s\n", usage_.c_str());
   std::exit(2);
+}
+
+int tool_main(int argc, char** argv, const std::vector<std::string>& known, const std::string& usage,
+              const std::function<int(const Flags&)>& body) {
+  Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
+  const Flags flags(argc, argv, known, usage);
+  try {
+    return body(flags);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+}
+
+std::map<std::string, std::string> cost_columns(const RunSummary& s) {
+  return {{"wall_seconds", format_number(s.wall_seconds)}, {"steps", std::to_string(s.steps)},
+          {"rejected", std::to_string(s.rejected_steps)},  {"newton", std::to_string(s.total_newton)},
+          {"gmres", std::to_string(s.total_linear)},       {"particles", std::to_string(s.particle_count)}};
 }
 
 } // namespace ipg::bench

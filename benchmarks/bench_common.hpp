@@ -96,4 +96,13 @@ private:
   std::multimap<std::string, std::string> values_;
 };
 
+// A benchmark tool's main: brings up MPI and Kokkos, parses the flags, runs `body`
+// and turns an exception into "error: ..." and exit code 1.
+int tool_main(int argc, char** argv, const std::vector<std::string>& known, const std::string& usage,
+              const std::function<int(const Flags&)>& body);
+
+// The cost columns every run row carries: wall_seconds, steps, rejected, newton,
+// gmres, particles.
+std::map<std::string, std::string> cost_columns(const RunSummary& summary);
+
 } // namespace ipg::bench

@@ -4,7 +4,6 @@
 // Writes DIR/cantilever.csv (tip deflection and error per run) and
 // DIR/cantilever_orders.csv (observed order of the error in h).
 #include "benchmarks/reference_problems.hpp"
-#include <Tpetra_Core.hpp>
 #include <cstdio>
 #include <filesystem>
 
@@ -44,13 +43,8 @@ int run(const Flags& flags) {
                                                   {"dt", format_number(dt)},
                                                   {"status", ok ? "ok" : "diverged"},
                                                   {"euler_bernoulli", format_number(r.euler_bernoulli)},
-                                                  {"timoshenko", format_number(r.timoshenko)},
-                                                  {"wall_seconds", format_number(r.summary.wall_seconds)},
-                                                  {"steps", std::to_string(r.summary.steps)},
-                                                  {"rejected", std::to_string(r.summary.rejected_steps)},
-                                                  {"newton", std::to_string(r.summary.total_newton)},
-                                                  {"gmres", std::to_string(r.summary.total_linear)},
-                                                  {"particles", std::to_string(r.summary.particle_count)}};
+                                                  {"timoshenko", format_number(r.timoshenko)}};
+        row.merge(cost_columns(r.summary));
         if (ok) {
           row["tip_deflection"] = format_number(r.tip_deflection);
           row["relative_error"] = format_number(r.relative_error);
@@ -74,13 +68,7 @@ int run(const Flags& flags) {
 } // namespace
 
 int main(int argc, char** argv) {
-  Tpetra::ScopeGuard tpetra(&argc, &argv);
-  const Flags flags(argc, argv, {"out", "method", "h", "dt", "duration", "damping"},
-                    "--out DIR [--method SPEC]... [--h LIST] [--dt LIST] [--duration S] [--damping RATE]");
-  try {
-    return run(flags);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
-  }
+  return ipg::bench::tool_main(
+      argc, argv, {"out", "method", "h", "dt", "duration", "damping"},
+      "--out DIR [--method SPEC]... [--h LIST] [--dt LIST] [--duration S] [--damping RATE]", run);
 }

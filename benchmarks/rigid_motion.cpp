@@ -4,7 +4,6 @@
 //       [--duration 0.4]
 // Writes DIR/rigid.csv and DIR/rigid_orders.csv (observed orders in dt).
 #include "benchmarks/reference_problems.hpp"
-#include <Tpetra_Core.hpp>
 #include <cstdio>
 #include <filesystem>
 
@@ -20,8 +19,9 @@ int run(const Flags& flags) {
   if (specs.empty()) specs = {"explicit", "implicit"};
   const std::vector<double> dts = parse_list(flags.get("dt", "4e-3,2e-3,1e-3,5e-4,2.5e-4"), "--dt");
   std::filesystem::create_directories(out);
-  CsvTable table(out + "/rigid.csv", {"problem", "method", "dt", "status", "com_error", "angular_momentum_drift",
-                                      "angle_error", "wall_seconds", "steps", "rejected", "newton", "gmres"});
+  CsvTable table(out + "/rigid.csv",
+                 {"problem", "method", "dt", "status", "com_error", "angular_momentum_drift", "angle_error",
+                  "wall_seconds", "steps", "rejected", "newton", "gmres", "particles"});
   CsvTable orders(out + "/rigid_orders.csv", {"problem", "method", "metric", "order", "points"});
   for (const std::string& spec : specs) {
     const Method method = parse_method(spec);
@@ -40,12 +40,8 @@ int run(const Flags& flags) {
         std::map<std::string, std::string> row = {{"problem", problem},
                                                   {"method", method.label},
                                                   {"dt", format_number(dt)},
-                                                  {"status", ok ? "ok" : "diverged"},
-                                                  {"wall_seconds", format_number(r.summary.wall_seconds)},
-                                                  {"steps", std::to_string(r.summary.steps)},
-                                                  {"rejected", std::to_string(r.summary.rejected_steps)},
-                                                  {"newton", std::to_string(r.summary.total_newton)},
-                                                  {"gmres", std::to_string(r.summary.total_linear)}};
+                                                  {"status", ok ? "ok" : "diverged"}};
+        row.merge(cost_columns(r.summary));
         if (ok) {
           row["com_error"] = format_number(r.com_error);
           ok_dts.push_back(dt);
@@ -79,13 +75,6 @@ int run(const Flags& flags) {
 } // namespace
 
 int main(int argc, char** argv) {
-  Tpetra::ScopeGuard tpetra(&argc, &argv);
-  const Flags flags(argc, argv, {"out", "method", "dt", "duration"},
-                    "--out DIR [--method SPEC]... [--dt LIST] [--duration S]");
-  try {
-    return run(flags);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
-  }
+  return ipg::bench::tool_main(argc, argv, {"out", "method", "dt", "duration"},
+                               "--out DIR [--method SPEC]... [--dt LIST] [--duration S]", run);
 }

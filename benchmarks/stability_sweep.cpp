@@ -10,7 +10,6 @@
 #include "benchmarks/bench_common.hpp"
 #include "drivers/scenes.hpp"
 #include "solvers/simulation_state.hpp"
-#include <Tpetra_Core.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -122,13 +121,8 @@ int run(const Flags& flags) {
                                                   {"k", format_number(k)},
                                                   {"dt", format_number(k * kBaseDt)},
                                                   {"status", status},
-                                                  {"wall_seconds", format_number(r.summary.wall_seconds)},
-                                                  {"steps", std::to_string(r.summary.steps)},
-                                                  {"rejected", std::to_string(r.summary.rejected_steps)},
-                                                  {"newton", std::to_string(r.summary.total_newton)},
-                                                  {"gmres", std::to_string(r.summary.total_linear)},
-                                                  {"particles", std::to_string(r.summary.particle_count)},
                                                   {"failure", r.summary.failure}};
+        row.merge(cost_columns(r.summary));
         if (status == "timeout") {
           ++timeouts;
         } else {
@@ -182,15 +176,9 @@ int run(const Flags& flags) {
 } // namespace
 
 int main(int argc, char** argv) {
-  Tpetra::ScopeGuard tpetra(&argc, &argv);
-  const Flags flags(argc, argv,
-                    {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt", "verbose"},
-                    "--scene NAME --out DIR [--method SPEC]... [--ks LIST] [--ppc N] [--frames N] [--E LIST] "
-                    "[--timeout S] [--reference-dt S] [--verbose]");
-  try {
-    return run(flags);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
-  }
+  return ipg::bench::tool_main(
+      argc, argv, {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt", "verbose"},
+      "--scene NAME --out DIR [--method SPEC]... [--ks LIST] [--ppc N] [--frames N] [--E LIST] "
+      "[--timeout S] [--reference-dt S] [--verbose]",
+      run);
 }

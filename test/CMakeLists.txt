@@ -48,6 +48,15 @@ add_test(NAME cli_stiff_impulse_implicit
                  --out ${CMAKE_CURRENT_BINARY_DIR}/stiff_impulse)
 set_tests_properties(cli_stiff_impulse_implicit PROPERTIES PASS_REGULAR_EXPRESSION "ok: 20 steps, 2 frames" LABELS cli)
 
+# The benchmark harness's metrics, and its tools' refusal of a bad method.
+add_executable(test_bench_metrics test_bench_metrics.cpp)
+target_link_libraries(test_bench_metrics PRIVATE ipg_test_main ipg_bench ipg_warnings)
+add_test(NAME test_bench_metrics COMMAND test_bench_metrics)
+set_tests_properties(test_bench_metrics PROPERTIES ENVIRONMENT "OMP_PROC_BIND=false" LABELS unit)
+add_test(NAME cli_bench_bad_method
+         COMMAND stability_sweep --scene stiff_impulse --out ${CMAKE_CURRENT_BINARY_DIR}/bench_bad --method implicit:jvpp=fd)
+set_tests_properties(cli_bench_bad_method PROPERTIES PASS_REGULAR_EXPRESSION "unknown option 'jvpp'" LABELS cli)
+
 # Performance checks: the harness's stability and convergence claims, kept short.
 add_executable(perf_checks perf_checks.cpp)
 target_link_libraries(perf_checks PRIVATE ipg_test_main ipg_bench ipg_warnings)
