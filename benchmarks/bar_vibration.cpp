@@ -15,6 +15,13 @@ namespace {
 using namespace ipg;
 using namespace ipg::bench;
 
+// A run that stayed finite but whose modal error exceeds the amplitude itself has
+// gained energy: unstable, however finite its numbers (explicit beyond its limit).
+std::string bar_status(const BarResult& r) {
+  if (r.summary.diverged) return "diverged";
+  return r.max_error > 1.0 ? "unstable" : "ok";
+}
+
 int run(const Flags& flags) {
   const std::string out = flags.get("out", "");
   if (out.empty()) flags.fail("--out is required");
@@ -47,7 +54,7 @@ int run(const Flags& flags) {
         CsvTable history(out + name, {"t", "q", "q_exact"});
         for (const auto& [t, q, exact] : r.history)
           history.add({{"t", format_number(t)}, {"q", format_number(q)}, {"q_exact", format_number(exact)}});
-        if (!r.summary.diverged) space_errors[courant].emplace_back(h, r.max_error);
+        if (bar_status(r) == "ok") space_errors[courant].emplace_back(h, r.max_error);
       }
       // Temporal error: against the same method on the same grid at the smallest step.
       std::size_t finest = 0;
@@ -56,20 +63,20 @@ int run(const Flags& flags) {
       std::vector<double> dts, time_errors;
       for (std::size_t i = 0; i < results.size(); ++i) {
         const BarResult& r = results[i];
-        const bool ok = !r.summary.diverged;
+        const bool ok = bar_status(r) == "ok";
         std::map<std::string, std::string> row = {{"method", method.label},
                                                   {"h", format_number(h)},
                                                   {"courant", format_number(courants[i])},
                                                   {"dt", format_number(r.dt)},
                                                   {"steps_per_period", format_number(r.period_exact / r.dt)},
-                                                  {"status", ok ? "ok" : "diverged"}};
+                                                  {"status", bar_status(r)}};
         row.merge(cost_columns(r.summary));
         if (ok) {
           row["max_error"] = format_number(r.max_error);
           row["rms_error"] = format_number(r.rms_error);
           if (std::isfinite(r.period_measured))
             row["period_error"] = format_number(r.period_measured / r.period_exact - 1);
-          if (i != finest && !results[finest].summary.diverged) {
+          if (i != finest && bar_status(results[finest]) == "ok") {
             const double e = bar_difference(r, results[finest]);
             row["time_error"] = format_number(e);
             dts.push_back(r.dt);

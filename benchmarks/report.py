@@ -51,12 +51,12 @@ def plot(name, title, xlabel, ylabel, series, logx=True, logy=True, style="lines
     if not series:
         return None
     script = [
-        "set terminal pngcairo size 900,600 noenhanced",
+        "set terminal pngcairo size 1000,750 noenhanced",
         f"set output '{os.path.join(OUT, name)}.png'",
         f"set title '{title}'",
         f"set xlabel '{xlabel}'",
         f"set ylabel '{ylabel}'",
-        "set key outside right",
+        "set key below",
         "set grid",
     ]
     if logx:
@@ -239,8 +239,15 @@ if rigid:
     md.append(table(["problem", "method", "dt", "status", "COM error [m]", "|dL|/|L0|", "angle error [rad]",
                      "wall s"], body))
     orders = rows("reference", "rigid_orders.csv") + rows("reference", "explicit", "rigid_orders.csv")
+    def order_cell(o):
+        # An error at round-off has no order: say so instead of fitting noise.
+        errors = [num(r[o["metric"]]) for r in rigid if r["problem"] == o["problem"] and r["method"] == o["method"]
+                  and num(r[o["metric"]]) is not None]
+        if errors and max(errors) < 1e-9:
+            return f"exact (all below {fmt(max(errors))})"
+        return fmt(o["order"])
     md.append("\nObserved orders in dt:\n\n" + table(["problem", "method", "metric", "order", "points"],
-                                                    [[o["problem"], o["method"], o["metric"], fmt(o["order"]),
+                                                    [[o["problem"], o["method"], o["metric"], order_cell(o),
                                                       o["points"]] for o in orders]))
 
 # --- Scaling ---------------------------------------------------------------------------
