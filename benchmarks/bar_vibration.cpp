@@ -23,10 +23,8 @@ std::string bar_status(const BarResult& r) {
 }
 
 int run(const Flags& flags) {
-  const std::string out = flags.get("out", "");
-  if (out.empty()) flags.fail("--out is required");
-  std::vector<std::string> specs = flags.all("method");
-  if (specs.empty()) specs = {"explicit", "implicit"};
+  const std::string out = flags.required("out");
+  const std::vector<Method> methods = parse_methods(flags, {"explicit", "implicit"});
   const std::vector<double> hs = parse_list(flags.get("h", "0.1,0.05,0.025"), "--h");
   const std::vector<double> courants = parse_list(flags.get("courant", "8,4,2,1,0.5,0.25"), "--courant");
   std::filesystem::create_directories(out + "/bar_history");
@@ -34,8 +32,8 @@ int run(const Flags& flags) {
                                     "rms_error", "period_error", "time_error", "wall_seconds", "steps", "rejected",
                                     "newton", "gmres", "particles"});
   CsvTable orders(out + "/bar_orders.csv", {"method", "kind", "fixed", "order", "points"});
-  for (std::size_t mi = 0; mi < specs.size(); ++mi) {
-    const Method method = parse_method(specs[mi]);
+  for (std::size_t mi = 0; mi < methods.size(); ++mi) {
+    const Method& method = methods[mi];
     std::map<double, std::vector<std::pair<double, double>>> space_errors; // courant -> (h, error)
     for (double h : hs) {
       std::vector<BarResult> results;

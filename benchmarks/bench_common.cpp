@@ -38,6 +38,15 @@ Method parse_method(const std::string& spec) {
   return m;
 }
 
+std::vector<Method> parse_methods(const Flags& flags, const std::vector<std::string>& defaults) {
+  std::vector<std::string> specs = flags.all("method");
+  if (specs.empty()) specs = defaults;
+  std::vector<Method> methods;
+  for (const std::string& spec : specs)
+    methods.push_back(parse_method(spec));
+  return methods;
+}
+
 void apply_method(SceneDescription& scene, const Method& method) {
   scene.integrator = method.integrator;
   ImplicitSettings& s = scene.implicit;
@@ -224,6 +233,11 @@ Flags::Flags(int argc, char** argv, const std::vector<std::string>& known, const
 std::string Flags::get(const std::string& name, const std::string& fallback) const {
   const auto it = values_.find(name);
   return it == values_.end() ? fallback : it->second;
+}
+
+std::string Flags::required(const std::string& name) const {
+  if (!has(name)) fail("--" + name + " is required");
+  return get(name, "");
 }
 
 double Flags::number(const std::string& name, double fallback) const {

@@ -21,6 +21,10 @@ struct Method {
   std::vector<std::pair<std::string, std::string>> options;
 };
 Method parse_method(const std::string& spec); // throws std::invalid_argument
+// Every --method of `flags` (or `defaults` when there is none), all parsed before
+// anything runs so that a bad spec never costs a sweep.
+class Flags;
+std::vector<Method> parse_methods(const Flags& flags, const std::vector<std::string>& defaults);
 void apply_method(SceneDescription& scene, const Method& method);
 
 // Particle positions at every frame time (frame 0 included).
@@ -86,6 +90,7 @@ class Flags {
 public:
   Flags(int argc, char** argv, const std::vector<std::string>& known, const std::string& usage);
   std::string get(const std::string& name, const std::string& fallback) const;
+  std::string required(const std::string& name) const; // fails with the usage when absent
   double number(const std::string& name, double fallback) const;
   std::vector<std::string> all(const std::string& name) const;
   bool has(const std::string& name) const;

@@ -13,10 +13,8 @@ using namespace ipg;
 using namespace ipg::bench;
 
 int run(const Flags& flags) {
-  const std::string out = flags.get("out", "");
-  if (out.empty()) flags.fail("--out is required");
-  std::vector<std::string> specs = flags.all("method");
-  if (specs.empty()) specs = {"implicit"};
+  const std::string out = flags.required("out");
+  const std::vector<Method> methods = parse_methods(flags, {"implicit"});
   const std::vector<double> hs = parse_list(flags.get("h", "0.04,0.02"), "--h");
   const std::vector<double> dts = parse_list(flags.get("dt", "5e-3"), "--dt");
   std::filesystem::create_directories(out);
@@ -24,8 +22,7 @@ int run(const Flags& flags) {
                                            "timoshenko", "relative_error", "last_tenth_change", "wall_seconds",
                                            "steps", "rejected", "newton", "gmres", "particles"});
   CsvTable orders(out + "/cantilever_orders.csv", {"method", "dt", "order", "points"});
-  for (const std::string& spec : specs) {
-    const Method method = parse_method(spec);
+  for (const Method& method : methods) {
     for (double dt : dts) {
       std::vector<double> h_ok, errors;
       for (double h : hs) {

@@ -13,18 +13,15 @@ using namespace ipg;
 using namespace ipg::bench;
 
 int run(const Flags& flags) {
-  const std::string out = flags.get("out", "");
-  if (out.empty()) flags.fail("--out is required");
-  std::vector<std::string> specs = flags.all("method");
-  if (specs.empty()) specs = {"explicit", "implicit"};
+  const std::string out = flags.required("out");
+  const std::vector<Method> methods = parse_methods(flags, {"explicit", "implicit"});
   const std::vector<double> dts = parse_list(flags.get("dt", "4e-3,2e-3,1e-3,5e-4,2.5e-4"), "--dt");
   std::filesystem::create_directories(out);
   CsvTable table(out + "/rigid.csv",
                  {"problem", "method", "dt", "status", "com_error", "angular_momentum_drift", "angle_error",
                   "wall_seconds", "steps", "rejected", "newton", "gmres", "particles"});
   CsvTable orders(out + "/rigid_orders.csv", {"problem", "method", "metric", "order", "points"});
-  for (const std::string& spec : specs) {
-    const Method method = parse_method(spec);
+  for (const Method& method : methods) {
     for (RigidKind kind : {RigidKind::FreeFall, RigidKind::Spin}) {
       const std::string problem = kind == RigidKind::FreeFall ? "free_fall" : "spin";
       std::vector<double> ok_dts, com, momentum, angle;

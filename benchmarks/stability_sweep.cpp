@@ -36,15 +36,9 @@ std::string status_of(const RunSummary& s, const BmfGate& gate) {
 }
 
 int run(const Flags& flags) {
-  const std::string scene_name = flags.get("scene", "");
-  if (scene_name.empty()) flags.fail("--scene is required");
-  const std::string out_dir = flags.get("out", "");
-  if (out_dir.empty()) flags.fail("--out is required");
-  std::vector<std::string> specs = flags.all("method");
-  if (specs.empty()) specs = {"explicit", "implicit"};
-  std::vector<Method> methods;
-  for (const std::string& spec : specs)
-    methods.push_back(parse_method(spec));
+  const std::string scene_name = flags.required("scene");
+  const std::string out_dir = flags.required("out");
+  const std::vector<Method> methods = parse_methods(flags, {"explicit", "implicit"});
   std::vector<double> ks = parse_list(flags.get("ks", "1,2,4,6,8,10,12,14,16,18,20,40,100,200"), "--ks");
   std::sort(ks.begin(), ks.end());
   const int ppc = static_cast<int>(flags.number("ppc", 1));

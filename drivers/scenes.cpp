@@ -28,6 +28,20 @@ BoundaryCondition walls() {
   return bc;
 }
 
+// PhysGaussian's default grid (50 cells over 2 m, h = 0.04), its 1e-4 s base step
+// and 0.04 s frames; the implicit integrator (drivers switch with --integrator).
+SceneDescription paper_scene(const std::string& name, int frames) {
+  SceneDescription scene;
+  scene.name = name;
+  scene.integrator = Integrator::Implicit;
+  scene.n_grid = 50;
+  scene.grid_lim = 2.0;
+  scene.substep_dt = 1e-4;
+  scene.frame_dt = 4e-2;
+  scene.frame_num = frames;
+  return scene;
+}
+
 MaterialParams jelly(double E, double nu, double density) {
   MaterialParams m;
   m.E = E;
@@ -39,14 +53,7 @@ MaterialParams jelly(double E, double nu, double density) {
 } // namespace
 
 SceneDescription stiff_impulse_scene(int particles_per_cell) {
-  SceneDescription scene;
-  scene.name = "stiff_impulse";
-  scene.integrator = Integrator::Implicit;
-  scene.n_grid = 50; // h = 0.04, PhysGaussian's default grid
-  scene.grid_lim = 2.0;
-  scene.substep_dt = 1e-4;
-  scene.frame_dt = 4e-2;
-  scene.frame_num = 5;
+  SceneDescription scene = paper_scene("stiff_impulse", 5);
   scene.grid_v_damping_scale = 0.9999;
   scene.materials = {jelly(2e6, 0.4, 200)};
   ShapeSource pot = box({1.0, 1.0, 0.4}, {0.16, 0.16, 0.12}, particles_per_cell);
@@ -80,14 +87,7 @@ SceneDescription stiff_impulse_scene(int particles_per_cell) {
 }
 
 SceneDescription pillow_drop_scene(int particles_per_cell) {
-  SceneDescription scene;
-  scene.name = "pillow_drop";
-  scene.integrator = Integrator::Implicit;
-  scene.n_grid = 50;
-  scene.grid_lim = 2.0;
-  scene.substep_dt = 1e-4;
-  scene.frame_dt = 4e-2;
-  scene.frame_num = 8; // 0.2 s of fall through 0.1 m, then the landing
+  SceneDescription scene = paper_scene("pillow_drop", 8); // 0.2 s of fall through 0.1 m, then the landing
   scene.gravity = {0, 0, -5};
   scene.materials = {jelly(1e4, 0.3, 2000)};
   scene.shapes = {box({1.0, 1.0, 0.6}, {0.3, 0.2, 0.1}, particles_per_cell)};
@@ -97,14 +97,7 @@ SceneDescription pillow_drop_scene(int particles_per_cell) {
 }
 
 SceneDescription bread_tear_scene(int particles_per_cell) {
-  SceneDescription scene;
-  scene.name = "bread_tear";
-  scene.integrator = Integrator::Implicit;
-  scene.n_grid = 50;
-  scene.grid_lim = 2.0;
-  scene.substep_dt = 1e-4;
-  scene.frame_dt = 4e-2;
-  scene.frame_num = 8;
+  SceneDescription scene = paper_scene("bread_tear", 8);
   scene.materials = {jelly(2e3, 0.3, 200)};
   scene.shapes = {box({1.0, 1.0, 1.0}, {0.32, 0.16, 0.16}, particles_per_cell)};
   BoundaryCondition left, right; // the two hands: the outer 0.12 m of each end
