@@ -63,7 +63,7 @@ void apply_method(SceneDescription& scene, const Method& method) {
     else if (key == "forcing")
       s.forcing = value;
     else if (key == "linear_tolerance")
-      s.linear_tolerance = std::stod(value);
+      s.linear_tolerance = parse_list(value, "method '" + method.label + "': linear_tolerance").front();
     else if (key == "kinematics")
       s.kinematics = value;
     else if (key == "merit")
@@ -242,7 +242,9 @@ std::string Flags::required(const std::string& name) const {
 
 double Flags::number(const std::string& name, double fallback) const {
   if (!has(name)) return fallback;
-  return parse_list(get(name, ""), "--" + name).front();
+  const std::vector<double> values = parse_list(get(name, ""), "--" + name);
+  if (values.size() != 1) fail("--" + name + " takes one number");
+  return values.front();
 }
 
 std::vector<std::string> Flags::all(const std::string& name) const {

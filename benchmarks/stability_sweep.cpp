@@ -131,16 +131,19 @@ int run(const Flags& flags) {
           }
         }
         if (status == "ok" || status == "bmf_fail") {
-          if (self_reference.positions.empty() && k == ks.front()) self_reference = r.frames;
-          const Drift self = drift(r.frames, self_reference, scene.grid_lim);
+          if (k == ks.front()) self_reference = r.frames;
           const Drift versus_reference = drift(r.frames, reference.frames, scene.grid_lim);
-          row["comd"] = format_number(self.comd);
-          row["mwrmsd"] = format_number(self.mwrmsd);
           row["comd_ref"] = format_number(versus_reference.comd);
           row["mwrmsd_ref"] = format_number(versus_reference.mwrmsd);
-          if (gate.pass && !self_reference.positions.empty()) {
-            comd_k.emplace_back(k, self.comd);
-            mwrmsd_k.emplace_back(k, self.mwrmsd);
+          // No self drift when the method's own smallest-k run was lost.
+          if (!self_reference.positions.empty()) {
+            const Drift self = drift(r.frames, self_reference, scene.grid_lim);
+            row["comd"] = format_number(self.comd);
+            row["mwrmsd"] = format_number(self.mwrmsd);
+            if (gate.pass) {
+              comd_k.emplace_back(k, self.comd);
+              mwrmsd_k.emplace_back(k, self.mwrmsd);
+            }
           }
         }
         runs.add(row);
