@@ -12,7 +12,7 @@ option(IPG_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" ON)
 # --- Dependencies -----------------------------------------------------------
 # Trilinos comes from scripts/setup_deps.sh (Debian's source package, built with
 # Kokkos' OpenMP backend); pass -DTrilinos_DIR or CMAKE_PREFIX_PATH.
-find_package(Trilinos REQUIRED COMPONENTS Kokkos KokkosKernels Teuchos Tpetra Belos Ifpack2 NOX)
+find_package(Trilinos REQUIRED COMPONENTS Kokkos KokkosKernels Teuchos Tpetra Belos Ifpack2 NOX MueLu Xpetra Amesos2)
 message(STATUS "Trilinos ${Trilinos_VERSION} from ${Trilinos_DIR}")
 
 # Kokkos must have the OpenMP backend: Debian's own Trilinos is Serial-only.
@@ -59,19 +59,19 @@ target_include_directories(ipg_core SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(ipg_core PUBLIC ipg_trilinos ${HDF5_C_LIBRARIES} nlohmann_json::nlohmann_json
                       ZLIB::ZLIB PRIVATE ipg_warnings)
 
-add_library(ipg_kernels kernels/transfers.cpp kernels/implicit_kernels.cpp)
+add_library(ipg_kernels kernels/transfers.cpp kernels/implicit_kernels.cpp kernels/grid_hierarchy.cpp)
 target_link_libraries(ipg_kernels PUBLIC ipg_core PRIVATE ipg_warnings)
 
 add_library(ipg_solvers
   solvers/boundary_runtime.cpp solvers/simulation_state.cpp solvers/explicit_solver.cpp
   solvers/simulation.cpp solvers/integrator_factory.cpp solvers/newmark_problem.cpp
-  # The two translation units that compile Tpetra/Belos/Ifpack2/NOX templates:
-  solvers/implicit_linear_solver.cpp solvers/implicit_solver.cpp)
+  # The translation units that compile Tpetra/Belos/Ifpack2/MueLu/NOX templates:
+  solvers/implicit_linear_solver.cpp solvers/multigrid_preconditioner.cpp solvers/implicit_solver.cpp)
 target_link_libraries(ipg_solvers PUBLIC ipg_kernels PRIVATE ipg_warnings)
 # GCC 12's flow analysis flags code inlined from Trilinos' own templates (Tpetra's
 # packNonStaticNew); those are not ours to fix, so that one check is off here.
-set_source_files_properties(solvers/implicit_linear_solver.cpp solvers/implicit_solver.cpp
-  PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized")
+set_source_files_properties(solvers/implicit_linear_solver.cpp solvers/multigrid_preconditioner.cpp
+  solvers/implicit_solver.cpp PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized")
 
 add_subdirectory(drivers)
 add_subdirectory(benchmarks)

@@ -70,8 +70,17 @@ void apply_method(SceneDescription& scene, const Method& method) {
       s.merit = value;
     else if (key == "preconditioner_update")
       s.preconditioner_update = value;
-    else if (key == "recompute_acceleration")
-      s.recompute_acceleration = boolean(key, value);
+    else if (key == "acceleration")
+      s.acceleration = value;
+    else if (key == "jacobian_product")
+      s.jacobian_product = value;
+    else if (key == "forcing_initial_tolerance")
+      s.forcing_initial_tolerance =
+          parse_list(value, "method '" + method.label + "': forcing_initial_tolerance").front();
+    else if (key == "gmres_orthogonalization")
+      s.gmres_orthogonalization = value;
+    else if (key == "gmres_restart")
+      s.gmres_restart = static_cast<int>(parse_list(value, "method '" + method.label + "': gmres_restart").front());
     else if (key == "project_spd")
       s.project_spd = boolean(key, value);
     else
@@ -280,6 +289,22 @@ std::map<std::string, std::string> cost_columns(const RunSummary& s) {
   return {{"wall_seconds", format_number(s.wall_seconds)}, {"steps", std::to_string(s.steps)},
           {"rejected", std::to_string(s.rejected_steps)},  {"newton", std::to_string(s.total_newton)},
           {"gmres", std::to_string(s.total_linear)},       {"particles", std::to_string(s.particle_count)}};
+}
+
+const std::vector<std::string>& phase_column_names() {
+  static const std::vector<std::string> names = {"t_linear_solve", "t_jacobian_products", "t_preconditioner_apply",
+                                                 "t_preconditioner_setup", "t_tangent_assembly", "t_krylov_overhead",
+                                                 "t_residual", "t_p2g", "t_dof_setup", "t_g2p"};
+  return names;
+}
+
+std::map<std::string, std::string> phase_columns(const RunSummary& s) {
+  std::map<std::string, std::string> row;
+  for (const std::string& column : phase_column_names()) {
+    auto it = s.phase_seconds.find(column.substr(2));
+    row[column] = format_number(it == s.phase_seconds.end() ? 0.0 : it->second);
+  }
+  return row;
 }
 
 } // namespace ipg::bench

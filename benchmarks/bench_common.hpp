@@ -13,8 +13,8 @@ namespace ipg::bench {
 
 // An integrator and its options: "explicit", "implicit", or
 // "implicit:jvp=fd,preconditioner=chebyshev,forcing=constant" (keys: jvp,
-// preconditioner, forcing, linear_tolerance, kinematics, merit, recompute_acceleration,
-// project_spd, preconditioner_update). The spec is also the method's label.
+// preconditioner, forcing, linear_tolerance, kinematics, merit, acceleration,
+// jacobian_product, gmres_restart, project_spd, preconditioner_update). The spec is also the method's label.
 struct Method {
   std::string label;
   Integrator integrator = Integrator::Implicit;
@@ -108,6 +108,9 @@ int tool_main(int argc, char** argv, const std::vector<std::string>& known, cons
 
 // The cost columns every run row carries: wall_seconds, steps, rejected, newton,
 // gmres, particles.
+// Seconds per solver phase (summary.json's phase_seconds), as t_<phase> columns.
+const std::vector<std::string>& phase_column_names();
+std::map<std::string, std::string> phase_columns(const RunSummary& s);
 std::map<std::string, std::string> cost_columns(const RunSummary& summary);
 
 } // namespace ipg::bench

@@ -175,6 +175,112 @@ if stiff:
     if png:
         md.append(f"\n![stiffness]({png})\n")
 
+# --- Multigrid: iterations against dt and E, time to error at three densities ---------
+def short(method):
+    return method.replace("implicit:preconditioner=", "").replace("implicit", "implicit (default)")
+
+
+def per_newton(r):
+    n, g = num(r.get("newton")), num(r.get("gmres"))
+    return g / n if n else None
+
+
+def iteration_table(runs, key, label):
+    methods = list(dict.fromkeys(r["method"] for r in runs if r["method"] != "reference"))
+    keys = sorted({num(r[key]) for r in runs if r["method"] != "reference"})
+    body = []
+    for k in keys:
+        line = [fmt(k)]
+        for m in methods:
+            r = next((r for r in runs if r["method"] == m and num(r[key]) == k), None)
+            if r is None or r["status"] not in ("ok", "bmf_fail"):
+                line.append(r["status"] if r else "-")
+                continue
+            steps = num(r["steps"])
+            line.append(f"{fmt(per_newton(r))} ({fmt(num(r['newton']) / steps)} N/step, "
+                        f"{fmt(r['wall_seconds'])} s)")
+        body.append(line)
+    return table([label] + [short(m) for m in methods], body), methods
+
+
+mg_k = rows("multigrid", "k", "runs.csv")
+mg_E = rows("multigrid", "E", "runs.csv")
+if mg_k or mg_E:
+    md.append("\n## Multigrid: GMRES iterations per Newton iteration\n\n")
+    md.append("Cell: mean GMRES per Newton (mean Newton per step, wall time). stiff_impulse, one frame "
+              "(0.04 s), 1 particle per cell per axis.\n\n")
+if mg_k:
+    text, methods = iteration_table(mg_k, "k", "k (dt = k 1e-4 s)")
+    md.append("Against the step, E = 2e6:\n\n" + text)
+    png = plot("multigrid_k", "GMRES per Newton vs k (stiff_impulse)", "k", "GMRES / Newton",
+               [(short(m), [(num(r["k"]), per_newton(r)) for r in mg_k if r["method"] == m and per_newton(r)])
+                for m in methods])
+    if png:
+        md.append(f"\n![GMRES per Newton vs k]({png})\n")
+if mg_E:
+    text, methods = iteration_table(mg_E, "E", "E [Pa] (k = 10)")
+    md.append("\nAgainst the stiffness, dt = 1e-3 s:\n\n" + text)
+    png = plot("multigrid_E", "GMRES per Newton vs E at dt = 1e-3 s (stiff_impulse)", "E [Pa]", "GMRES / Newton",
+               [(short(m), [(num(r["E"]), per_newton(r)) for r in mg_E if r["method"] == m and per_newton(r)])
+                for m in methods])
+    if png:
+        md.append(f"\n![GMRES per Newton vs E]({png})\n")
+phase_names = ["t_linear_solve", "t_jacobian_products", "t_preconditioner_apply", "t_preconditioner_setup",
+               "t_tangent_assembly", "t_krylov_overhead", "t_residual", "t_p2g", "t_dof_setup", "t_g2p"]
+if mg_k and "t_linear_solve" in mg_k[0]:
+    md.append("\nWhere the implicit time goes (seconds; linear solve = products + preconditioner applications "
+              "+ Krylov overhead, i.e. Belos' orthogonalisation and vector work):\n\n")
+    body = [[short(r["method"]), fmt(r["k"]), fmt(r["wall_seconds"])] + [fmt(r[c]) for c in phase_names]
+            for r in mg_k if r["method"] != "reference" and r["status"] == "ok" and num(r["k"]) in (1, 20, 200)]
+    md.append(table(["method", "k", "wall s"] + [c[2:] for c in phase_names], body))
+
+e8 = rows("multigrid", "E1e8", "runs.csv")
+if e8:
+    md.append("\n## E = 1e8: implicit against explicit at its stable step\n\n")
+    ref = next((r for r in e8 if r["method"] == "reference"), None)
+    explicit = next((r for r in e8 if r["method"] == "explicit" and r["status"] == "ok"), None)
+    body = []
+    for r in e8:
+        if r["method"] == "reference":
+            continue
+        speed = (num(explicit["wall_seconds"]) / num(r["wall_seconds"])) if explicit and num(r["wall_seconds"]) else None
+        body.append([r["method"], fmt(r["k"]), fmt(r["dt"]), r["status"], fmt(r["mwrmsd_ref"]),
+                     fmt(r["wall_seconds"]), fmt(speed), r["steps"], r["newton"], r["gmres"]])
+    md.append(table(["method", "k", "dt", "status", "mwRMSD vs ref", "wall s", "explicit wall / this",
+                     "steps", "Newton", "GMRES"], body))
+    if ref:
+        md.append(f"\nReference: explicit at dt = {fmt(ref['dt'])} s, {fmt(ref['wall_seconds'])} s wall.\n")
+
+density_rows = []
+pareto_series = []
+for ppc in ("1", "2", "3", "4"):
+    runs = rows("multigrid", f"density_{ppc}", "runs.csv")
+    if not runs:
+        continue
+    explicit = next((r for r in runs if r["method"] == "explicit" and num(r["k"]) == 1 and r["status"] == "ok"),
+                    None)
+    for r in runs:
+        if r["method"] == "reference" or r["status"] != "ok":
+            continue
+        err_ratio = num(r["mwrmsd_ref"]) / num(explicit["mwrmsd_ref"]) if explicit and num(r["mwrmsd_ref"]) else None
+        time_ratio = num(r["wall_seconds"]) / num(explicit["wall_seconds"]) if explicit else None
+        density_rows.append([ppc, r["particles"], r["method"], fmt(r["k"]), fmt(r["wall_seconds"]),
+                             fmt(r["mwrmsd_ref"]), fmt(err_ratio), fmt(time_ratio), r["newton"], r["gmres"]])
+    for m in dict.fromkeys(r["method"] for r in runs if r["method"] != "reference"):
+        pareto_series.append((f"{m}, {ppc}/axis", [(num(r["wall_seconds"]), num(r["mwrmsd_ref"])) for r in runs
+                                                    if r["method"] == m and r["status"] == "ok"
+                                                    and num(r["mwrmsd_ref"])]))
+if density_rows:
+    md.append("\n## Time to error at realistic densities (stiff_impulse, 2 frames = 0.08 s)\n\n")
+    md.append("Error ratio and time ratio are against explicit at k = 1 at the same density; the target is an "
+              "implicit k >= 20 with error ratio <= 1.5 and time ratio <= 1/3.\n\n")
+    md.append(table(["particles/cell/axis", "particles", "method", "k", "wall s", "mwRMSD vs ref",
+                     "error / explicit", "time / explicit", "Newton", "GMRES"], density_rows))
+    png = plot("pareto_density", "stiff_impulse: error vs wall time at 1, 2 and 4 particles per cell per axis",
+               "wall time [s]", "mwRMSD / grid_lim vs reference", pareto_series)
+    if png:
+        md.append(f"\n![error vs time per density]({png})\n")
+
 # --- Reference problems ----------------------------------------------------------------
 bar = rows("reference", "bar.csv")
 if bar:

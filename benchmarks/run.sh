@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The benchmark harness. One command per experiment, or all of them:
-#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|scaling|report]...
+#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|scaling|report]...
 # Results (CSV), the markdown summary and PNG plots go to benchmarks/results (or
 # $IPG_BENCH_OUT). QUICK=1 runs every experiment at a token size (a smoke test).
 # Runs use $THREADS OpenMP threads (default 2); TIMEOUT caps each stability run [s].
@@ -59,7 +59,7 @@ pareto() {
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/pareto/stiff_impulse" --ks "$ks" --timeout "$TIMEOUT" \
     --method implicit:preconditioner=paper_diagonal --method implicit:preconditioner=chebyshev \
     --method implicit:jvp=fd,preconditioner=chebyshev --method implicit:forcing=constant,linear_tolerance=1e-6 \
-    --method implicit:recompute_acceleration=true \
+    --method implicit:acceleration=carried \
     "${frames[@]}" "${K[@]}"
 }
 
@@ -69,6 +69,36 @@ stiffness() {
   log "stiffness sweep at dt = 1e-3 on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/stiffness" --ks 10 --E "$E" --timeout "$TIMEOUT" \
     --method explicit --method implicit "${frames[@]}" "${K[@]}"
+}
+
+multigrid() {
+  # Preconditioners against dt and E (GMRES per Newton), then explicit against the
+  # best implicit setting at three particle densities (run time against error).
+  local ks="1,2,5,10,20,50,100,200" E="1e3,1e4,1e5,1e6,1e7,1e8" frames=(--frames 1)
+  local pcs=(--method implicit:preconditioner=block_jacobi --method implicit:preconditioner=amg
+    --method implicit:preconditioner=gmg)
+  quick && ks="1,20" && E="1e4,1e7"
+  log "multigrid: GMRES per Newton against k on stiff_impulse"
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/k" --ks "$ks" --timeout "$TIMEOUT" \
+    "${pcs[@]}" "${frames[@]}" "${K[@]}"
+  log "multigrid: GMRES per Newton against E at k = 10 on stiff_impulse"
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E" --ks 10 --E "$E" --timeout "$TIMEOUT" \
+    "${pcs[@]}" "${frames[@]}" "${K[@]}"
+  # E = 1e8: explicit at its stable step against implicit at large k.
+  local stable_k
+  stable_k=$("$BIN/stability_sweep" --scene stiff_impulse --print-cfl-k --E 1e8 --out "$OUT/multigrid/E1e8")
+  log "multigrid: E = 1e8, explicit at k = $stable_k (its stable step) against implicit"
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E1e8" --E 1e8 --timeout "$TIMEOUT" \
+    --ks "$stable_k,10,20,50,100" --method explicit --method implicit "${frames[@]}" "${K[@]}"
+  local densities=(1 2 4) pareto_ks="1,20,50,100,200"
+  quick && densities=(1) && pareto_ks="1,20"
+  for ppc in "${densities[@]}"; do
+    local f=(--frames 2)
+    quick && f=(--frames 1)
+    log "multigrid: explicit against implicit at $ppc particles per cell per axis"
+    "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_$ppc" \
+      --ks "$pareto_ks" --timeout "$TIMEOUT" --method explicit --method implicit "${f[@]}" "${K[@]}"
+  done
 }
 
 scaling() {
@@ -106,8 +136,9 @@ report() {
 [[ $# -eq 0 ]] && set -- all
 for experiment in "$@"; do
   case "$experiment" in
-  all) reference && stability && pareto && stiffness && scaling && report ;;
-  reference | stability | pareto | stiffness | scaling | report) "$experiment" ;;
-  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness scaling report)" >&2; exit 2 ;;
+  all) reference && stability && pareto && stiffness && multigrid && scaling && report ;;
+  reference | stability | pareto | stiffness | multigrid | scaling | report) "$experiment" ;;
+  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid scaling report)" >&2
+    exit 2 ;;
   esac
 done

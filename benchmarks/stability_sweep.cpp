@@ -3,7 +3,7 @@
 //   stability_sweep --scene stiff_impulse|pillow_drop|bread_tear --out DIR
 //       [--method explicit] [--method implicit[:key=value,...]] ...
 //       [--ks 1,2,4,...] [--ppc 1] [--frames N] [--E 1e3,1e4,...] [--timeout S]
-//       [--reference-dt S] [--verbose]
+//       [--reference-dt S] [--verbose] [--print-cfl-k]
 // Each run uses dt = k * 1e-4 s with the frame time fixed and impulses scaled by 1/k.
 // The reference is an explicit run at min(0.5e-4 s, CFL/2) on the same grid.
 // Writes DIR/runs.csv (one row per run) and DIR/summary.csv (k_max, Fail%, AUC).
@@ -49,11 +49,21 @@ int run(const Flags& flags) {
   std::vector<double> stiffnesses = {base.materials.front().E};
   const bool sweeping_E = flags.has("E");
   if (sweeping_E) stiffnesses = parse_list(flags.get("E", ""), "--E");
+  if (flags.has("print-cfl-k")) {
+    // The explicit integrator's stable step (the CFL estimate) in units of the base step.
+    SceneDescription scene = base;
+    set_stiffness(scene, stiffnesses.front());
+    SimulationState probe(scene);
+    std::printf("%s\n", format_number(probe.cfl_dt() / kBaseDt).c_str());
+    return 0;
+  }
 
   std::filesystem::create_directories(out_dir);
-  CsvTable runs(out_dir + "/runs.csv",
-                {"scene", "E", "method", "k", "dt", "status", "bmf_share", "max_bmf", "comd", "mwrmsd", "comd_ref",
-                 "mwrmsd_ref", "wall_seconds", "steps", "rejected", "newton", "gmres", "particles", "failure"});
+  std::vector<std::string> columns = {"scene", "E", "method", "k", "dt", "status", "bmf_share", "max_bmf",
+                                      "comd", "mwrmsd", "comd_ref", "mwrmsd_ref", "wall_seconds", "steps",
+                                      "rejected", "newton", "gmres", "particles", "failure"};
+  columns.insert(columns.end(), phase_column_names().begin(), phase_column_names().end());
+  CsvTable runs(out_dir + "/runs.csv", columns);
   CsvTable summary(out_dir + "/summary.csv", {"scene", "E", "method", "k_max", "fail_pct", "measured", "timeouts",
                                               "first_fail_k", "auc_comd", "auc_mwrmsd", "reference_dt"});
   const auto start = std::chrono::steady_clock::now();
@@ -117,6 +127,7 @@ int run(const Flags& flags) {
                                                   {"status", status},
                                                   {"failure", r.summary.failure}};
         row.merge(cost_columns(r.summary));
+        row.merge(phase_columns(r.summary));
         if (status == "timeout") {
           ++timeouts;
         } else {
@@ -174,8 +185,9 @@ int run(const Flags& flags) {
 
 int main(int argc, char** argv) {
   return ipg::bench::tool_main(
-      argc, argv, {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt", "verbose"},
+      argc, argv,
+      {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt", "verbose", "print-cfl-k"},
       "--scene NAME --out DIR [--method SPEC]... [--ks LIST] [--ppc N] [--frames N] [--E LIST] "
-      "[--timeout S] [--reference-dt S] [--verbose]",
+      "[--timeout S] [--reference-dt S] [--verbose] [--print-cfl-k]",
       run);
 }

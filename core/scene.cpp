@@ -227,14 +227,24 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require_one_of(implicit.kinematics, {"newmark", "velocity"}, "implicit.kinematics");
   require_one_of(implicit.jvp, {"exact", "fd"}, "implicit.jvp");
   require_positive(implicit.fd_scale, "implicit.fd_scale");
-  require_one_of(implicit.preconditioner,
-                 {"paper_diagonal", "block_jacobi", "jacobi", "ilu", "chebyshev", "schwarz", "none"},
-                 "implicit.preconditioner");
+  require_one_of(implicit.acceleration, {"recompute", "carried", "zero"}, "implicit.acceleration");
+  if (!find_preconditioner(implicit.preconditioner))
+    throw SceneError("implicit.preconditioner",
+                     "unknown value '" + implicit.preconditioner + "'; valid: " + preconditioner_list());
+  require_one_of(implicit.jacobian_product, {"auto", "matrix_free", "assembled"}, "implicit.jacobian_product");
+  require(!(implicit.jacobian_product == "assembled" && implicit.jvp == "fd"), "implicit.jacobian_product",
+          "'assembled' is the exact tangent; it cannot be combined with jvp 'fd'");
+  require_finite(implicit.assembled_product_density, "implicit.assembled_product_density");
+  require(implicit.assembled_product_density >= 0.0, "implicit.assembled_product_density", "must be >= 0");
   require(implicit.ilu_level >= 0, "implicit.ilu_level", "must be >= 0");
   require_one_of(implicit.forcing, {"eisenstat_walker", "constant"}, "implicit.forcing");
   require_finite(implicit.linear_tolerance, "implicit.linear_tolerance");
   require(implicit.linear_tolerance > 0.0 && implicit.linear_tolerance < 1.0, "implicit.linear_tolerance",
           "must be in (0, 1), got " + format_number(implicit.linear_tolerance));
+  require_finite(implicit.forcing_initial_tolerance, "implicit.forcing_initial_tolerance");
+  require(implicit.forcing_initial_tolerance > 0.0 && implicit.forcing_initial_tolerance < 1.0,
+          "implicit.forcing_initial_tolerance",
+          "must be in (0, 1), got " + format_number(implicit.forcing_initial_tolerance));
   require_finite(implicit.atol, "implicit.atol");
   require(implicit.atol >= 0.0, "implicit.atol", "must be >= 0");
   require_finite(implicit.rtol, "implicit.rtol");
@@ -244,6 +254,7 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require(implicit.max_newton >= 1, "implicit.max_newton", "must be >= 1");
   require(implicit.gmres_restart >= 1, "implicit.gmres_restart", "must be >= 1");
   require(implicit.gmres_max_iters >= 1, "implicit.gmres_max_iters", "must be >= 1");
+  require_one_of(implicit.gmres_orthogonalization, {"ICGS", "IMGS", "DGKS"}, "implicit.gmres_orthogonalization");
   require_one_of(implicit.merit, {"auto", "residual", "energy"}, "implicit.merit");
   require(!(implicit.merit == "energy" && implicit.kinematics == "velocity"), "implicit.merit",
           "the energy merit needs kinematics 'newmark' (with velocity kinematics R is not a gradient)");
@@ -288,6 +299,35 @@ void validate_scene(const SceneDescription& scene) {
   validate_implicit(scene.implicit);
   require(scene.output.png_size >= 1, "output.png_size",
           "must be >= 1, got " + std::to_string(scene.output.png_size));
+}
+
+const std::vector<PreconditionerInfo>& preconditioner_names() {
+  static const std::vector<PreconditionerInfo> names = {
+      {"amg", true, true,
+       "MueLu smoothed aggregation (3 DOFs per node, rigid-body near-null space, Chebyshev smoothing)"},
+      {"gmg", true, true, "MueLu on the grid's own 2h hierarchy (trilinear prolongation, Galerkin PtAP)"},
+      {"block_jacobi", false, false, "exact 3x3 node-block diagonal"},
+      {"paper_diagonal", false, false, "the paper's diagonal m/(beta dt^2) + (lambda + 2 mu) term"},
+      {"jacobi", true, false, "Ifpack2 point Jacobi on the assembled tangent"},
+      {"ilu", true, false, "Ifpack2 RILUK (ilu_level) on the assembled tangent"},
+      {"chebyshev", true, false, "Ifpack2 Chebyshev on the assembled tangent"},
+      {"schwarz", true, false, "Ifpack2 additive Schwarz with RILUK on the assembled tangent"},
+      {"none", false, false, "no preconditioner"},
+  };
+  return names;
+}
+
+const PreconditionerInfo* find_preconditioner(const std::string& name) {
+  for (const PreconditionerInfo& info : preconditioner_names())
+    if (name == info.name) return &info;
+  return nullptr;
+}
+
+std::string preconditioner_list() {
+  std::string list;
+  for (const PreconditionerInfo& info : preconditioner_names())
+    list += (list.empty() ? "" : ", ") + std::string(info.name);
+  return list;
 }
 
 } // namespace ipg

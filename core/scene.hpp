@@ -81,29 +81,48 @@ struct ImplicitSettings {
   std::string kinematics = "newmark"; // newmark | velocity
   std::string jvp = "exact";          // exact | fd
   double fd_scale = 1e-4;             // ||eps p||_inf for fd
-  bool carry_acceleration = true;     // false: a^n = 0
-  // a^n from the forces at t_n on the grid each step (one extra stress pass):
-  // consistent with the explicit solver as dt -> 0, where the carried a_p is
-  // smoothed by every P2G/G2P round trip. Overrides carry_acceleration.
-  bool recompute_acceleration = false;
-  bool project_spd = false;                    // PD projection of dP/dF
-  std::string preconditioner = "block_jacobi"; // paper_diagonal|block_jacobi|jacobi|ilu|chebyshev|schwarz|none
+  // Where a^n comes from: "recompute" (the forces at t_n on the grid, one extra
+  // stress pass; consistent with the explicit solver as dt -> 0), "carried" (a_p on
+  // the particles, Guilkey & Weiss; plateaus at an O(1) error because every P2G/G2P
+  // round trip smooths it) or "zero".
+  std::string acceleration = "recompute";
+  bool project_spd = false; // PD projection of dP/dF
+  // One of preconditioner_names() (core/scene.hpp); amg and gmg are multigrid.
+  std::string preconditioner = "amg";
+  // The Hessian product inside GMRES: the matrix-free particle pass, the assembled
+  // tangent (work per node instead of per particle), or auto (assembled when there
+  // are at least assembled_product_density particles per free node).
+  std::string jacobian_product = "auto";
+  double assembled_product_density = 3.0;
   int ilu_level = 0;
   std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
   double linear_tolerance = 1e-4;           // constant forcing term
+  double forcing_initial_tolerance = 1e-2;  // Eisenstat-Walker: the first Newton iteration's
   double atol = 1e-10, rtol = 1e-8;
   int max_newton = 30;
   int gmres_restart = 50, gmres_max_iters = 500;
+  std::string gmres_orthogonalization = "ICGS"; // Belos: ICGS | IMGS | DGKS
   // Line-search merit: residual (the paper's 1/2 |R|^2), energy (the incremental
   // potential, newmark kinematics only), or auto (energy where it exists).
   std::string merit = "auto";
   // When the preconditioner is rebuilt: once per step (lagged over its Newton
   // iterations) or at every Newton iteration.
   std::string preconditioner_update = "step";
-  std::string parameter_file; // optional XML/YAML ParameterList for NOX/Belos/Ifpack2
+  std::string parameter_file; // optional XML/YAML ParameterList for NOX/Belos/Ifpack2/MueLu
   int max_step_halvings = 8;
   int easy_steps_to_grow = 4;
 };
+
+// The implicit preconditioners, one registry for parsing, help text and factories.
+struct PreconditionerInfo {
+  const char* name;
+  bool assembled;  // needs the assembled (SPD-projected) tangent matrix
+  bool multigrid;  // MueLu hierarchy on the node-block matrix
+  const char* description;
+};
+const std::vector<PreconditionerInfo>& preconditioner_names();
+const PreconditionerInfo* find_preconditioner(const std::string& name); // nullptr if unknown
+std::string preconditioner_list(); // "a, b, c" for messages
 
 struct OutputSettings {
   bool write_frames = true;

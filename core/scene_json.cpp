@@ -38,11 +38,12 @@
 //   "materials"       [{"material", "E", "nu", "density", "elastic_model", plastic
 //                       parameters}]: extra materials, indices 1, 2, ... (index 0 is
 //                       the top-level material); missing fields are copied from it.
-//   "implicit"        {beta, gamma, kinematics, jvp, fd_scale, carry_acceleration,
-//                      project_spd, preconditioner, ilu_level, forcing,
-//                      linear_tolerance, atol, rtol, max_newton, gmres_restart,
-//                      gmres_max_iters, merit, preconditioner_update, recompute_acceleration, parameter_file,
-//                      max_step_halvings, easy_steps_to_grow}: the fields of ImplicitSettings
+//   "implicit"        {beta, gamma, kinematics, jvp, fd_scale, acceleration, project_spd,
+//                      preconditioner, ilu_level, jacobian_product, assembled_product_density,
+//                      forcing, linear_tolerance, forcing_initial_tolerance, atol, rtol,
+//                      max_newton, gmres_restart, gmres_max_iters, gmres_orthogonalization,
+//                      merit, preconditioner_update, parameter_file, max_step_halvings,
+//                      easy_steps_to_grow}: the fields of ImplicitSettings
 //   "output"          {write_frames, write_xdmf, render_png, png_size}
 //   in a bounding_box boundary condition: "layer_cells" (wall layer width in cells)
 //
@@ -499,24 +500,31 @@ BoundaryCondition read_boundary(const json& value, const std::string& path, cons
 }
 
 void read_implicit(const json& value, ImplicitSettings& implicit, const UnknownKeyPolicy& policy) {
+  for (const char* old_key : {"carry_acceleration", "recompute_acceleration"})
+    if (value.is_object() && value.contains(old_key))
+      throw SceneError(std::string("implicit.") + old_key,
+                       "this key was replaced by \"acceleration\": \"recompute\" (the default), \"carried\" or \"zero\"");
   ObjectReader reader(value, "implicit", policy);
   reader.read("beta", implicit.beta);
   reader.read("gamma", implicit.gamma);
   reader.read("kinematics", implicit.kinematics);
   reader.read("jvp", implicit.jvp);
   reader.read("fd_scale", implicit.fd_scale);
-  reader.read("carry_acceleration", implicit.carry_acceleration);
-  reader.read("recompute_acceleration", implicit.recompute_acceleration);
+  reader.read("acceleration", implicit.acceleration);
   reader.read("project_spd", implicit.project_spd);
   reader.read("preconditioner", implicit.preconditioner);
   reader.read("ilu_level", implicit.ilu_level);
+  reader.read("jacobian_product", implicit.jacobian_product);
+  reader.read("assembled_product_density", implicit.assembled_product_density);
   reader.read("forcing", implicit.forcing);
   reader.read("linear_tolerance", implicit.linear_tolerance);
+  reader.read("forcing_initial_tolerance", implicit.forcing_initial_tolerance);
   reader.read("atol", implicit.atol);
   reader.read("rtol", implicit.rtol);
   reader.read("max_newton", implicit.max_newton);
   reader.read("gmres_restart", implicit.gmres_restart);
   reader.read("gmres_max_iters", implicit.gmres_max_iters);
+  reader.read("gmres_orthogonalization", implicit.gmres_orthogonalization);
   reader.read("merit", implicit.merit);
   reader.read("preconditioner_update", implicit.preconditioner_update);
   reader.read("parameter_file", implicit.parameter_file);

@@ -266,7 +266,7 @@ void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& nm, con
 }
 
 void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
-                           const ImplicitGrid& ig, ImplicitParticles& ip) {
+                           const ImplicitGrid& ig, ImplicitParticles& ip, double dt) {
   auto x = particles.x;
   auto v_hist = ig.v_hist;
   auto base = ip.base_gradient;
@@ -280,7 +280,7 @@ void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particle
           for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
             g = g + outer(row3(v_hist, node), grad);
           });
-          store_mat3(base, p, g);
+          store_mat3(base, p, dt * g);
         });
   });
 }
@@ -570,15 +570,20 @@ void apply_block_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector&
       });
 }
 
-TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig) {
+TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
+                                     MatrixLayout layout) {
   TangentPattern pattern;
+  pattern.layout = layout;
+  const bool blocks = layout == MatrixLayout::NodeBlocks;
   pattern.reach = shape == ShapeFunction::CubicBSpline ? 3 : 2;
   const int r = pattern.reach, width = 2 * r + 1, slots = width * width * width;
   auto dof = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.dof);
   auto free_nodes = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.free_nodes);
+  auto free_node_index = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.free_node_index);
+  pattern.rows = blocks ? 3 * ig.free_node_count : ig.free_dofs;
   pattern.neighbour_offset = DeviceView<int**>("implicit.neighbour_offset", ig.free_node_count, slots);
   auto offsets = Kokkos::create_mirror_view(pattern.neighbour_offset);
-  pattern.row_offsets = DeviceView<std::size_t*>("implicit.row_offsets", ig.free_dofs + 1);
+  pattern.row_offsets = DeviceView<std::size_t*>("implicit.row_offsets", pattern.rows + 1);
   auto rows = Kokkos::create_mirror_view(pattern.row_offsets);
   std::vector<int> columns;
   std::vector<int> row_columns;
@@ -596,16 +601,18 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
           const int ni = i + di, nj = j + dj, nk = k + dk;
           if (ni < 0 || nj < 0 || nk < 0 || ni > grid.n || nj > grid.n || nk > grid.n) continue;
           const int other = grid.node_index(ni, nj, nk);
-          bool any = false;
-          for (int c = 0; c < 3; ++c)
-            any = any || dof(other, c) >= 0;
-          if (!any) continue;
+          const int other_fi = free_node_index(other);
+          if (other_fi < 0) continue; // no free DOF there
           offsets(fi, slot) = static_cast<int>(row_columns.size());
-          for (int c = 0; c < 3; ++c)
-            if (dof(other, c) >= 0) row_columns.push_back(dof(other, c));
+          for (int c = 0; c < 3; ++c) {
+            if (blocks)
+              row_columns.push_back(3 * other_fi + c);
+            else if (dof(other, c) >= 0)
+              row_columns.push_back(dof(other, c));
+          }
         }
     for (int a = 0; a < 3; ++a) {
-      const int row = dof(node, a);
+      const int row = blocks ? 3 * fi + a : dof(node, a);
       if (row < 0) continue;
       columns.insert(columns.end(), row_columns.begin(), row_columns.end());
       rows(row + 1) = rows(row) + row_columns.size();
@@ -633,6 +640,7 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   auto free_node_index = ig.free_node_index;
   auto rows = pattern.row_offsets;
   auto offsets = pattern.neighbour_offset;
+  const bool blocks = pattern.layout == MatrixLayout::NodeBlocks;
   const int r = pattern.reach, width = 2 * r + 1;
   const double c = nm.deformation_scale();
   dispatch_shape(shape, [&](auto shape_tag) {
@@ -673,24 +681,28 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
                                (ijk[nj][2] - ijk[ni][2] + r);
               const int base = offsets(fi, slot);
               if (base < 0) continue;
+              // Column position within the neighbour: the component (node blocks)
+              // or its rank among the neighbour's free components.
               int rank = 0;
               for (int cc = 0; cc < 3; ++cc) {
-                if (dof(col_node, cc) < 0) continue;
+                const bool col_free = dof(col_node, cc) >= 0;
+                if (!col_free && !blocks) continue;
+                const int position = blocks ? cc : rank++;
+                if (!col_free) continue; // fixed components stay decoupled
                 for (int a = 0; a < 3; ++a) {
-                  const int row = dof(row_node, a);
-                  if (row < 0) continue;
+                  if (dof(row_node, a) < 0) continue;
+                  const int row = blocks ? 3 * fi + a : dof(row_node, a);
                   double s = 0;
                   for (int d = 0; d < 3; ++d)
                     s += t[ni][a][3 * cc + d] * g[nj][d];
-                  Kokkos::atomic_add(&values(rows(row) + base + rank), s);
+                  Kokkos::atomic_add(&values(rows(row) + base + position), s);
                 }
-                ++rank;
               }
             }
           }
         });
   });
-  // Mass term on the diagonal.
+  // Mass term on the diagonal (node blocks: also on the decoupled fixed components).
   auto free_nodes = ig.free_nodes;
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
@@ -701,11 +713,36 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
         const int node = free_nodes(fi);
         int rank = 0;
         for (int a = 0; a < 3; ++a) {
-          const int row = dof(node, a);
-          if (row < 0) continue;
-          values(rows(row) + offsets(fi, centre) + rank) += mass(node) * ms;
-          ++rank;
+          const bool is_free = dof(node, a) >= 0;
+          if (!is_free && !blocks) continue;
+          const int row = blocks ? 3 * fi + a : dof(node, a);
+          const int position = blocks ? a : rank++;
+          values(rows(row) + offsets(fi, centre) + position) += mass(node) * ms;
         }
+      });
+}
+
+void free_to_node_blocks(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& blocks) {
+  auto free_nodes = ig.free_nodes;
+  auto dof = ig.dof;
+  Kokkos::parallel_for(
+      "ipg::free_to_node_blocks", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
+      KOKKOS_LAMBDA(const int fi) {
+        const int node = free_nodes(fi);
+        for (int a = 0; a < 3; ++a)
+          blocks(3 * fi + a) = dof(node, a) >= 0 ? x(dof(node, a)) : 0.0;
+      });
+}
+
+void node_blocks_to_free(const ImplicitGrid& ig, const ConstFreeVector& blocks, const FreeVector& x) {
+  auto free_nodes = ig.free_nodes;
+  auto dof = ig.dof;
+  Kokkos::parallel_for(
+      "ipg::node_blocks_to_free", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
+      KOKKOS_LAMBDA(const int fi) {
+        const int node = free_nodes(fi);
+        for (int a = 0; a < 3; ++a)
+          if (dof(node, a) >= 0) x(dof(node, a)) = blocks(3 * fi + a);
       });
 }
 
@@ -717,6 +754,7 @@ void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles
   auto mass = ig.mass;
   auto du = ig.du, du_star = ig.du_star, v_n = ig.v_n, a_n = ig.a_n;
   auto v1 = ig.direction, a1 = ig.force;
+  auto dof = ig.dof;
   const double ms = nm.mass_scale(), dt = nm.dt, gamma = nm.gamma;
   const double damp = damping < 1.0 ? damping : 1.0;
   Kokkos::parallel_for(
@@ -729,7 +767,9 @@ void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles
           }
           const double a = (du(node, d) - du_star(node, d)) * ms;
           a1(node, d) = a;
-          v1(node, d) = damp * (v_n(node, d) + dt * ((1.0 - gamma) * a_n(node, d) + gamma * a));
+          // Dirichlet components keep their prescribed velocity (consistent with du).
+          const double scale = dof(node, d) == kFixedDof ? 1.0 : damp;
+          v1(node, d) = scale * (v_n(node, d) + dt * ((1.0 - gamma) * a_n(node, d) + gamma * a));
         }
       });
   G2POptions options;

@@ -19,9 +19,9 @@ using ConstFreeVector = Kokkos::View<const double*, Kokkos::LayoutLeft, MemSpace
 struct NewmarkParameters {
   double beta = 0.25, gamma = 0.5, dt = 1e-3;
   bool velocity_kinematics = false; // F from (I + dt grad v^{n+1}) F^n
-  bool carry_acceleration = true;
+  bool carry_acceleration = false;
   // The P2G acceleration field holds f_int (a^n = (f_int + f_ext) / m), not m a.
-  bool recompute_acceleration = false;
+  bool recompute_acceleration = true;
   // d F_trial / d(grad du): 1 (newmark kinematics) or gamma / beta (velocity).
   double deformation_scale() const { return velocity_kinematics ? gamma / beta : 1.0; }
   double mass_scale() const { return 1.0 / (beta * dt * dt); }  // m / (beta dt^2)
@@ -87,7 +87,7 @@ void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& newmark
 
 // Velocity kinematics: per-particle dt sum_I v_hist_I grad w^T (fixed per step).
 void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
-                           const ImplicitGrid& ig, ImplicitParticles& ip);
+                           const ImplicitGrid& ig, ImplicitParticles& ip, double dt);
 
 struct InternalForceResult {
   double elastic_energy = 0; // sum V0 Psi(F_trial)
@@ -126,20 +126,34 @@ void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const
 void apply_paper_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& y);
 void apply_block_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& y);
 
-// Sparse pattern of H over the free DOFs (CSR, columns sorted); neighbours are the
-// nodes within support - 1 cells, the nodes two stencils can share.
+// How rows and columns of an assembled H are numbered.
+//  - FreeDofs: one per free DOF (the Krylov space; Ifpack2 and the assembled product).
+//  - NodeBlocks: three per node with a free DOF (3 fi + component), fixed components
+//    decoupled with the node's mass term on the diagonal, so that multigrid sees
+//    a constant block size of 3 and rigid-body modes per node.
+enum class MatrixLayout { FreeDofs, NodeBlocks };
+
+// Sparse pattern of H (CSR, columns sorted); neighbours are the nodes within
+// support - 1 cells, the nodes two stencils can share.
 struct TangentPattern {
+  MatrixLayout layout = MatrixLayout::FreeDofs;
   DeviceView<std::size_t*> row_offsets;
   DeviceView<int*> columns;
   DeviceView<int**> neighbour_offset; // (free node, neighbour slot) -> column position or -1
   int reach = 2;
+  int rows = 0;
   std::size_t nonzeros = 0;
 };
-TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig);
+TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
+                                     MatrixLayout layout = MatrixLayout::FreeDofs);
 // Fills `values` (CSR order of the pattern) with H built from `tangent`.
 void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, const ImplicitGrid& ig,
                       const DeviceView<double* [9][9]>& tangent, const NewmarkParameters& newmark,
                       const TangentPattern& pattern, const DeviceView<double*>& values);
+
+// Free-DOF vector <-> node-block vector (3 per free node, zero on fixed components).
+void free_to_node_blocks(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& blocks);
+void node_blocks_to_free(const ImplicitGrid& ig, const ConstFreeVector& blocks, const FreeVector& x);
 
 // Commits the converged step: grid v^{n+1}, a^{n+1}; G2P (v, C, a, x, F = F_trial).
 void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles, ImplicitGrid& ig,

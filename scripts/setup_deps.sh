@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs everything the engine needs on Debian 12 and builds the Trilinos subset
-# (Kokkos with OpenMP, KokkosKernels, Teuchos, Tpetra, Belos, Ifpack2, NOX) from
+# (Kokkos with OpenMP, KokkosKernels, Teuchos, Tpetra, Belos, Ifpack2, NOX, and for
+# multigrid MueLu with Xpetra and Amesos2/KLU2) from
 # Debian's trilinos source package into a cache prefix outside the checkout.
 # Idempotent: a second run with the same recipe does no dependency work.
 set -euo pipefail
@@ -11,6 +12,29 @@ APT_PACKAGES=(build-essential cmake ninja-build pkg-config dpkg-dev
   libgtest-dev libgmock-dev nlohmann-json3-dev zlib1g-dev gnuplot-nox clang-format)
 
 log() { printf '[setup %s] %s\n' "$(date +%H:%M:%S)" "$*"; }
+
+# A deb-src line for the archive this machine already installs Debian packages from
+# (its apt configuration, one-line or deb822 format), for this release's main suite.
+debian_source_line() {
+  local codename uri
+  codename=$(. /etc/os-release && echo "${VERSION_CODENAME:?no VERSION_CODENAME in /etc/os-release}")
+  uri=$(
+    {
+      cat /etc/apt/sources.list /etc/apt/sources.list.d/*.list 2>/dev/null |
+        awk -v c="$codename" '$1 == "deb" { for (i = 2; i <= NF; i++) if ($i ~ /^\[/) { while ($i !~ /\]$/) i++ } else { if ($(i+1) == c) print $i; break } }'
+      for f in /etc/apt/sources.list.d/*.sources; do
+        [[ -f "$f" ]] || continue
+        awk -v c="$codename" 'BEGIN { RS = ""; FS = "\n" }
+          { types = ""; uris = ""; suites = "";
+            for (i = 1; i <= NF; i++) {
+              if ($i ~ /^Types:/) types = $i; else if ($i ~ /^URIs:/) uris = $i; else if ($i ~ /^Suites:/) suites = $i }
+            if (types ~ /[ \t]deb([ \t]|$)/ && (suites " ") ~ ("[ \t]" c "[ \t]")) { split(uris, u, /[ \t]+/); print u[2] } }' "$f"
+      done
+    } | head -n1
+  )
+  [[ -n "$uri" ]] || { echo "setup_deps: no apt source for Debian $codename found in /etc/apt" >&2; return 1; }
+  echo "deb-src $uri $codename main"
+}
 
 # --- Debian packages -------------------------------------------------------
 missing=()
@@ -47,6 +71,16 @@ TRILINOS_OPTIONS=(
   -DTrilinos_ENABLE_Belos=ON
   -DTrilinos_ENABLE_Ifpack2=ON
   -DTrilinos_ENABLE_NOX=ON
+  -DTrilinos_ENABLE_MueLu=ON
+  -DTrilinos_ENABLE_Xpetra=ON
+  -DTrilinos_ENABLE_Amesos2=ON
+  -DAmesos2_ENABLE_KLU2=ON
+  -DTrilinos_ENABLE_Epetra=OFF
+  -DXpetra_ENABLE_Epetra=OFF
+  -DMueLu_ENABLE_Epetra=OFF
+  -DMueLu_ENABLE_Ifpack2=ON
+  -DMueLu_ENABLE_Amesos2=ON
+  -DMueLu_ENABLE_Belos=ON
   -DTrilinos_ENABLE_LOCA=OFF
   -DNOX_ENABLE_LOCA=OFF
   -DNOX_ENABLE_ABSTRACT_IMPLEMENTATION_EPETRA=OFF
@@ -56,7 +90,19 @@ TRILINOS_OPTIONS=(
   -DKokkos_ENABLE_SERIAL=OFF
   -DTpetra_INST_OPENMP=ON
   -DTpetra_INST_SERIAL=OFF
-  -DTrilinos_ENABLE_EXPLICIT_INSTANTIATION=OFF
+  # Explicit instantiation for our one type set (double, int, long long, OpenMP):
+  # Trilinos builds longer, but a translation unit using MueLu then compiles in
+  # seconds instead of ten minutes and 6 GB.
+  -DTrilinos_ENABLE_EXPLICIT_INSTANTIATION=ON
+  -DTpetra_INST_DOUBLE=ON
+  -DTpetra_INST_FLOAT=OFF
+  -DTpetra_INST_COMPLEX_DOUBLE=OFF
+  -DTpetra_INST_COMPLEX_FLOAT=OFF
+  -DTpetra_INST_INT_INT=OFF
+  -DTpetra_INST_INT_LONG=OFF
+  -DTpetra_INST_INT_LONG_LONG=ON
+  -DTpetra_INST_INT_UNSIGNED=OFF
+  -DTpetra_INST_INT_UNSIGNED_LONG=OFF
   -DTrilinos_ENABLE_TESTS=OFF
   -DTrilinos_ENABLE_EXAMPLES=OFF
 )
@@ -75,7 +121,7 @@ else
     # A private sources list with a deb-src line, so the system's lists stay untouched.
     APTDIR="$WORK/apt"
     mkdir -p "$APTDIR/lists/partial"
-    echo "deb-src http://deb.debian.org/debian bookworm main" >"$APTDIR/sources.list"
+    debian_source_line >"$APTDIR/sources.list"
     APT_OPTS=(-o Dir::Etc::sourcelist="$APTDIR/sources.list" -o Dir::Etc::sourceparts=-
       -o Dir::State::Lists="$APTDIR/lists" -o APT::Get::List-Cleanup=0)
     apt-get "${APT_OPTS[@]}" update -q
@@ -85,7 +131,7 @@ else
   log "configuring Trilinos from $SRC"
   cmake -S "$SRC" -B "$WORK/build" -G Ninja -DCMAKE_INSTALL_PREFIX="$PREFIX" "${TRILINOS_OPTIONS[@]}" \
     >"$WORK/configure.log" 2>&1 || { tail -n 60 "$WORK/configure.log"; exit 1; }
-  log "building Trilinos (about 35 minutes cold on 2 cores; log: $WORK/build.log)"
+  log "building Trilinos (about 46 minutes cold on 2 cores; log: $WORK/build.log)"
   # Ninja prints [done/total] per step; keep only every 50th line to show progress.
   set +e
   cmake --build "$WORK/build" -j "${IPG_JOBS:-2}" 2>&1 | tee "$WORK/build.log" |

@@ -1,10 +1,13 @@
 #include "solvers/implicit_linear_solver.hpp"
+#include "solvers/multigrid_preconditioner.hpp"
 #include <BelosLinearProblem.hpp>
 #include <BelosSolverFactory.hpp>
 #include <BelosTpetraAdapter.hpp>
 #include <Ifpack2_Factory.hpp>
 #include <Tpetra_CrsMatrix.hpp>
 #include <Tpetra_Operator.hpp>
+#include <chrono>
+#include <functional>
 #include <stdexcept>
 
 namespace ipg {
@@ -54,17 +57,35 @@ private:
   mutable TpetraVector work_;
 };
 
+// Any operator, its applications timed under one phase name.
+class TimedOperator : public TpetraOperator {
+public:
+  TimedOperator(Teuchos::RCP<TpetraOperator> inner, std::string phase, PhaseTimers& timers)
+      : inner_(std::move(inner)), phase_(std::move(phase)), timers_(timers) {}
+  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return inner_->getDomainMap(); }
+  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return inner_->getRangeMap(); }
+  void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp mode, double alpha,
+             double beta) const override {
+    auto timer = timers_.scope(phase_);
+    inner_->apply(x, y, mode, alpha, beta);
+    Kokkos::fence();
+  }
+
+private:
+  Teuchos::RCP<TpetraOperator> inner_;
+  std::string phase_;
+  PhaseTimers& timers_;
+};
+
 // The paper's diagonal or the exact 3x3 node-block diagonal, applied by kernels.
 class DiagonalPreconditioner : public TpetraOperator {
 public:
-  DiagonalPreconditioner(const NewmarkProblem& problem, Teuchos::RCP<const TpetraMap> map, std::string kind,
-                         PhaseTimers& timers)
-      : problem_(problem), map_(map), kind_(std::move(kind)), work_(map), timers_(timers) {}
+  DiagonalPreconditioner(const NewmarkProblem& problem, Teuchos::RCP<const TpetraMap> map, std::string kind)
+      : problem_(problem), map_(map), kind_(std::move(kind)), work_(map) {}
   Teuchos::RCP<const TpetraMap> getDomainMap() const override { return map_; }
   Teuchos::RCP<const TpetraMap> getRangeMap() const override { return map_; }
   void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp, double alpha,
              double beta) const override {
-    auto timer = timers_.scope("preconditioner_apply");
     apply_columns(x, y, alpha, beta, work_, [&](const ConstFreeVector& in, const FreeVector& out) {
       problem_.apply_diagonal_preconditioner(kind_, in, out);
     });
@@ -75,7 +96,32 @@ private:
   Teuchos::RCP<const TpetraMap> map_;
   std::string kind_;
   mutable TpetraVector work_;
-  PhaseTimers& timers_;
+};
+
+// A node-block operator (multigrid) seen from the free-DOF space: fixed components
+// are zero on the way in and dropped on the way out.
+class NodeBlockOperator : public TpetraOperator {
+public:
+  NodeBlockOperator(const NewmarkProblem& problem, Teuchos::RCP<const TpetraMap> map,
+                    Teuchos::RCP<const TpetraMap> block_map, std::function<Teuchos::RCP<TpetraOperator>()> inner)
+      : problem_(problem), map_(map), inner_(std::move(inner)), work_(map), in_(block_map), out_(block_map) {}
+  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return map_; }
+  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return map_; }
+  void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp, double alpha,
+             double beta) const override {
+    const Teuchos::RCP<TpetraOperator> inner = inner_();
+    apply_columns(x, y, alpha, beta, work_, [&](const ConstFreeVector& in, const FreeVector& out) {
+      problem_.to_node_blocks(in, local_view(in_));
+      inner->apply(in_, out_);
+      problem_.from_node_blocks(local_view(static_cast<const TpetraVector&>(out_)), out);
+    });
+  }
+
+private:
+  const NewmarkProblem& problem_;
+  Teuchos::RCP<const TpetraMap> map_;
+  std::function<Teuchos::RCP<TpetraOperator>()> inner_; // the current hierarchy (rebuilt per layout)
+  mutable TpetraVector work_, in_, out_;
 };
 
 // Ifpack2's name and default parameters for each assembled-matrix preconditioner.
@@ -84,8 +130,7 @@ std::string ifpack2_type(const std::string& kind) {
   if (kind == "ilu") return "RILUK";
   if (kind == "chebyshev") return "CHEBYSHEV";
   if (kind == "schwarz") return "SCHWARZ";
-  throw std::invalid_argument("implicit.preconditioner: unknown preconditioner '" + kind +
-                              "' (none, paper_diagonal, block_jacobi, jacobi, ilu, chebyshev, schwarz)");
+  throw std::invalid_argument("implicit.preconditioner: '" + kind + "' is not an Ifpack2 preconditioner");
 }
 
 Teuchos::ParameterList ifpack2_defaults(const std::string& kind, int ilu_level) {
@@ -108,6 +153,34 @@ Teuchos::ParameterList ifpack2_defaults(const std::string& kind, int ilu_level) 
   return p;
 }
 
+// A tangent matrix with its pattern, filled in place by the kernels.
+struct AssembledTangent {
+  TangentPattern pattern;
+  Teuchos::RCP<TpetraCrsMatrix> matrix;
+
+  void build(const NewmarkProblem& problem, MatrixLayout layout, const Teuchos::RCP<const TpetraMap>& map) {
+    pattern = problem.tangent_pattern(layout);
+    using local_graph = TpetraCrsMatrix::local_graph_device_type;
+    typename local_graph::row_map_type rows = pattern.row_offsets;
+    typename local_graph::entries_type::non_const_type columns = pattern.columns;
+    TpetraCrsMatrix::local_matrix_device_type::values_type values("implicit.tangent_values", pattern.nonzeros);
+    matrix = Teuchos::rcp(new TpetraCrsMatrix(map, map, rows, columns, values));
+    matrix->fillComplete(map, map);
+  }
+  void fill(const NewmarkProblem& problem, bool projected) {
+    matrix->resumeFill();
+    // Assemble straight into the matrix's own value array (Tpetra may have copied
+    // the one it was built from).
+    DeviceView<double*> values = matrix->getLocalMatrixDevice().values;
+    problem.assemble(pattern, values, projected);
+    matrix->fillComplete(matrix->getDomainMap(), matrix->getRangeMap());
+  }
+  void clear() {
+    matrix = Teuchos::null;
+    pattern = TangentPattern();
+  }
+};
+
 } // namespace
 
 struct ImplicitLinearSolver::Impl {
@@ -115,45 +188,61 @@ struct ImplicitLinearSolver::Impl {
   const ImplicitSettings& settings;
   Teuchos::RCP<const Teuchos::Comm<int>> comm;
   PhaseTimers& timers;
-  Teuchos::ParameterList belos_overrides, ifpack2_overrides;
+  Teuchos::ParameterList belos_overrides, ifpack2_overrides, muelu_overrides;
+  const PreconditionerInfo& info;
 
-  Teuchos::RCP<const TpetraMap> map;
-  Teuchos::RCP<HessianOperator> hessian;
+  Teuchos::RCP<const TpetraMap> map, block_map;
+  Teuchos::RCP<TpetraOperator> matrix_free, product;
   Teuchos::RCP<TpetraOperator> preconditioner;
-  // Assembled-matrix path.
-  TangentPattern pattern;
-  DeviceView<double*> values;
-  Teuchos::RCP<TpetraCrsMatrix> matrix;
+  AssembledTangent preconditioner_matrix; // SPD-projected: free DOFs (Ifpack2) or node blocks (multigrid)
+  AssembledTangent product_matrix;        // exact tangent on the free DOFs, built on first use per layout
+  bool use_assembled_product = false;
   Teuchos::RCP<Ifpack2::Preconditioner<double>> ifpack2;
+  std::unique_ptr<MultigridPreconditioner> multigrid;
   Teuchos::RCP<Belos::SolverManager<double, TpetraMultiVector, TpetraOperator>> belos;
 
-  Impl(NewmarkProblem& p, const ImplicitSettings& s, Teuchos::RCP<const Teuchos::Comm<int>> c, PhaseTimers& t)
-      : problem(p), settings(s), comm(c), timers(t) {}
+  Impl(NewmarkProblem& p, const ImplicitSettings& s, Teuchos::RCP<const Teuchos::Comm<int>> c, PhaseTimers& t,
+       const PreconditionerInfo& i)
+      : problem(p), settings(s), comm(c), timers(t), info(i) {}
 
-  bool assembled() const {
-    const std::string& k = settings.preconditioner;
-    return k == "jacobi" || k == "ilu" || k == "chebyshev" || k == "schwarz";
+  double phase(const std::string& name) const {
+    auto it = timers.seconds().find(name);
+    return it == timers.seconds().end() ? 0.0 : it->second;
   }
 };
+
+namespace {
+const PreconditionerInfo& preconditioner_info(const std::string& name) {
+  const PreconditionerInfo* info = find_preconditioner(name);
+  if (!info)
+    throw std::invalid_argument("implicit.preconditioner: unknown preconditioner '" + name +
+                                "' (valid: " + preconditioner_list() + ")");
+  return *info;
+}
+} // namespace
 
 ImplicitLinearSolver::ImplicitLinearSolver(NewmarkProblem& problem, const ImplicitSettings& settings,
                                            Teuchos::RCP<const Teuchos::Comm<int>> comm, PhaseTimers& timers,
                                            const Teuchos::ParameterList& overrides)
-    : impl_(std::make_unique<Impl>(problem, settings, comm, timers)) {
-  if (overrides.isSublist("Belos")) impl_->belos_overrides = overrides.sublist("Belos");
-  if (overrides.isSublist("Ifpack2")) impl_->ifpack2_overrides = overrides.sublist("Ifpack2");
-  const std::string& k = settings.preconditioner;
-  if (k != "none" && k != "paper_diagonal" && k != "block_jacobi") ifpack2_type(k); // validates the name
+    : impl_(std::make_unique<Impl>(problem, settings, comm, timers, preconditioner_info(settings.preconditioner))) {
+  Impl& m = *impl_;
+  if (overrides.isSublist("Belos")) m.belos_overrides = overrides.sublist("Belos");
+  if (overrides.isSublist("Ifpack2")) m.ifpack2_overrides = overrides.sublist("Ifpack2");
+  if (overrides.isSublist("MueLu")) m.muelu_overrides = overrides.sublist("MueLu");
+  if (m.info.multigrid)
+    m.multigrid = std::make_unique<MultigridPreconditioner>(settings.preconditioner, m.muelu_overrides, timers);
+  else if (m.info.assembled)
+    ifpack2_type(settings.preconditioner); // validates the name
   Teuchos::ParameterList belos_params;
   belos_params.set("Num Blocks", settings.gmres_restart);
   belos_params.set("Maximum Iterations", settings.gmres_max_iters);
   belos_params.set("Convergence Tolerance", settings.linear_tolerance);
   belos_params.set("Implicit Residual Scaling", "Norm of Initial Residual");
   belos_params.set("Explicit Residual Scaling", "Norm of Initial Residual");
-  belos_params.set("Orthogonalization", "ICGS");
-  belos_params.setParameters(impl_->belos_overrides);
+  belos_params.set("Orthogonalization", settings.gmres_orthogonalization);
+  belos_params.setParameters(m.belos_overrides);
   Belos::SolverFactory<double, TpetraMultiVector, TpetraOperator> factory;
-  impl_->belos = factory.create("GMRES", Teuchos::rcp(new Teuchos::ParameterList(belos_params)));
+  m.belos = factory.create("GMRES", Teuchos::rcp(new Teuchos::ParameterList(belos_params)));
 }
 
 ImplicitLinearSolver::~ImplicitLinearSolver() = default;
@@ -167,69 +256,121 @@ void ImplicitLinearSolver::rebuild_layout() {
   auto timer = m.timers.scope("layout_rebuild");
   const Tpetra::global_size_t n = m.problem.free_dofs();
   m.map = Teuchos::rcp(new TpetraMap(n, 0, m.comm));
-  m.hessian = Teuchos::rcp(new HessianOperator(m.problem, m.map));
-  const std::string& kind = m.settings.preconditioner;
+  m.matrix_free = Teuchos::rcp(new HessianOperator(m.problem, m.map));
+  m.product = m.matrix_free;
+  m.product_matrix.clear();
   m.preconditioner = Teuchos::null;
   m.ifpack2 = Teuchos::null;
-  m.matrix = Teuchos::null;
+  m.preconditioner_matrix.clear();
+  const std::string& kind = m.settings.preconditioner;
   if (kind == "paper_diagonal" || kind == "block_jacobi") {
-    m.preconditioner = Teuchos::rcp(new DiagonalPreconditioner(m.problem, m.map, kind, m.timers));
-  } else if (m.assembled()) {
-    m.pattern = m.problem.tangent_pattern();
-    m.values = DeviceView<double*>("implicit.tangent_values", m.pattern.nonzeros);
-    using local_graph = TpetraCrsMatrix::local_graph_device_type;
-    typename local_graph::row_map_type rows = m.pattern.row_offsets;
-    typename local_graph::entries_type::non_const_type columns = m.pattern.columns;
-    TpetraCrsMatrix::local_matrix_device_type::values_type values = m.values;
-    m.matrix = Teuchos::rcp(new TpetraCrsMatrix(m.map, m.map, rows, columns, values));
-    m.matrix->fillComplete(m.map, m.map);
+    m.preconditioner = Teuchos::rcp(new DiagonalPreconditioner(m.problem, m.map, kind));
+  } else if (m.info.multigrid) {
+    const Tpetra::global_size_t blocks = 3 * static_cast<Tpetra::global_size_t>(m.problem.free_nodes());
+    m.block_map = Teuchos::rcp(new TpetraMap(blocks, 0, m.comm));
+    m.preconditioner_matrix.build(m.problem, MatrixLayout::NodeBlocks, m.block_map);
+    MultigridLayout layout;
+    layout.nodes = m.problem.free_node_coordinates();
+    layout.fixed = m.problem.fixed_components();
+    layout.h = m.problem.grid_spacing();
+    m.multigrid->set_layout(m.preconditioner_matrix.matrix, layout);
+    MultigridPreconditioner* multigrid = m.multigrid.get();
+    m.preconditioner = Teuchos::rcp(new NodeBlockOperator(m.problem, m.map, m.block_map,
+                                                          [multigrid] { return multigrid->node_block_operator(); }));
+  } else if (m.info.assembled) {
+    m.preconditioner_matrix.build(m.problem, MatrixLayout::FreeDofs, m.map);
     Teuchos::ParameterList params = ifpack2_defaults(kind, m.settings.ilu_level);
     params.setParameters(m.ifpack2_overrides);
     Ifpack2::Factory factory;
-    m.ifpack2 = factory.create<TpetraRowMatrix>(ifpack2_type(kind), m.matrix);
+    m.ifpack2 = factory.create<TpetraRowMatrix>(ifpack2_type(kind), m.preconditioner_matrix.matrix);
     m.ifpack2->setParameters(params);
     m.ifpack2->initialize(); // symbolic set-up: once per layout
     m.preconditioner = m.ifpack2;
   }
+  if (!m.preconditioner.is_null())
+    m.preconditioner = Teuchos::rcp(new TimedOperator(m.preconditioner, "preconditioner_apply", m.timers));
+}
+
+void ImplicitLinearSolver::choose_product() {
+  Impl& m = *impl_;
+  const std::string& mode = m.settings.jacobian_product;
+  m.use_assembled_product =
+      m.settings.jvp == "exact" &&
+      (mode == "assembled" ||
+       (mode == "auto" && m.problem.particles_per_free_node() >= m.settings.assembled_product_density));
+  if (!m.use_assembled_product) {
+    m.product = m.matrix_free;
+    return;
+  }
+  if (m.product_matrix.matrix.is_null()) {
+    auto timer = m.timers.scope("layout_rebuild");
+    m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.map);
+  }
+  m.product = Teuchos::rcp(new TimedOperator(m.product_matrix.matrix, "jacobian_products", m.timers));
+}
+
+bool ImplicitLinearSolver::assembled_product() const {
+  return impl_->use_assembled_product;
 }
 
 void ImplicitLinearSolver::update_preconditioner() {
   Impl& m = *impl_;
-  if (!m.assembled()) return;
+  if (!m.info.assembled) return;
+  {
+    auto timer = m.timers.scope("tangent_assembly");
+    m.preconditioner_matrix.fill(m.problem, true);
+  }
   auto timer = m.timers.scope("preconditioner_setup");
-  m.matrix->resumeFill();
-  // Assemble straight into the matrix's own value array (Tpetra may have copied
-  // the one it was built from).
-  DeviceView<double*> values = m.matrix->getLocalMatrixDevice().values;
-  m.problem.assemble(m.pattern, values);
+  if (m.multigrid)
+    m.multigrid->compute();
+  else
+    m.ifpack2->compute(); // numeric factorisation / eigenvalue estimate
   Kokkos::fence();
-  m.matrix->fillComplete(m.map, m.map);
-  m.ifpack2->compute(); // numeric factorisation / eigenvalue estimate
+}
+
+void ImplicitLinearSolver::update_product() {
+  Impl& m = *impl_;
+  if (!m.use_assembled_product) return;
+  auto timer = m.timers.scope("tangent_assembly");
+  m.product_matrix.fill(m.problem, false);
 }
 
 LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVector& x, double tolerance) {
   Impl& m = *impl_;
-  auto timer = m.timers.scope("linear_solve");
-  auto x_mv = Teuchos::rcpFromRef(static_cast<TpetraMultiVector&>(x));
-  auto b_mv = Teuchos::rcpFromRef(static_cast<const TpetraMultiVector&>(b));
-  auto problem =
-      Teuchos::rcp(new Belos::LinearProblem<double, TpetraMultiVector, TpetraOperator>(m.hessian, x_mv, b_mv));
-  if (!m.preconditioner.is_null()) problem->setRightPrec(m.preconditioner);
-  problem->setProblem();
-  auto params = Teuchos::rcp(new Teuchos::ParameterList());
-  params->set("Convergence Tolerance", tolerance);
-  m.belos->setParameters(params);
-  m.belos->setProblem(problem);
-  const Belos::ReturnType status = m.belos->solve();
+  // Belos' own cost (orthogonalisation, reductions, vector updates) is the solve's
+  // time less the products and preconditioner applications inside it.
+  const double inner_before = m.phase("jacobian_products") + m.phase("preconditioner_apply");
+  const auto start = std::chrono::steady_clock::now();
   LinearSolveResult result;
-  result.iterations = m.belos->getNumIters();
-  result.achieved_tolerance = m.belos->achievedTol();
-  result.converged = status == Belos::Converged;
+  {
+    auto timer = m.timers.scope("linear_solve");
+    auto x_mv = Teuchos::rcpFromRef(static_cast<TpetraMultiVector&>(x));
+    auto b_mv = Teuchos::rcpFromRef(static_cast<const TpetraMultiVector&>(b));
+    auto problem =
+        Teuchos::rcp(new Belos::LinearProblem<double, TpetraMultiVector, TpetraOperator>(m.product, x_mv, b_mv));
+    if (!m.preconditioner.is_null()) problem->setRightPrec(m.preconditioner);
+    problem->setProblem();
+    auto params = Teuchos::rcp(new Teuchos::ParameterList());
+    params->set("Convergence Tolerance", tolerance);
+    m.belos->setParameters(params);
+    m.belos->setProblem(problem);
+    const Belos::ReturnType status = m.belos->solve();
+    result.iterations = m.belos->getNumIters();
+    result.achieved_tolerance = m.belos->achievedTol();
+    result.converged = status == Belos::Converged;
+  }
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double inner = m.phase("jacobian_products") + m.phase("preconditioner_apply") - inner_before;
+  m.timers.add("krylov_overhead", elapsed - inner);
   return result;
 }
 
 void ImplicitLinearSolver::apply(const TpetraVector& x, TpetraVector& y) const {
-  impl_->hessian->apply(x, y, Teuchos::NO_TRANS, 1.0, 0.0);
+  impl_->product->apply(x, y, Teuchos::NO_TRANS, 1.0, 0.0);
+}
+
+int ImplicitLinearSolver::multigrid_levels() const {
+  return impl_->multigrid ? impl_->multigrid->statistics().levels : 0;
 }
 
 } // namespace ipg

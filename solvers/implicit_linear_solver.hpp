@@ -1,9 +1,11 @@
 #pragma once
-// The Newton systems H d = -G of the implicit step: Belos GMRES over a
-// matrix-free Hessian operator, right-preconditioned by the paper's diagonal, the
-// exact node-block diagonal, or Ifpack2 (Jacobi, ILU(k), Chebyshev, additive
-// Schwarz) on the assembled tangent matrix. Belos and Ifpack2 stay behind a pimpl
-// so that only implicit_linear_solver.cpp compiles their templates.
+// The Newton systems H d = -G of the implicit step: Belos GMRES over the Hessian
+// (matrix-free particle pass or assembled tangent, chosen per step), right-
+// preconditioned by the paper's diagonal, the exact node-block diagonal, Ifpack2
+// (Jacobi, ILU(k), Chebyshev, additive Schwarz) on the assembled tangent, or MueLu
+// multigrid (algebraic or on the grid's hierarchy) on its node-block form. Belos,
+// Ifpack2 and MueLu stay behind pimpls so that only implicit_linear_solver.cpp and
+// multigrid_preconditioner.cpp compile their templates.
 #include "core/scene.hpp"
 #include "solvers/newmark_problem.hpp"
 #include "solvers/time_integrator.hpp"
@@ -26,21 +28,28 @@ struct LinearSolveResult {
 
 class ImplicitLinearSolver {
 public:
-  // `overrides` may hold "Belos" and "Ifpack2" sublists merged over our defaults.
+  // `overrides` may hold "Belos", "Ifpack2" and "MueLu" sublists merged over our defaults.
   ImplicitLinearSolver(NewmarkProblem& problem, const ImplicitSettings& settings,
                        Teuchos::RCP<const Teuchos::Comm<int>> comm, PhaseTimers& timers,
                        const Teuchos::ParameterList& overrides);
   ~ImplicitLinearSolver();
 
-  // New map (and matrix pattern, preconditioner structure) for a new DOF layout.
+  // New map (and matrix patterns, preconditioner structure) for a new DOF layout.
   void rebuild_layout();
   Teuchos::RCP<const TpetraMap> map() const;
-  // After NewmarkProblem::setup_jacobian: refresh matrix values / preconditioner.
+  // Once per step, after NewmarkProblem::begin_step: matrix-free or assembled product.
+  void choose_product();
+  bool assembled_product() const;
+  // After NewmarkProblem::setup_jacobian: refresh the preconditioner (matrix values,
+  // numeric set-up) and, with the assembled product, the product matrix.
   void update_preconditioner();
+  void update_product();
   // Solves H x = b to relative tolerance `tolerance` (x holds the initial guess).
   LinearSolveResult solve(const TpetraVector& b, TpetraVector& x, double tolerance);
-  // y = H x through the matrix-free operator.
+  // y = H x with this step's product.
   void apply(const TpetraVector& x, TpetraVector& y) const;
+  // Multigrid levels of the current hierarchy (0 without multigrid).
+  int multigrid_levels() const;
 
 private:
   struct Impl;

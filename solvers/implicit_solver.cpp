@@ -174,6 +174,7 @@ public:
     context_.problem->setup_jacobian(local_view(x_->tpetra()),
                                      rebuild ? context_.settings->preconditioner : "none");
     if (rebuild) context_.linear->update_preconditioner();
+    context_.linear->update_product();
     context_.preconditioner_ready = true;
     is_jacobian_ = true;
     return Ok;
@@ -387,6 +388,7 @@ public:
     StepOutcome outcome;
     const bool changed = problem_.begin_step(t, dt);
     if (changed || linear_->map().is_null()) linear_->rebuild_layout();
+    linear_->choose_product();
     TpetraVector x0(linear_->map());
     problem_.predictor(local_view(x0));
 
@@ -468,7 +470,7 @@ private:
             Teuchos::RCP<NOX::Direction::UserDefinedFactory>(new DirectionFactory(context)));
     Teuchos::ParameterList& newton = dir.sublist("Newton");
     newton.set("Forcing Term Method", settings_.forcing == "constant" ? "Constant" : "Type 2");
-    newton.set("Forcing Term Initial Tolerance", 1e-2);
+    newton.set("Forcing Term Initial Tolerance", settings_.forcing_initial_tolerance);
     newton.set("Forcing Term Minimum Tolerance", 1e-8);
     newton.set("Forcing Term Maximum Tolerance", 0.5);
     newton.set("Rescue Bad Newton Solve", true);

@@ -10,9 +10,8 @@ NewmarkProblem::NewmarkProblem(SimulationState& state, PhaseTimers& timers)
   newmark_.beta = settings_.beta;
   newmark_.gamma = settings_.gamma;
   newmark_.velocity_kinematics = settings_.kinematics == "velocity";
-  newmark_.recompute_acceleration = settings_.recompute_acceleration;
-  // Recomputed a^n replaces the carried one; particles then carry no acceleration.
-  newmark_.carry_acceleration = settings_.carry_acceleration && !settings_.recompute_acceleration;
+  newmark_.recompute_acceleration = settings_.acceleration == "recompute";
+  newmark_.carry_acceleration = settings_.acceleration == "carried";
 }
 
 bool NewmarkProblem::begin_step(double t, double dt) {
@@ -70,7 +69,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     changed =
         classify_dofs(s.grid, s.fields, grid_, newmark_, boundaries, boundary_count, particle_state.prescribed);
     if (newmark_.velocity_kinematics)
-      compute_base_gradient(s.grid, s.scene.shape_function, s.particles, grid_, particles_);
+      compute_base_gradient(s.grid, s.scene.shape_function, s.particles, grid_, particles_, dt);
     if (static_cast<int>(scratch_.extent(0)) != grid_.free_dofs) {
       fd_base_ = FreeVector("implicit.fd_base", grid_.free_dofs);
       fd_plus_ = FreeVector("implicit.fd_plus", grid_.free_dofs);
@@ -110,8 +109,9 @@ void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string&
   if (needs_tangent) {
     // F_trial may belong to another point (a line-search trial, an FD product).
     if (!trial_state_is(x)) gradient(x, scratch_, false);
+    const PreconditionerInfo* info = find_preconditioner(preconditioner);
     compute_tangents(state_.particles, state_.materials, particles_, settings_.project_spd,
-                     is_assembled_preconditioner(preconditioner) && !settings_.project_spd);
+                     info && info->assembled && !settings_.project_spd);
   }
   if (preconditioner == "paper_diagonal")
     compute_paper_diagonal(state_.grid, state_.scene.shape_function, state_.particles, grid_, newmark_);
@@ -165,14 +165,46 @@ void NewmarkProblem::apply_diagonal_preconditioner(const std::string& kind, cons
     apply_block_diagonal_inverse(grid_, x, y);
 }
 
-TangentPattern NewmarkProblem::tangent_pattern() const {
-  return build_tangent_pattern(state_.grid, state_.scene.shape_function, grid_);
+TangentPattern NewmarkProblem::tangent_pattern(MatrixLayout layout) const {
+  return build_tangent_pattern(state_.grid, state_.scene.shape_function, grid_, layout);
 }
 
-void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<double*>& values) const {
-  const auto& tangent = settings_.project_spd ? particles_.tangent : particles_.projected_tangent;
+void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<double*>& values,
+                              bool projected) const {
+  const auto& tangent = projected && !settings_.project_spd ? particles_.projected_tangent : particles_.tangent;
   assemble_hessian(state_.grid, state_.scene.shape_function, state_.particles, grid_, tangent, newmark_, pattern,
                    values);
+  Kokkos::fence();
+}
+
+void NewmarkProblem::to_node_blocks(const ConstFreeVector& x, const FreeVector& blocks) const {
+  free_to_node_blocks(grid_, x, blocks);
+}
+
+void NewmarkProblem::from_node_blocks(const ConstFreeVector& blocks, const FreeVector& x) const {
+  node_blocks_to_free(grid_, blocks, x);
+}
+
+std::vector<NodeIndex3> NewmarkProblem::free_node_coordinates() const {
+  return free_node_indices(state_.grid, grid_);
+}
+
+std::vector<char> NewmarkProblem::fixed_components() const {
+  auto dof = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid_.dof);
+  auto nodes = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid_.free_nodes);
+  std::vector<char> fixed(3 * static_cast<std::size_t>(grid_.free_node_count));
+  for (int fi = 0; fi < grid_.free_node_count; ++fi)
+    for (int a = 0; a < 3; ++a)
+      fixed[3 * fi + a] = dof(nodes(fi), a) < 0;
+  return fixed;
+}
+
+double NewmarkProblem::grid_spacing() const {
+  return state_.grid.h;
+}
+
+double NewmarkProblem::particles_per_free_node() const {
+  return grid_.free_node_count > 0 ? static_cast<double>(state_.particles.count) / grid_.free_node_count : 0.0;
 }
 
 bool NewmarkProblem::trial_state_is(const ConstFreeVector& x) const {

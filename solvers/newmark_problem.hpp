@@ -3,6 +3,7 @@
 // G(du) = -R(du), its Jacobian action and the preconditioner data, all through
 // kernels. No Trilinos types here; implicit_solver.cpp wraps these calls in
 // Tpetra vectors and operators for NOX and Belos.
+#include "kernels/grid_hierarchy.hpp"
 #include "kernels/implicit_kernels.hpp"
 #include "solvers/simulation_state.hpp"
 #include "solvers/time_integrator.hpp"
@@ -24,15 +25,23 @@ public:
   double potential(const ConstFreeVector& x, double elastic_energy) const;
 
   // Linearises at x: tangents (and the FD base point), preconditioner diagonals.
+  // `preconditioner` is the one to prepare now ("none" while it is lagged).
   void setup_jacobian(const ConstFreeVector& x, const std::string& preconditioner);
   void apply_jacobian(const ConstFreeVector& p, const FreeVector& y);
   void apply_diagonal_preconditioner(const std::string& kind, const ConstFreeVector& x, const FreeVector& y) const;
-  TangentPattern tangent_pattern() const;
-  // The assembled tangent for Ifpack2, from the positive-definite projection.
-  void assemble(const TangentPattern& pattern, const DeviceView<double*>& values) const;
-  static bool is_assembled_preconditioner(const std::string& kind) {
-    return kind == "jacobi" || kind == "ilu" || kind == "chebyshev" || kind == "schwarz";
-  }
+  TangentPattern tangent_pattern(MatrixLayout layout = MatrixLayout::FreeDofs) const;
+  // H assembled from the tangents at the last setup_jacobian: the SPD-projected
+  // ones (for preconditioners) or the exact ones (for the assembled product).
+  void assemble(const TangentPattern& pattern, const DeviceView<double*>& values, bool projected = true) const;
+  // Free-DOF vectors <-> the node-block layout (3 per free node) multigrid works in.
+  void to_node_blocks(const ConstFreeVector& x, const FreeVector& blocks) const;
+  void from_node_blocks(const ConstFreeVector& blocks, const FreeVector& x) const;
+  int free_nodes() const { return grid_.free_node_count; }
+  std::vector<NodeIndex3> free_node_coordinates() const; // integer (i, j, k) per free node
+  std::vector<char> fixed_components() const;            // 3 per free node
+  double grid_spacing() const;
+  // Particles per node with a free DOF: the matrix-free product's cost per node.
+  double particles_per_free_node() const;
 
   // G2P with the converged increment (recomputes F_trial at x first).
   void commit(const ConstFreeVector& x);

@@ -13,6 +13,7 @@ ipg_gtest(test_constitutive)
 ipg_gtest(test_transfers)
 ipg_gtest(test_explicit)
 ipg_gtest(test_implicit)
+ipg_gtest(test_multigrid)
 
 # Plain C++ tests (no Kokkos needed).
 foreach(name test_scene_json test_io)

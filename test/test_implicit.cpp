@@ -163,7 +163,6 @@ TEST(Implicit, TinyStepMatchesExplicit) {
     SceneDescription scene = test_support::cube_scene(2e4, dt);
     scene.shapes[0].velocity = {0.2, 0, -0.4};
     scene.gravity = {0, 0, -9.8};
-    scene.implicit.recompute_acceleration = true; // see the carried-acceleration test below
     SimulationState explicit_state(scene), implicit_state(scene);
     set_uniform_stretch(explicit_state.particles, 1.05);
     set_uniform_stretch(implicit_state.particles, 1.05);
@@ -188,9 +187,49 @@ TEST(Implicit, TinyStepMatchesExplicit) {
     differences.push_back(diff);
   }
   EXPECT_GT(motion, 1e-3);
+  // First order (the explicit step is symplectic Euler; the default recomputed a^n
+  // keeps the implicit step consistent): each halving of dt about halves the gap.
+  for (std::size_t k = 1; k < differences.size(); ++k) {
+    const double order = std::log2(differences[k - 1] / differences[k]);
+    std::printf("observed order %.2f\n", order);
+    EXPECT_GT(order, 0.8);
+  }
+  EXPECT_LT(differences.back(), 1e-2 * motion);
+}
+
+// The two trial kinematics (F from the Newmark displacement, or from dt grad v^{n+1})
+// are discretisations of the same motion: their gap closes as dt -> 0. (With the
+// velocity kinematics' history term missing its factor dt, it does not.)
+TEST(Implicit, VelocityAndNewmarkKinematicsAgreeAsStepShrinks) {
+  const double t_end = 8e-3;
+  std::vector<double> differences;
+  for (double dt : {8e-4, 4e-4, 2e-4}) {
+    std::vector<double> final_positions[2];
+    const char* kinematics[2] = {"newmark", "velocity"};
+    for (int m = 0; m < 2; ++m) {
+      SceneDescription scene = test_support::cube_scene(2e4, dt);
+      scene.integrator = Integrator::Implicit;
+      scene.shapes[0].velocity = {0.2, 0, -0.4};
+      scene.implicit.kinematics = kinematics[m];
+      SimulationState state(scene);
+      set_uniform_stretch(state.particles, 1.05);
+      auto solver = make_implicit_solver(state);
+      const int steps = static_cast<int>(std::lround(t_end / dt));
+      for (int n = 0; n < steps; ++n) {
+        const StepOutcome out = solver->step(n * dt, dt);
+        ASSERT_TRUE(out.converged) << kinematics[m] << ": " << out.failure;
+      }
+      final_positions[m] = host_positions(state.particles);
+    }
+    double diff = 0;
+    for (std::size_t i = 0; i < final_positions[0].size(); ++i)
+      diff = std::max(diff, std::abs(final_positions[0][i] - final_positions[1][i]));
+    std::printf("dt = %.0e: max |newmark - velocity kinematics| = %.3e\n", dt, diff);
+    differences.push_back(diff);
+  }
   for (std::size_t k = 1; k < differences.size(); ++k)
     EXPECT_LT(differences[k], 0.7 * differences[k - 1]);
-  EXPECT_LT(differences.back(), 1e-2 * motion);
+  EXPECT_LT(differences.back(), 1e-4);
 }
 
 TEST(Implicit, FreeFallIsExact) {
@@ -338,6 +377,41 @@ TEST(Implicit, StiffSceneAtTwentyTimesBaseStepConvergesEveryStep) {
               summary.total_linear);
 }
 
+// The paper's finite-difference Jacobian product converges the same k = 20 steps as
+// the exact product, with multigrid and with block Jacobi, and lands on the same state.
+TEST(Implicit, FiniteDifferenceProductConvergesTwentyTimesBaseStep) {
+  std::vector<double> reference;
+  for (const char* spec : {"exact:amg", "fd:amg", "fd:block_jacobi"}) {
+    const std::string s(spec);
+    SceneDescription scene = test_support::cube_scene(2e6, 2e-3);
+    scene.integrator = Integrator::Implicit;
+    scene.n_grid = 40;
+    scene.materials[0].density = 200;
+    scene.gravity = {0, 0, -9.8};
+    scene.shapes[0].velocity = {-0.3, 0, 0.2};
+    scene.implicit.jvp = s.substr(0, s.find(':'));
+    scene.implicit.preconditioner = s.substr(s.find(':') + 1);
+    SimulationState state(scene);
+    set_uniform_stretch(state.particles, 1.02);
+    auto solver = make_implicit_solver(state);
+    int newton = 0;
+    for (int n = 0; n < 5; ++n) {
+      const StepOutcome out = solver->step(n * 2e-3, 2e-3);
+      ASSERT_TRUE(out.converged) << spec << ": " << out.failure;
+      EXPECT_LT(out.residual_ratio, 1e-6) << spec;
+      newton += out.newton_iterations;
+    }
+    const std::vector<double> x = host_positions(state.particles);
+    if (reference.empty()) reference = x;
+    double diff = 0;
+    for (std::size_t i = 0; i < x.size(); ++i)
+      diff = std::max(diff, std::abs(x[i] - reference[i]));
+    std::printf("%s: %d Newton iterations in 5 steps, max |x - x_exact| = %.2e\n", spec, newton, diff);
+    EXPECT_LT(diff, 1e-6) << spec;
+    EXPECT_LE(newton, 5 * 6) << spec;
+  }
+}
+
 // A solve that cannot converge is rejected, halved and retried; nothing is lost.
 TEST(Implicit, FailedStepIsRejectedAndRetriedWithSmallerStep) {
   SceneDescription scene = test_support::cube_scene(1e5, 2e-2);
@@ -408,12 +482,17 @@ TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
       err += (s - y(r)) * (s - y(r));
       ref += y(r) * y(r);
     }
+    double largest = 0;
     for (int r = 0; r < n; ++r)
-      for (const auto& [c, v] : rows[r])
-        asym = std::max(asym, std::abs(v - rows[c][r]) / (std::abs(v) + 1e-300));
-    std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max relative asymmetry %.2e\n",
+      for (const auto& [c, v] : rows[r]) {
+        asym = std::max(asym, std::abs(v - rows[c][r]));
+        largest = std::max(largest, std::abs(v));
+      }
+    asym /= largest; // relative to the largest entry: round-off, not tiny cancelled entries
+    std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max asymmetry / max entry %.2e\n",
                 std::sqrt(err / ref), pattern.nonzeros, asym);
     EXPECT_LT(std::sqrt(err / ref), 1e-12);
+    EXPECT_LT(asym, 1e-10); // H of a hyperelastic material is symmetric
   }
 }
 

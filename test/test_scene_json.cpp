@@ -420,7 +420,8 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
                        {"preconditioner", "ilu"},
                        {"ilu_level", 1},
                        {"max_newton", 12},
-                       {"carry_acceleration", false}};
+                       {"acceleration", "carried"},
+                       {"jacobian_product", "matrix_free"}};
   scene["output"] = {{"write_xdmf", false}, {"png_size", 512}};
   const SceneDescription parsed = parse_scene_json(scene.dump());
   EXPECT_EQ(parsed.integrator, Integrator::Implicit);
@@ -431,7 +432,8 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   EXPECT_EQ(parsed.implicit.preconditioner, "ilu");
   EXPECT_EQ(parsed.implicit.ilu_level, 1);
   EXPECT_EQ(parsed.implicit.max_newton, 12);
-  EXPECT_FALSE(parsed.implicit.carry_acceleration);
+  EXPECT_EQ(parsed.implicit.acceleration, "carried");
+  EXPECT_EQ(parsed.implicit.jacobian_product, "matrix_free");
   EXPECT_FALSE(parsed.output.write_xdmf);
   EXPECT_EQ(parsed.output.png_size, 512);
 
@@ -446,8 +448,17 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   gamma["implicit"]["gamma"] = 0.4;
   EXPECT_EQ(error_of(gamma).key, "implicit.gamma");
   json preconditioner = scene;
-  preconditioner["implicit"]["preconditioner"] = "amg";
+  preconditioner["implicit"]["preconditioner"] = "multigrid";
   EXPECT_EQ(error_of(preconditioner).key, "implicit.preconditioner");
+  json acceleration = scene;
+  acceleration["implicit"]["acceleration"] = "carry";
+  EXPECT_EQ(error_of(acceleration).key, "implicit.acceleration");
+  json old_key = scene; // renamed when recomputing became the default
+  old_key["implicit"]["recompute_acceleration"] = true;
+  EXPECT_EQ(error_of(old_key).key, "implicit.recompute_acceleration");
+  json product = scene; // the assembled product is the exact tangent, not FD
+  product["implicit"]["jacobian_product"] = "assembled";
+  EXPECT_EQ(error_of(product).key, "implicit.jacobian_product");
   json integrator = scene;
   integrator["integrator"] = "semi_implicit";
   EXPECT_EQ(error_of(integrator).key, "integrator");

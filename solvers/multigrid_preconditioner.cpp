@@ -1,0 +1,174 @@
+#include "solvers/multigrid_preconditioner.hpp"
+#include <MueLu_CreateTpetraPreconditioner.hpp>
+#include <MueLu_TpetraOperator.hpp>
+#include <MueLu_Utilities.hpp>
+#include <stdexcept>
+
+namespace ipg {
+
+namespace {
+
+using Scalar = double;
+using LO = Tpetra::Map<>::local_ordinal_type;
+using GO = Tpetra::Map<>::global_ordinal_type;
+using NO = Tpetra::Map<>::node_type;
+using TpetraMapType = Tpetra::Map<LO, GO, NO>;
+using CrsMatrix = Tpetra::CrsMatrix<Scalar, LO, GO, NO>;
+using MultiVector = Tpetra::MultiVector<Scalar, LO, GO, NO>;
+using MueLuOperator = MueLu::TpetraOperator<Scalar, LO, GO, NO>;
+
+Teuchos::ParameterList chebyshev_smoother() {
+  Teuchos::ParameterList p;
+  p.set("chebyshev: degree", 2);
+  p.set("chebyshev: ratio eigenvalue", 7.0);
+  p.set("chebyshev: zero starting solution", true);
+  p.set("chebyshev: eigenvalue max iterations", 10);
+  return p;
+}
+
+Teuchos::ParameterList default_parameters(const std::string& kind) {
+  Teuchos::ParameterList p;
+  p.set("verbosity", "none");
+  p.set("number of equations", 3);
+  p.set("problem: symmetric", true);
+  p.set("transpose: use implicit", true);
+  p.set("smoother: type", "CHEBYSHEV");
+  p.set("smoother: params", chebyshev_smoother());
+  p.set("coarse: type", "KLU2");
+  if (kind == "amg") {
+    p.set("multigrid algorithm", "sa");
+    p.set("max levels", 10);
+    p.set("coarse: max size", 1500);
+    p.set("aggregation: type", "uncoupled");
+    p.set("aggregation: drop tol", 0.0);
+    p.set("reuse: type", "tP");
+  } else {
+    // The levels are ours (user prolongators): MueLu only forms P^T A P and smooths.
+    p.set("multigrid algorithm", "unsmoothed");
+    p.set("coarse: max size", 1);
+    p.set("reuse: type", "RP");
+  }
+  return p;
+}
+
+Teuchos::RCP<MultiVector> rigid_body_vectors(const Teuchos::RCP<const TpetraMapType>& map,
+                                              const std::vector<NodeIndex3>& nodes, double spacing) {
+  auto modes = Teuchos::rcp(new MultiVector(map, 6));
+  auto view = modes->getLocalViewHost(Tpetra::Access::OverwriteAll);
+  std::vector<double> values(6 * 3 * nodes.size());
+  rigid_body_modes(nodes, spacing, values.data());
+  const std::size_t ld = 3 * nodes.size();
+  for (int m = 0; m < 6; ++m)
+    for (std::size_t r = 0; r < ld; ++r)
+      view(r, m) = values[m * ld + r];
+  return modes;
+}
+
+Teuchos::RCP<CrsMatrix> prolongator_matrix(const Prolongator& p, const Teuchos::RCP<const TpetraMapType>& fine,
+                                           const Teuchos::RCP<const TpetraMapType>& coarse) {
+  using local_graph = CrsMatrix::local_graph_device_type;
+  typename local_graph::row_map_type::non_const_type rows("gmg.P.rows", p.rows + 1);
+  typename local_graph::entries_type::non_const_type columns("gmg.P.columns", p.column_index.size());
+  CrsMatrix::local_matrix_device_type::values_type values("gmg.P.values", p.values.size());
+  auto rows_h = Kokkos::create_mirror_view(rows);
+  auto columns_h = Kokkos::create_mirror_view(columns);
+  auto values_h = Kokkos::create_mirror_view(values);
+  for (int r = 0; r <= p.rows; ++r)
+    rows_h(r) = p.row_offsets[r];
+  for (std::size_t k = 0; k < p.column_index.size(); ++k) {
+    columns_h(k) = p.column_index[k];
+    values_h(k) = p.values[k];
+  }
+  Kokkos::deep_copy(rows, rows_h);
+  Kokkos::deep_copy(columns, columns_h);
+  Kokkos::deep_copy(values, values_h);
+  auto matrix = Teuchos::rcp(new CrsMatrix(fine, coarse, rows, columns, values));
+  matrix->fillComplete(coarse, fine);
+  return matrix;
+}
+
+} // namespace
+
+struct MultigridPreconditioner::Impl {
+  std::string kind;
+  Teuchos::ParameterList overrides;
+  PhaseTimers& timers;
+  Teuchos::RCP<CrsMatrix> matrix;
+  MultigridLayout layout;
+  Teuchos::RCP<MueLuOperator> hierarchy;
+  bool fresh_layout = true;
+  // Kept alive for MueLu's user data.
+  std::vector<Teuchos::RCP<const TpetraMapType>> level_maps;
+  Impl(std::string k, const Teuchos::ParameterList& o, PhaseTimers& t) : kind(std::move(k)), overrides(o), timers(t) {}
+
+  Teuchos::ParameterList parameters() {
+    Teuchos::ParameterList p = default_parameters(kind);
+    p.setParameters(overrides);
+    const auto& map = matrix->getRowMap();
+    p.sublist("user data").set("Nullspace", rigid_body_vectors(map, layout.nodes, layout.h));
+    if (kind != "gmg") return p;
+    const int max_levels = p.get("gmg: max levels", 10);
+    const int coarse_size = p.get("gmg: coarse size", 1500);
+    p.remove("gmg: max levels", false);
+    p.remove("gmg: coarse size", false);
+    const std::vector<HierarchyLevel> levels =
+        build_grid_hierarchy(layout.nodes, layout.h, layout.fixed, max_levels, coarse_size);
+    level_maps.assign(1, map);
+    for (std::size_t l = 1; l < levels.size(); ++l) {
+      const Tpetra::global_size_t n = levels[l].prolongator.columns;
+      level_maps.push_back(Teuchos::rcp(new TpetraMapType(n, 0, map->getComm())));
+      auto P = prolongator_matrix(levels[l].prolongator, level_maps[l - 1], level_maps[l]);
+      Teuchos::ParameterList& level = p.sublist("level " + std::to_string(l));
+      level.set("P", MueLu::TpetraCrs_To_XpetraMatrix<Scalar, LO, GO, NO>(P));
+      level.set("Nullspace", MueLu::TpetraMultiVector_To_XpetraMultiVector<Scalar, LO, GO, NO>(
+                                 rigid_body_vectors(level_maps[l], levels[l].nodes, levels[l].spacing)));
+    }
+    p.set("max levels", static_cast<int>(levels.size()));
+    return p;
+  }
+};
+
+MultigridPreconditioner::MultigridPreconditioner(std::string kind, const Teuchos::ParameterList& overrides,
+                                                 PhaseTimers& timers)
+    : impl_(std::make_unique<Impl>(std::move(kind), overrides, timers)) {
+  if (impl_->kind != "amg" && impl_->kind != "gmg")
+    throw std::invalid_argument("multigrid preconditioner: unknown kind '" + impl_->kind + "'");
+}
+
+MultigridPreconditioner::~MultigridPreconditioner() = default;
+
+void MultigridPreconditioner::set_layout(Teuchos::RCP<Tpetra::CrsMatrix<double>> matrix,
+                                         const MultigridLayout& layout) {
+  impl_->matrix = std::move(matrix);
+  impl_->layout = layout;
+  impl_->fresh_layout = true;
+}
+
+void MultigridPreconditioner::compute() {
+  Impl& m = *impl_;
+  if (m.fresh_layout || m.hierarchy.is_null()) {
+    auto timer = m.timers.scope("multigrid_hierarchy_setup");
+    Teuchos::ParameterList params = m.parameters();
+    Teuchos::RCP<Tpetra::Operator<double>> op = m.matrix;
+    m.hierarchy = MueLu::CreateTpetraPreconditioner<Scalar, LO, GO, NO>(op, params);
+    m.fresh_layout = false;
+    return;
+  }
+  auto timer = m.timers.scope("multigrid_numeric_setup");
+  MueLu::ReuseTpetraPreconditioner<Scalar, LO, GO, NO>(m.matrix, *m.hierarchy);
+}
+
+Teuchos::RCP<Tpetra::Operator<double>> MultigridPreconditioner::node_block_operator() const {
+  return impl_->hierarchy;
+}
+
+MultigridStatistics MultigridPreconditioner::statistics() const {
+  MultigridStatistics s;
+  if (impl_->hierarchy.is_null()) return s;
+  auto h = impl_->hierarchy->GetHierarchy();
+  s.levels = h->GetNumLevels();
+  s.operator_complexity = h->GetOperatorComplexity();
+  return s;
+}
+
+} // namespace ipg

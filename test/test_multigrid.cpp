@@ -1,0 +1,257 @@
+// Multigrid and the assembled product: the grid hierarchy's prolongator, the
+// node-block tangent, rigid-body modes, and iteration counts on a stiff problem.
+#include "kernels/grid_hierarchy.hpp"
+#include "solvers/implicit_solver.hpp"
+#include "solvers/newmark_problem.hpp"
+#include "solvers/simulation.hpp"
+#include "test/test_helpers.hpp"
+#include <cmath>
+#include <gtest/gtest.h>
+#include <random>
+
+using namespace ipg;
+
+namespace {
+
+// A ragged cloud of fine nodes: a box with a corner cut away.
+std::vector<NodeIndex3> ragged_box(int n) {
+  std::vector<NodeIndex3> nodes;
+  for (int i = 3; i < 3 + n; ++i)
+    for (int j = 5; j < 5 + n; ++j)
+      for (int k = 2; k < 2 + n / 2; ++k)
+        if (!(i > n && j > n)) nodes.push_back({i, j, k});
+  return nodes;
+}
+
+double linear_field(const double x[3], int component) {
+  const double a[3][4] = {{0.3, 1.0, -2.0, 0.5}, {-1.2, 0.25, 0.75, 3.0}, {2.0, -0.5, 1.5, -1.0}};
+  return a[component][0] + a[component][1] * x[0] + a[component][2] * x[1] + a[component][3] * x[2];
+}
+
+SceneDescription stiff_bar(double E, double dt) {
+  SceneDescription scene = test_support::cube_scene(E, dt);
+  scene.integrator = Integrator::Implicit;
+  scene.n_grid = 40; // h = 0.05
+  scene.gravity = {0, 0, -9.8};
+  scene.shapes[0].center = {1.0, 1.0, 1.0};
+  scene.shapes[0].half_size = {0.4, 0.15, 0.15};
+  scene.shapes[0].velocity = {0, 0, -0.5};
+  BoundaryCondition clamp; // one end held: a cantilever
+  clamp.kind = BoundaryKind::Cuboid;
+  clamp.point = {0.6, 1.0, 1.0};
+  clamp.size = {0.06, 0.2, 0.2};
+  scene.boundary_conditions = {clamp};
+  return scene;
+}
+
+struct IterationCounts {
+  int steps = 0;
+  long long newton = 0, gmres = 0;
+  double per_newton() const { return newton > 0 ? static_cast<double>(gmres) / newton : 0.0; }
+};
+
+IterationCounts run_steps(SceneDescription scene, int steps) {
+  SimulationState state(scene);
+  auto solver = make_implicit_solver(state);
+  IterationCounts counts;
+  for (int n = 0; n < steps; ++n) {
+    const StepOutcome out = solver->step(n * scene.substep_dt, scene.substep_dt);
+    EXPECT_TRUE(out.converged) << scene.implicit.preconditioner << ": " << out.failure;
+    if (!out.converged) break;
+    ++counts.steps;
+    counts.newton += out.newton_iterations;
+    counts.gmres += out.linear_iterations;
+  }
+  return counts;
+}
+
+} // namespace
+
+// Trilinear prolongation from 2h to h reproduces every linear field exactly, on
+// every level of the hierarchy, whatever the shape of the active node set; and
+// Dirichlet components get zero rows.
+TEST(GridHierarchy, ProlongatorReproducesLinearFields) {
+  const std::vector<NodeIndex3> fine = ragged_box(12);
+  std::vector<char> fixed(3 * fine.size(), 0);
+  fixed[3 * 7 + 1] = 1;
+  const double h = 0.05;
+  const std::vector<HierarchyLevel> levels = build_grid_hierarchy(fine, h, fixed, 10, 30);
+  ASSERT_GE(levels.size(), 3u);
+  for (std::size_t l = 1; l < levels.size(); ++l) {
+    const HierarchyLevel &coarse = levels[l], &finer = levels[l - 1];
+    EXPECT_LT(coarse.nodes.size(), finer.nodes.size());
+    std::vector<double> values(3 * coarse.nodes.size());
+    for (std::size_t c = 0; c < coarse.nodes.size(); ++c) {
+      const double x[3] = {coarse.nodes[c][0] * coarse.spacing, coarse.nodes[c][1] * coarse.spacing,
+                           coarse.nodes[c][2] * coarse.spacing};
+      for (int a = 0; a < 3; ++a)
+        values[3 * c + a] = linear_field(x, a);
+    }
+    const std::vector<double> interpolated = prolongate(coarse.prolongator, values);
+    ASSERT_EQ(interpolated.size(), 3 * finer.nodes.size());
+    double worst = 0;
+    for (std::size_t f = 0; f < finer.nodes.size(); ++f) {
+      const double x[3] = {finer.nodes[f][0] * finer.spacing, finer.nodes[f][1] * finer.spacing,
+                           finer.nodes[f][2] * finer.spacing};
+      for (int a = 0; a < 3; ++a) {
+        if (l == 1 && fixed[3 * f + a]) {
+          EXPECT_EQ(interpolated[3 * f + a], 0.0);
+          continue;
+        }
+        worst = std::max(worst, std::abs(interpolated[3 * f + a] - linear_field(x, a)));
+      }
+    }
+    EXPECT_LT(worst, 1e-12) << "level " << l;
+    // Each fine row's weights sum to one (constants are reproduced too).
+    for (std::size_t row = 0; row < static_cast<std::size_t>(coarse.prolongator.rows); ++row) {
+      if (l == 1 && fixed[row]) continue;
+      double sum = 0;
+      for (std::size_t k = coarse.prolongator.row_offsets[row]; k < coarse.prolongator.row_offsets[row + 1]; ++k)
+        sum += coarse.prolongator.values[k];
+      EXPECT_NEAR(sum, 1.0, 1e-14);
+    }
+  }
+  EXPECT_LE(3 * levels.back().nodes.size(), 30u + 3 * 8u * 8u); // stopped near the requested size
+}
+
+// The node-block tangent: on the free components it is the free-DOF tangent, its
+// fixed components are decoupled, and without Dirichlet nodes the stiffness part
+// (H minus the mass term) annihilates the six rigid-body modes at the rest state.
+TEST(NodeBlockTangent, MatchesFreeLayoutAndAnnihilatesRigidModes) {
+  for (bool with_wall : {false, true}) {
+    SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
+    scene.shapes[0].half_size = {0.12, 0.12, 0.12};
+    if (with_wall) {
+      BoundaryCondition wall;
+      wall.kind = BoundaryKind::SurfaceCollider;
+      wall.surface = SurfaceType::Slip;
+      wall.point = {1.0, 1.0, 1.1};
+      wall.normal = {0, 0, 1};
+      scene.boundary_conditions = {wall};
+    }
+    SimulationState state(scene);
+    PhaseTimers timers;
+    NewmarkProblem problem(state, timers);
+    problem.begin_step(0.0, scene.substep_dt);
+    const int n = problem.free_dofs(), nodes = problem.free_nodes();
+    FreeVector x("x", n);
+    problem.predictor(x);
+    problem.setup_jacobian(x, "amg");
+    const TangentPattern free_pattern = problem.tangent_pattern(MatrixLayout::FreeDofs);
+    const TangentPattern block_pattern = problem.tangent_pattern(MatrixLayout::NodeBlocks);
+    ASSERT_EQ(block_pattern.rows, 3 * nodes);
+    DeviceView<double*> free_values("free", free_pattern.nonzeros), block_values("block", block_pattern.nonzeros);
+    problem.assemble(free_pattern, free_values, true);
+    problem.assemble(block_pattern, block_values, true);
+    auto product = [](const TangentPattern& p, const DeviceView<double*>& v, const FreeVector& in,
+                      const FreeVector& out) {
+      for (int r = 0; r < p.rows; ++r) {
+        double s = 0;
+        for (std::size_t k = p.row_offsets(r); k < p.row_offsets(r + 1); ++k)
+          s += v(k) * in(p.columns(k));
+        out(r) = s;
+      }
+    };
+    std::mt19937 rng(11);
+    std::normal_distribution<double> normal(0, 1);
+    FreeVector p("p", n), y_free("y_free", n), y_back("y_back", n), p_blocks("pb", 3 * nodes),
+        y_blocks("yb", 3 * nodes);
+    for (int i = 0; i < n; ++i)
+      p(i) = normal(rng);
+    product(free_pattern, free_values, p, y_free);
+    problem.to_node_blocks(p, p_blocks);
+    product(block_pattern, block_values, p_blocks, y_blocks);
+    problem.from_node_blocks(y_blocks, y_back);
+    double err = 0, ref = 0;
+    for (int i = 0; i < n; ++i) {
+      err += (y_back(i) - y_free(i)) * (y_back(i) - y_free(i));
+      ref += y_free(i) * y_free(i);
+    }
+    EXPECT_LT(std::sqrt(err / ref), 1e-13);
+    const std::vector<char> fixed = problem.fixed_components();
+    int fixed_count = 0;
+    for (int r = 0; r < 3 * nodes; ++r) {
+      if (!fixed[r]) continue;
+      ++fixed_count;
+      for (std::size_t k = block_pattern.row_offsets(r); k < block_pattern.row_offsets(r + 1); ++k) {
+        if (block_pattern.columns(k) != r) {
+          EXPECT_EQ(block_values(k), 0.0);
+        }
+      }
+    }
+    EXPECT_EQ(fixed_count > 0, with_wall);
+    if (with_wall) continue;
+    // Rigid-body modes: (H - M / (beta dt^2)) r = K r = 0 at F = I.
+    std::vector<double> modes(6 * 3 * nodes);
+    rigid_body_modes(problem.free_node_coordinates(), problem.grid_spacing(), modes.data());
+    const double mass_scale = 1.0 / (scene.implicit.beta * scene.substep_dt * scene.substep_dt);
+    auto mass = state.fields.mass;
+    const std::vector<NodeIndex3> coordinates = problem.free_node_coordinates();
+    for (int m = 0; m < 6; ++m) {
+      FreeVector r("r", 3 * nodes), hr("hr", 3 * nodes);
+      for (int i = 0; i < 3 * nodes; ++i)
+        r(i) = modes[m * 3 * nodes + i];
+      product(block_pattern, block_values, r, hr);
+      double residual = 0, scale = 0;
+      for (int f = 0; f < nodes; ++f) {
+        const auto& c = coordinates[f];
+        const double node_mass = mass(state.grid.node_index(c[0], c[1], c[2]));
+        for (int a = 0; a < 3; ++a) {
+          const double stiffness_part = hr(3 * f + a) - node_mass * mass_scale * r(3 * f + a);
+          residual = std::max(residual, std::abs(stiffness_part));
+          scale = std::max(scale, std::abs(hr(3 * f + a)));
+        }
+      }
+      EXPECT_LT(residual, 1e-9 * scale) << "mode " << m;
+    }
+  }
+}
+
+// The assembled product and the matrix-free one are the same operator: the same
+// step converges to the same state with the same Newton iterations.
+TEST(AssembledProduct, SameStepAsMatrixFree) {
+  std::vector<double> positions[2];
+  int newton[2] = {0, 0};
+  const char* modes[2] = {"matrix_free", "assembled"};
+  for (int m = 0; m < 2; ++m) {
+    SceneDescription scene = stiff_bar(1e6, 5e-3);
+    scene.implicit.jacobian_product = modes[m];
+    scene.implicit.rtol = 1e-10;
+    SimulationState state(scene);
+    auto solver = make_implicit_solver(state);
+    for (int n = 0; n < 3; ++n) {
+      const StepOutcome out = solver->step(n * 5e-3, 5e-3);
+      ASSERT_TRUE(out.converged) << modes[m] << ": " << out.failure;
+      newton[m] += out.newton_iterations;
+    }
+    auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
+    positions[m].assign(x.data(), x.data() + 3 * state.particles.count);
+  }
+  double worst = 0;
+  for (std::size_t i = 0; i < positions[0].size(); ++i)
+    worst = std::max(worst, std::abs(positions[0][i] - positions[1][i]));
+  std::printf("assembled vs matrix-free product: max position difference %.2e, Newton %d vs %d\n", worst,
+              newton[0], newton[1]);
+  EXPECT_LT(worst, 1e-9);
+  EXPECT_LE(std::abs(newton[0] - newton[1]), 1);
+}
+
+// The point of multigrid: on a stiff problem at a large step (E = 1e7, dt = 1e-2,
+// 280 explicit CFL steps) block Jacobi needs over a hundred GMRES iterations per
+// Newton iteration, both multigrid preconditioners stay at or below 15.
+TEST(Multigrid, IterationsStayLowOnStiffProblem) {
+  const int steps = 2;
+  std::map<std::string, IterationCounts> counts;
+  for (const char* kind : {"block_jacobi", "amg", "gmg"}) {
+    SceneDescription scene = stiff_bar(1e7, 1e-2);
+    scene.implicit.preconditioner = kind;
+    scene.implicit.gmres_max_iters = 2000;
+    counts[kind] = run_steps(scene, steps);
+    std::printf("%-12s %d steps, %lld Newton, %lld GMRES, %.1f GMRES per Newton\n", kind, counts[kind].steps,
+                counts[kind].newton, counts[kind].gmres, counts[kind].per_newton());
+    EXPECT_EQ(counts[kind].steps, steps) << kind;
+  }
+  EXPECT_GT(counts["block_jacobi"].per_newton(), 100.0);
+  EXPECT_LE(counts["amg"].per_newton(), 15.0);
+  EXPECT_LE(counts["gmg"].per_newton(), 15.0);
+}
