@@ -72,15 +72,20 @@ void apply_method(SceneDescription& scene, const Method& method) {
       s.preconditioner_update = value;
     else if (key == "acceleration")
       s.acceleration = value;
+    else if (key == "predictor")
+      s.predictor = value;
     else if (key == "jacobian_product")
       s.jacobian_product = value;
     else if (key == "forcing_initial_tolerance")
       s.forcing_initial_tolerance =
           parse_list(value, "method '" + method.label + "': forcing_initial_tolerance").front();
+    else if (key == "parameter_file")
+      s.parameter_file = value;
     else if (key == "gmres_orthogonalization")
       s.gmres_orthogonalization = value;
     else if (key == "gmres_restart")
-      s.gmres_restart = static_cast<int>(parse_list(value, "method '" + method.label + "': gmres_restart").front());
+      s.gmres_restart =
+          static_cast<int>(parse_list(value, "method '" + method.label + "': gmres_restart").front());
     else if (key == "project_spd")
       s.project_spd = boolean(key, value);
     else
@@ -292,9 +297,16 @@ std::map<std::string, std::string> cost_columns(const RunSummary& s) {
 }
 
 const std::vector<std::string>& phase_column_names() {
-  static const std::vector<std::string> names = {"t_linear_solve", "t_jacobian_products", "t_preconditioner_apply",
-                                                 "t_preconditioner_setup", "t_tangent_assembly", "t_krylov_overhead",
-                                                 "t_residual", "t_p2g", "t_dof_setup", "t_g2p"};
+  static const std::vector<std::string> names = {"t_linear_solve",
+                                                 "t_jacobian_products",
+                                                 "t_preconditioner_apply",
+                                                 "t_preconditioner_setup",
+                                                 "t_tangent_assembly",
+                                                 "t_krylov_overhead",
+                                                 "t_residual",
+                                                 "t_p2g",
+                                                 "t_dof_setup",
+                                                 "t_g2p"};
   return names;
 }
 

@@ -276,7 +276,7 @@ if density_rows:
               "implicit k >= 20 with error ratio <= 1.5 and time ratio <= 1/3.\n\n")
     md.append(table(["particles/cell/axis", "particles", "method", "k", "wall s", "mwRMSD vs ref",
                      "error / explicit", "time / explicit", "Newton", "GMRES"], density_rows))
-    png = plot("pareto_density", "stiff_impulse: error vs wall time at 1, 2 and 4 particles per cell per axis",
+    png = plot("pareto_density", "stiff_impulse: error vs wall time at 1, 2 and 3 particles per cell per axis",
                "wall time [s]", "mwRMSD / grid_lim vs reference", pareto_series)
     if png:
         md.append(f"\n![error vs time per density]({png})\n")

@@ -72,32 +72,31 @@ stiffness() {
 }
 
 multigrid() {
-  # Preconditioners against dt and E (GMRES per Newton), then explicit against the
-  # best implicit setting at three particle densities (run time against error).
-  local ks="1,2,5,10,20,50,100,200" E="1e3,1e4,1e5,1e6,1e7,1e8" frames=(--frames 1)
+  # Preconditioners against dt and E (GMRES per Newton), E = 1e8 against explicit at
+  # its stable step, then explicit against implicit at three particle densities.
+  local ks="1,5,20,100,200" E="1e4,1e6,1e8" frames=(--frames 1) mg_timeout="${MG_TIMEOUT:-90}"
   local pcs=(--method implicit:preconditioner=block_jacobi --method implicit:preconditioner=amg
     --method implicit:preconditioner=gmg)
   quick && ks="1,20" && E="1e4,1e7"
   log "multigrid: GMRES per Newton against k on stiff_impulse"
-  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/k" --ks "$ks" --timeout "$TIMEOUT" \
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/k" --ks "$ks" --timeout "$mg_timeout" \
     "${pcs[@]}" "${frames[@]}" "${K[@]}"
   log "multigrid: GMRES per Newton against E at k = 10 on stiff_impulse"
-  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E" --ks 10 --E "$E" --timeout "$TIMEOUT" \
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E" --ks 10 --E "$E" --timeout "$mg_timeout" \
     "${pcs[@]}" "${frames[@]}" "${K[@]}"
-  # E = 1e8: explicit at its stable step against implicit at large k.
   local stable_k
   stable_k=$("$BIN/stability_sweep" --scene stiff_impulse --print-cfl-k --E 1e8 --out "$OUT/multigrid/E1e8")
   log "multigrid: E = 1e8, explicit at k = $stable_k (its stable step) against implicit"
-  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E1e8" --E 1e8 --timeout "$TIMEOUT" \
-    --ks "$stable_k,10,20,50,100" --method explicit --method implicit "${frames[@]}" "${K[@]}"
-  local densities=(1 2 4) pareto_ks="1,20,50,100,200"
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E1e8" --E 1e8 --timeout "$mg_timeout" \
+    --ks "$stable_k,10,50" --method explicit --method implicit --method implicit:preconditioner=gmg \
+    "${frames[@]}" "${K[@]}"
+  local densities=(1 2 3) pareto_ks="1,20,50,100,200"
   quick && densities=(1) && pareto_ks="1,20"
   for ppc in "${densities[@]}"; do
-    local f=(--frames 2)
-    quick && f=(--frames 1)
     log "multigrid: explicit against implicit at $ppc particles per cell per axis"
     "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_$ppc" \
-      --ks "$pareto_ks" --timeout "$TIMEOUT" --method explicit --method implicit "${f[@]}" "${K[@]}"
+      --ks "$pareto_ks" --timeout "$mg_timeout" --method explicit --method implicit \
+      --method implicit:preconditioner=gmg --frames 2 "${K[@]}"
   done
 }
 

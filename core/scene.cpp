@@ -228,14 +228,14 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require_one_of(implicit.jvp, {"exact", "fd"}, "implicit.jvp");
   require_positive(implicit.fd_scale, "implicit.fd_scale");
   require_one_of(implicit.acceleration, {"recompute", "carried", "zero"}, "implicit.acceleration");
+  require_one_of(implicit.predictor, {"velocity", "acceleration"}, "implicit.predictor");
   if (!find_preconditioner(implicit.preconditioner))
     throw SceneError("implicit.preconditioner",
                      "unknown value '" + implicit.preconditioner + "'; valid: " + preconditioner_list());
   require_one_of(implicit.jacobian_product, {"auto", "matrix_free", "assembled"}, "implicit.jacobian_product");
   require(!(implicit.jacobian_product == "assembled" && implicit.jvp == "fd"), "implicit.jacobian_product",
           "'assembled' is the exact tangent; it cannot be combined with jvp 'fd'");
-  require_finite(implicit.assembled_product_density, "implicit.assembled_product_density");
-  require(implicit.assembled_product_density >= 0.0, "implicit.assembled_product_density", "must be >= 0");
+
   require(implicit.ilu_level >= 0, "implicit.ilu_level", "must be >= 0");
   require_one_of(implicit.forcing, {"eisenstat_walker", "constant"}, "implicit.forcing");
   require_finite(implicit.linear_tolerance, "implicit.linear_tolerance");

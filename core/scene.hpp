@@ -86,14 +86,17 @@ struct ImplicitSettings {
   // the particles, Guilkey & Weiss; plateaus at an O(1) error because every P2G/G2P
   // round trip smooths it) or "zero".
   std::string acceleration = "recompute";
+  // Newton's first iterate: "velocity" (dt v^n) or "acceleration" (dt v^n + dt^2/2 a^n,
+  // which overshoots stiff modes by (omega dt)^2 at large steps).
+  std::string predictor = "velocity";
   bool project_spd = false; // PD projection of dP/dF
   // One of preconditioner_names() (core/scene.hpp); amg and gmg are multigrid.
-  std::string preconditioner = "amg";
+  std::string preconditioner = "block_jacobi";
   // The Hessian product inside GMRES: the matrix-free particle pass, the assembled
-  // tangent (work per node instead of per particle), or auto (assembled when there
-  // are at least assembled_product_density particles per free node).
+  // tangent (work per node instead of per particle, but one assembly per Newton
+  // iteration), or auto: per step, whichever the operation-count estimate of
+  // ImplicitLinearSolver::choose_product says is cheaper.
   std::string jacobian_product = "auto";
-  double assembled_product_density = 3.0;
   int ilu_level = 0;
   std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
   double linear_tolerance = 1e-4;           // constant forcing term
@@ -116,13 +119,13 @@ struct ImplicitSettings {
 // The implicit preconditioners, one registry for parsing, help text and factories.
 struct PreconditionerInfo {
   const char* name;
-  bool assembled;  // needs the assembled (SPD-projected) tangent matrix
-  bool multigrid;  // MueLu hierarchy on the node-block matrix
+  bool assembled; // needs the assembled (SPD-projected) tangent matrix
+  bool multigrid; // MueLu hierarchy on the node-block matrix
   const char* description;
 };
 const std::vector<PreconditionerInfo>& preconditioner_names();
 const PreconditionerInfo* find_preconditioner(const std::string& name); // nullptr if unknown
-std::string preconditioner_list(); // "a, b, c" for messages
+std::string preconditioner_list();                                      // "a, b, c" for messages
 
 struct OutputSettings {
   bool write_frames = true;

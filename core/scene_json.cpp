@@ -38,8 +38,8 @@
 //   "materials"       [{"material", "E", "nu", "density", "elastic_model", plastic
 //                       parameters}]: extra materials, indices 1, 2, ... (index 0 is
 //                       the top-level material); missing fields are copied from it.
-//   "implicit"        {beta, gamma, kinematics, jvp, fd_scale, acceleration, project_spd,
-//                      preconditioner, ilu_level, jacobian_product, assembled_product_density,
+//   "implicit"        {beta, gamma, kinematics, jvp, fd_scale, acceleration, predictor, project_spd,
+//                      preconditioner, ilu_level, jacobian_product,
 //                      forcing, linear_tolerance, forcing_initial_tolerance, atol, rtol,
 //                      max_newton, gmres_restart, gmres_max_iters, gmres_orthogonalization,
 //                      merit, preconditioner_update, parameter_file, max_step_halvings,
@@ -502,8 +502,9 @@ BoundaryCondition read_boundary(const json& value, const std::string& path, cons
 void read_implicit(const json& value, ImplicitSettings& implicit, const UnknownKeyPolicy& policy) {
   for (const char* old_key : {"carry_acceleration", "recompute_acceleration"})
     if (value.is_object() && value.contains(old_key))
-      throw SceneError(std::string("implicit.") + old_key,
-                       "this key was replaced by \"acceleration\": \"recompute\" (the default), \"carried\" or \"zero\"");
+      throw SceneError(
+          std::string("implicit.") + old_key,
+          "this key was replaced by \"acceleration\": \"recompute\" (the default), \"carried\" or \"zero\"");
   ObjectReader reader(value, "implicit", policy);
   reader.read("beta", implicit.beta);
   reader.read("gamma", implicit.gamma);
@@ -511,11 +512,11 @@ void read_implicit(const json& value, ImplicitSettings& implicit, const UnknownK
   reader.read("jvp", implicit.jvp);
   reader.read("fd_scale", implicit.fd_scale);
   reader.read("acceleration", implicit.acceleration);
+  reader.read("predictor", implicit.predictor);
   reader.read("project_spd", implicit.project_spd);
   reader.read("preconditioner", implicit.preconditioner);
   reader.read("ilu_level", implicit.ilu_level);
   reader.read("jacobian_product", implicit.jacobian_product);
-  reader.read("assembled_product_density", implicit.assembled_product_density);
   reader.read("forcing", implicit.forcing);
   reader.read("linear_tolerance", implicit.linear_tolerance);
   reader.read("forcing_initial_tolerance", implicit.forcing_initial_tolerance);

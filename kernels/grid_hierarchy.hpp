@@ -15,7 +15,7 @@ struct ImplicitGrid;
 
 using NodeIndex3 = std::array<int, 3>;
 
-// Node-block CSR: row 3 f + a (fine node f, component a), column 3 c + a.
+// CSR from a level's unknowns (rows) to the next coarser level's (columns).
 struct Prolongator {
   int rows = 0, columns = 0;
   std::vector<std::size_t> row_offsets;
@@ -26,9 +26,15 @@ struct Prolongator {
 struct HierarchyLevel {
   std::vector<NodeIndex3> nodes; // integer coordinates in units of this level's spacing
   double spacing = 0;
+  // Unknown of (node, component): 3 node + component on level 0 (the node-block
+  // layout, Dirichlet components included as decoupled rows); on coarser levels only
+  // the components some active finer unknown interpolates from, numbered in order,
+  // -1 for the others (a coarse unknown no free DOF touches would be a zero row of
+  // P^T A P, which no smoother or direct solver survives).
+  std::vector<int> unknown;
+  int unknowns = 0;
   Prolongator prolongator; // from this level to the previous (finer) one; empty on level 0
 };
-
 // The free nodes of the implicit grid, in free-node order (host copy).
 std::vector<NodeIndex3> free_node_indices(const Grid& grid, const ImplicitGrid& ig);
 
@@ -37,14 +43,17 @@ std::vector<NodeIndex3> free_node_indices(const Grid& grid, const ImplicitGrid& 
 // shrinks the level by at least a quarter. `fixed` (3 per fine node, may be empty)
 // marks Dirichlet components: their prolongator rows are zero, so they stay
 // decoupled on every level.
+// Level 0 alone (its unknowns numbered 3 node + component), for the rigid-body modes.
+HierarchyLevel fine_level(const std::vector<NodeIndex3>& nodes, double h);
 std::vector<HierarchyLevel> build_grid_hierarchy(const std::vector<NodeIndex3>& fine_nodes, double h,
                                                  const std::vector<char>& fixed, int max_levels, int coarse_dofs);
 
 // Six rigid-body modes (translations, rotations about the nodes' centroid) at node
-// coordinates spacing * nodes[i], column-major with leading dimension 3 * nodes.size().
-void rigid_body_modes(const std::vector<NodeIndex3>& nodes, double spacing, double* modes);
+// coordinates spacing * nodes[i], for the level's unknowns: column-major with leading
+// dimension level.unknowns.
+void rigid_body_modes(const HierarchyLevel& level, double* modes);
 
-// y = P x for a node-block prolongator (host vectors), for tests and diagnostics.
+// y = P x (host vectors), for tests and diagnostics.
 std::vector<double> prolongate(const Prolongator& p, const std::vector<double>& coarse);
 
 } // namespace ipg

@@ -259,10 +259,10 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
 void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& nm, const FreeVector& x) {
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
   auto v_n = ig.v_n, a_n = ig.a_n;
-  const double dt = nm.dt;
+  const double dt = nm.dt, w = nm.predictor_acceleration ? 0.5 * dt * dt : 0.0;
   Kokkos::parallel_for(
       "ipg::implicit_predictor", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
-      KOKKOS_LAMBDA(const int i) { x(i) = dt * v_n(node(i), comp(i)) + 0.5 * dt * dt * a_n(node(i), comp(i)); });
+      KOKKOS_LAMBDA(const int i) { x(i) = dt * v_n(node(i), comp(i)) + w * a_n(node(i), comp(i)); });
 }
 
 void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
@@ -629,6 +629,38 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
   return pattern;
 }
 
+namespace {
+// Particles grouped by their stencil's first x-plane of nodes (CSR over planes).
+struct PlaneBins {
+  DeviceView<int*> offsets, particles;
+};
+
+template <class Shape> PlaneBins bin_particles_by_plane(const Grid& grid, const Particles& particles) {
+  PlaneBins bins;
+  const int planes = grid.n + 1;
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
+  std::vector<int> base(particles.count), count(planes + 1, 0);
+  for (int p = 0; p < particles.count; ++p) {
+    const Stencil<Shape> st(Vec3{x(p, 0), x(p, 1), x(p, 2)}, grid.inv_h);
+    base[p] = st.base[0];
+    ++count[base[p] + 1];
+  }
+  for (int i = 0; i < planes; ++i)
+    count[i + 1] += count[i];
+  bins.offsets = DeviceView<int*>("implicit.plane_offsets", planes + 1);
+  bins.particles = DeviceView<int*>("implicit.plane_particles", particles.count);
+  auto offsets = Kokkos::create_mirror_view(bins.offsets);
+  auto order = Kokkos::create_mirror_view(bins.particles);
+  for (int i = 0; i <= planes; ++i)
+    offsets(i) = count[i];
+  for (int p = 0; p < particles.count; ++p)
+    order(count[base[p]]++) = p;
+  Kokkos::deep_copy(bins.offsets, offsets);
+  Kokkos::deep_copy(bins.particles, order);
+  return bins;
+}
+} // namespace
+
 void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, const ImplicitGrid& ig,
                       const DeviceView<double* [9][9]>& tangent, const NewmarkParameters& nm,
                       const TangentPattern& pattern, const DeviceView<double*>& values) {
@@ -646,56 +678,69 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
     constexpr int S = Shape::support, S3 = S * S * S;
+    // Owner computes, no atomics: one task per x-plane of row nodes, visiting the
+    // particles whose stencil reaches that plane (S planes of bins) and adding only
+    // to rows in it. Each particle's node terms are computed S times, but the
+    // 27 x 27 block products, the bulk of the work, once; atomics cost more here.
+    const PlaneBins bins = bin_particles_by_plane<Shape>(grid, particles);
+    auto plane_offsets = bins.offsets;
+    auto plane_particles = bins.particles;
     Kokkos::parallel_for(
-        "ipg::assemble_hessian", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
-          const Stencil<Shape> st(row3(x, p), grid.inv_h);
-          const Mat3 fnt = transpose(mat3_at(f_n, p));
-          const double scale = c * volume0(p);
-          Vec3 g[S3];
-          int node_of[S3], ijk[S3][3];
-          // T[n][a][cd] = c V0 sum_b A[3a+b][cd] g_n^b
-          double t[S3][3][9];
-          int n = 0;
-          for_stencil<Shape>(grid, st, [&](int node, int i, int j, int k, double, const Vec3& grad) {
-            g[n] = fnt * grad;
-            node_of[n] = node;
-            ijk[n][0] = i;
-            ijk[n][1] = j;
-            ijk[n][2] = k;
-            for (int a = 0; a < 3; ++a)
-              for (int cd = 0; cd < 9; ++cd) {
-                double s = 0;
-                for (int b = 0; b < 3; ++b)
-                  s += tangent(p, 3 * a + b, cd) * g[n][b];
-                t[n][a][cd] = scale * s;
-              }
-            ++n;
-          });
-          for (int ni = 0; ni < S3; ++ni) {
-            const int row_node = node_of[ni];
-            const int fi = free_node_index(row_node);
-            if (fi < 0) continue;
-            for (int nj = 0; nj < S3; ++nj) {
-              const int col_node = node_of[nj];
-              const int slot = ((ijk[nj][0] - ijk[ni][0] + r) * width + (ijk[nj][1] - ijk[ni][1] + r)) * width +
-                               (ijk[nj][2] - ijk[ni][2] + r);
-              const int base = offsets(fi, slot);
-              if (base < 0) continue;
-              // Column position within the neighbour: the component (node blocks)
-              // or its rank among the neighbour's free components.
-              int rank = 0;
-              for (int cc = 0; cc < 3; ++cc) {
-                const bool col_free = dof(col_node, cc) >= 0;
-                if (!col_free && !blocks) continue;
-                const int position = blocks ? cc : rank++;
-                if (!col_free) continue; // fixed components stay decoupled
-                for (int a = 0; a < 3; ++a) {
-                  if (dof(row_node, a) < 0) continue;
-                  const int row = blocks ? 3 * fi + a : dof(row_node, a);
-                  double s = 0;
-                  for (int d = 0; d < 3; ++d)
-                    s += t[ni][a][3 * cc + d] * g[nj][d];
-                  Kokkos::atomic_add(&values(rows(row) + base + position), s);
+        "ipg::assemble_hessian", Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, grid.n + 1),
+        KOKKOS_LAMBDA(const int plane) {
+          const int first = plane - (S - 1) < 0 ? 0 : plane - (S - 1);
+          for (int q = plane_offsets(first); q < plane_offsets(plane + 1); ++q) {
+            const int p = plane_particles(q);
+            const Stencil<Shape> st(row3(x, p), grid.inv_h);
+            const int row_i = plane - st.base[0]; // the stencil's local x index of this plane
+            const Mat3 fnt = transpose(mat3_at(f_n, p));
+            const double scale = c * volume0(p);
+            Vec3 g[S3];
+            int node_of[S3], ijk[S3][3];
+            int n = 0;
+            for_stencil<Shape>(grid, st, [&](int node, int i, int j, int k, double, const Vec3& grad) {
+              g[n] = fnt * grad;
+              node_of[n] = node;
+              ijk[n][0] = i;
+              ijk[n][1] = j;
+              ijk[n][2] = k;
+              ++n;
+            });
+            for (int ni = row_i * S * S; ni < (row_i + 1) * S * S; ++ni) {
+              const int row_node = node_of[ni];
+              const int fi = free_node_index(row_node);
+              if (fi < 0) continue;
+              // T[a][cd] = c V0 sum_b A[3a+b][cd] g_ni^b
+              double t[3][9];
+              for (int a = 0; a < 3; ++a)
+                for (int cd = 0; cd < 9; ++cd) {
+                  double sum = 0;
+                  for (int b = 0; b < 3; ++b)
+                    sum += tangent(p, 3 * a + b, cd) * g[ni][b];
+                  t[a][cd] = scale * sum;
+                }
+              for (int nj = 0; nj < S3; ++nj) {
+                const int col_node = node_of[nj];
+                const int slot = ((ijk[nj][0] - ijk[ni][0] + r) * width + (ijk[nj][1] - ijk[ni][1] + r)) * width +
+                                 (ijk[nj][2] - ijk[ni][2] + r);
+                const int base = offsets(fi, slot);
+                if (base < 0) continue;
+                // Column position within the neighbour: the component (node blocks)
+                // or its rank among the neighbour's free components.
+                int rank = 0;
+                for (int cc = 0; cc < 3; ++cc) {
+                  const bool col_free = dof(col_node, cc) >= 0;
+                  if (!col_free && !blocks) continue;
+                  const int position = blocks ? cc : rank++;
+                  if (!col_free) continue; // fixed components stay decoupled
+                  for (int a = 0; a < 3; ++a) {
+                    if (dof(row_node, a) < 0) continue;
+                    const int row = blocks ? 3 * fi + a : dof(row_node, a);
+                    double sum = 0;
+                    for (int d = 0; d < 3; ++d)
+                      sum += t[a][3 * cc + d] * g[nj][d];
+                    values(rows(row) + base + position) += sum;
+                  }
                 }
               }
             }

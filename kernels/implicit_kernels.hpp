@@ -22,6 +22,8 @@ struct NewmarkParameters {
   bool carry_acceleration = false;
   // The P2G acceleration field holds f_int (a^n = (f_int + f_ext) / m), not m a.
   bool recompute_acceleration = true;
+  // Newton's first iterate: dt v^n + dt^2 / 2 a^n (true) or dt v^n (false).
+  bool predictor_acceleration = false;
   // d F_trial / d(grad du): 1 (newmark kinematics) or gamma / beta (velocity).
   double deformation_scale() const { return velocity_kinematics ? gamma / beta : 1.0; }
   double mass_scale() const { return 1.0 / (beta * dt * dt); }  // m / (beta dt^2)
@@ -82,7 +84,7 @@ void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitG
 bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig, const NewmarkParameters& newmark,
                    const GridBoundaryList& boundaries, int boundary_count, bool prescribed);
 
-// x_free = du^(0) = dt v^n + dt^2 / 2 a^n on free DOFs.
+// x_free = du^(0) = dt v^n (+ dt^2 / 2 a^n with predictor_acceleration) on free DOFs.
 void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& newmark, const FreeVector& x);
 
 // Velocity kinematics: per-particle dt sum_I v_hist_I grad w^T (fixed per step).

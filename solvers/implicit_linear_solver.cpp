@@ -197,6 +197,7 @@ struct ImplicitLinearSolver::Impl {
   AssembledTangent preconditioner_matrix; // SPD-projected: free DOFs (Ifpack2) or node blocks (multigrid)
   AssembledTangent product_matrix;        // exact tangent on the free DOFs, built on first use per layout
   bool use_assembled_product = false;
+  double gmres_per_solve = 20; // running mean, for choose_product
   Teuchos::RCP<Ifpack2::Preconditioner<double>> ifpack2;
   std::unique_ptr<MultigridPreconditioner> multigrid;
   Teuchos::RCP<Belos::SolverManager<double, TpetraMultiVector, TpetraOperator>> belos;
@@ -224,7 +225,8 @@ const PreconditionerInfo& preconditioner_info(const std::string& name) {
 ImplicitLinearSolver::ImplicitLinearSolver(NewmarkProblem& problem, const ImplicitSettings& settings,
                                            Teuchos::RCP<const Teuchos::Comm<int>> comm, PhaseTimers& timers,
                                            const Teuchos::ParameterList& overrides)
-    : impl_(std::make_unique<Impl>(problem, settings, comm, timers, preconditioner_info(settings.preconditioner))) {
+    : impl_(
+          std::make_unique<Impl>(problem, settings, comm, timers, preconditioner_info(settings.preconditioner))) {
   Impl& m = *impl_;
   if (overrides.isSublist("Belos")) m.belos_overrides = overrides.sublist("Belos");
   if (overrides.isSublist("Ifpack2")) m.ifpack2_overrides = overrides.sublist("Ifpack2");
@@ -275,8 +277,8 @@ void ImplicitLinearSolver::rebuild_layout() {
     layout.h = m.problem.grid_spacing();
     m.multigrid->set_layout(m.preconditioner_matrix.matrix, layout);
     MultigridPreconditioner* multigrid = m.multigrid.get();
-    m.preconditioner = Teuchos::rcp(new NodeBlockOperator(m.problem, m.map, m.block_map,
-                                                          [multigrid] { return multigrid->node_block_operator(); }));
+    m.preconditioner = Teuchos::rcp(new NodeBlockOperator(
+        m.problem, m.map, m.block_map, [multigrid] { return multigrid->node_block_operator(); }));
   } else if (m.info.assembled) {
     m.preconditioner_matrix.build(m.problem, MatrixLayout::FreeDofs, m.map);
     Teuchos::ParameterList params = ifpack2_defaults(kind, m.settings.ilu_level);
@@ -294,10 +296,17 @@ void ImplicitLinearSolver::rebuild_layout() {
 void ImplicitLinearSolver::choose_product() {
   Impl& m = *impl_;
   const std::string& mode = m.settings.jacobian_product;
+  // Cost per Newton iteration in units of one particle's matrix-free product, as
+  // measured here (2 threads, quadratic B-splines, 16k particles): an assembled
+  // product costs 1e-3 per nonzero (about 3 x 125 x 0.75 per free DOF), an assembly
+  // 13.5 per particle; the products per Newton iteration are the running mean of
+  // GMRES iterations.
+  const double particles = m.problem.particles_per_free_node() * m.problem.free_nodes();
+  const double reach = 2 * m.problem.stencil_reach() + 1;
+  const double nonzeros = m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75;
+  const double saving = m.gmres_per_solve * (particles - 1e-3 * nonzeros);
   m.use_assembled_product =
-      m.settings.jvp == "exact" &&
-      (mode == "assembled" ||
-       (mode == "auto" && m.problem.particles_per_free_node() >= m.settings.assembled_product_density));
+      m.settings.jvp == "exact" && (mode == "assembled" || (mode == "auto" && saving > 13.5 * particles));
   if (!m.use_assembled_product) {
     m.product = m.matrix_free;
     return;
@@ -359,6 +368,7 @@ LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVecto
     result.achieved_tolerance = m.belos->achievedTol();
     result.converged = status == Belos::Converged;
   }
+  m.gmres_per_solve = 0.5 * (m.gmres_per_solve + result.iterations);
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const double inner = m.phase("jacobian_products") + m.phase("preconditioner_apply") - inner_before;
   m.timers.add("krylov_overhead", elapsed - inner);

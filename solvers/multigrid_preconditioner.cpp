@@ -1,5 +1,7 @@
 #include "solvers/multigrid_preconditioner.hpp"
 #include <MueLu_CreateTpetraPreconditioner.hpp>
+#include <MueLu_HierarchyUtils.hpp>
+#include <MueLu_ParameterListInterpreter.hpp>
 #include <MueLu_TpetraOperator.hpp>
 #include <MueLu_Utilities.hpp>
 #include <stdexcept>
@@ -41,26 +43,30 @@ Teuchos::ParameterList default_parameters(const std::string& kind) {
     p.set("coarse: max size", 1500);
     p.set("aggregation: type", "uncoupled");
     p.set("aggregation: drop tol", 0.0);
-    p.set("reuse: type", "tP");
   } else {
     // The levels are ours (user prolongators): MueLu only forms P^T A P and smooths.
+    // The coarsest matrix may be semi-definite (see kernels/grid_hierarchy.cpp), so
+    // it gets a stronger Chebyshev smoother instead of a factorisation.
     p.set("multigrid algorithm", "unsmoothed");
     p.set("coarse: max size", 1);
-    p.set("reuse: type", "RP");
+    p.set("coarse: type", "CHEBYSHEV");
+    Teuchos::ParameterList coarse = chebyshev_smoother();
+    coarse.set("chebyshev: degree", 6);
+    coarse.set("chebyshev: ratio eigenvalue", 30.0);
+    p.set("coarse: params", coarse);
   }
   return p;
 }
 
 Teuchos::RCP<MultiVector> rigid_body_vectors(const Teuchos::RCP<const TpetraMapType>& map,
-                                              const std::vector<NodeIndex3>& nodes, double spacing) {
+                                             const HierarchyLevel& level) {
   auto modes = Teuchos::rcp(new MultiVector(map, 6));
   auto view = modes->getLocalViewHost(Tpetra::Access::OverwriteAll);
-  std::vector<double> values(6 * 3 * nodes.size());
-  rigid_body_modes(nodes, spacing, values.data());
-  const std::size_t ld = 3 * nodes.size();
+  std::vector<double> values(6 * static_cast<std::size_t>(level.unknowns));
+  rigid_body_modes(level, values.data());
   for (int m = 0; m < 6; ++m)
-    for (std::size_t r = 0; r < ld; ++r)
-      view(r, m) = values[m * ld + r];
+    for (int r = 0; r < level.unknowns; ++r)
+      view(r, m) = values[static_cast<std::size_t>(m) * level.unknowns + r];
   return modes;
 }
 
@@ -97,18 +103,22 @@ struct MultigridPreconditioner::Impl {
   MultigridLayout layout;
   Teuchos::RCP<MueLuOperator> hierarchy;
   bool fresh_layout = true;
+  Teuchos::ParameterList cached_parameters; // per layout: prolongators, near-null spaces
   // Kept alive for MueLu's user data.
   std::vector<Teuchos::RCP<const TpetraMapType>> level_maps;
-  Impl(std::string k, const Teuchos::ParameterList& o, PhaseTimers& t) : kind(std::move(k)), overrides(o), timers(t) {}
+  Impl(std::string k, const Teuchos::ParameterList& o, PhaseTimers& t)
+      : kind(std::move(k)), overrides(o), timers(t) {}
 
   Teuchos::ParameterList parameters() {
     Teuchos::ParameterList p = default_parameters(kind);
     p.setParameters(overrides);
     const auto& map = matrix->getRowMap();
-    p.sublist("user data").set("Nullspace", rigid_body_vectors(map, layout.nodes, layout.h));
-    if (kind != "gmg") return p;
+    if (kind != "gmg") {
+      p.sublist("user data").set("Nullspace", rigid_body_vectors(map, fine_level(layout.nodes, layout.h)));
+      return p;
+    }
     const int max_levels = p.get("gmg: max levels", 10);
-    const int coarse_size = p.get("gmg: coarse size", 1500);
+    const int coarse_size = p.get("gmg: coarse size", 300);
     p.remove("gmg: max levels", false);
     p.remove("gmg: coarse size", false);
     const std::vector<HierarchyLevel> levels =
@@ -121,7 +131,7 @@ struct MultigridPreconditioner::Impl {
       Teuchos::ParameterList& level = p.sublist("level " + std::to_string(l));
       level.set("P", MueLu::TpetraCrs_To_XpetraMatrix<Scalar, LO, GO, NO>(P));
       level.set("Nullspace", MueLu::TpetraMultiVector_To_XpetraMultiVector<Scalar, LO, GO, NO>(
-                                 rigid_body_vectors(level_maps[l], levels[l].nodes, levels[l].spacing)));
+                                 rigid_body_vectors(level_maps[l], levels[l])));
     }
     p.set("max levels", static_cast<int>(levels.size()));
     return p;
@@ -146,16 +156,35 @@ void MultigridPreconditioner::set_layout(Teuchos::RCP<Tpetra::CrsMatrix<double>>
 
 void MultigridPreconditioner::compute() {
   Impl& m = *impl_;
-  if (m.fresh_layout || m.hierarchy.is_null()) {
+  // MueLu's reuse paths failed on these matrices (13.2: "tP" inserts into a static
+  // graph, "RP" leaves a singular coarse matrix after a few steps), so every numeric
+  // set-up builds the hierarchy anew; what is kept per layout is ours: the maps,
+  // the grid prolongators and the near-null spaces.
+  {
     auto timer = m.timers.scope("multigrid_hierarchy_setup");
-    Teuchos::ParameterList params = m.parameters();
-    Teuchos::RCP<Tpetra::Operator<double>> op = m.matrix;
-    m.hierarchy = MueLu::CreateTpetraPreconditioner<Scalar, LO, GO, NO>(op, params);
+    if (m.fresh_layout || m.cached_parameters.numParams() == 0) m.cached_parameters = m.parameters();
+    Teuchos::ParameterList params = m.cached_parameters;
+    if (m.kind == "amg") {
+      Teuchos::RCP<Tpetra::Operator<double>> op = m.matrix;
+      m.hierarchy = MueLu::CreateTpetraPreconditioner<Scalar, LO, GO, NO>(op, params);
+    } else {
+      // MueLu's easy interface drops user prolongators before its interpreter sees
+      // them; the interpreter must get the whole list to take "level N"'s P as given.
+      Teuchos::ParameterList serial, user_data;
+      MueLu::ExtractNonSerializableData(params, serial, user_data);
+      MueLu::ParameterListInterpreter<Scalar, LO, GO, NO> interpreter(params, m.matrix->getComm());
+      auto hierarchy = interpreter.CreateHierarchy();
+      hierarchy->setlib(Xpetra::UseTpetra);
+      MueLu::HierarchyUtils<Scalar, LO, GO, NO>::AddNonSerializableDataToHierarchy(interpreter, *hierarchy,
+                                                                                   user_data);
+      Teuchos::RCP<Xpetra::Matrix<Scalar, LO, GO, NO>> fine =
+          MueLu::TpetraCrs_To_XpetraMatrix<Scalar, LO, GO, NO>(m.matrix);
+      hierarchy->GetLevel(0)->Set("A", fine);
+      interpreter.SetupHierarchy(*hierarchy);
+      m.hierarchy = Teuchos::rcp(new MueLuOperator(hierarchy));
+    }
     m.fresh_layout = false;
-    return;
   }
-  auto timer = m.timers.scope("multigrid_numeric_setup");
-  MueLu::ReuseTpetraPreconditioner<Scalar, LO, GO, NO>(m.matrix, *m.hierarchy);
 }
 
 Teuchos::RCP<Tpetra::Operator<double>> MultigridPreconditioner::node_block_operator() const {

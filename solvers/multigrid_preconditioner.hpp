@@ -36,8 +36,8 @@ public:
   // A new node-block matrix object (new DOF layout): the next compute() builds
   // the hierarchy from scratch.
   void set_layout(Teuchos::RCP<Tpetra::CrsMatrix<double>> matrix, const MultigridLayout& layout);
-  // After the matrix values changed: numeric set-up, reusing what the layout allows
-  // (amg: aggregates and tentative prolongator; gmg: the prolongators).
+  // After the matrix values changed: the hierarchy's set-up (the prolongators and
+  // near-null spaces are built once per layout).
   void compute();
   // The V-cycle on the node-block map.
   Teuchos::RCP<Tpetra::Operator<double>> node_block_operator() const;

@@ -12,6 +12,7 @@ NewmarkProblem::NewmarkProblem(SimulationState& state, PhaseTimers& timers)
   newmark_.velocity_kinematics = settings_.kinematics == "velocity";
   newmark_.recompute_acceleration = settings_.acceleration == "recompute";
   newmark_.carry_acceleration = settings_.acceleration == "carried";
+  newmark_.predictor_acceleration = settings_.predictor == "acceleration";
 }
 
 bool NewmarkProblem::begin_step(double t, double dt) {
@@ -197,6 +198,10 @@ std::vector<char> NewmarkProblem::fixed_components() const {
     for (int a = 0; a < 3; ++a)
       fixed[3 * fi + a] = dof(nodes(fi), a) < 0;
   return fixed;
+}
+
+int NewmarkProblem::stencil_reach() const {
+  return state_.scene.shape_function == ShapeFunction::CubicBSpline ? 3 : 2;
 }
 
 double NewmarkProblem::grid_spacing() const {

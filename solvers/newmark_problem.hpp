@@ -40,6 +40,7 @@ public:
   std::vector<NodeIndex3> free_node_coordinates() const; // integer (i, j, k) per free node
   std::vector<char> fixed_components() const;            // 3 per free node
   double grid_spacing() const;
+  int stencil_reach() const; // node distance over which two nodes couple in H
   // Particles per node with a free DOF: the matrix-free product's cost per node.
   double particles_per_free_node() const;
 
