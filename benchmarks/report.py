@@ -209,22 +209,22 @@ if mg_k or mg_E:
     md.append("\n## Multigrid: GMRES iterations per Newton iteration\n\n")
     md.append("Cell: mean GMRES per Newton (mean Newton per step, wall time). stiff_impulse, one frame "
               "(0.04 s), 1 particle per cell per axis.\n\n")
-if mg_k:
-    text, methods = iteration_table(mg_k, "k", "k (dt = k 1e-4 s)")
-    md.append("Against the step, E = 2e6:\n\n" + text)
-    png = plot("multigrid_k", "GMRES per Newton vs k (stiff_impulse)", "k", "GMRES / Newton",
-               [(short(m), [(num(r["k"]), per_newton(r)) for r in mg_k if r["method"] == m and per_newton(r)])
+def iteration_section(runs, key, label, intro, name, title, xlabel):
+    if not runs:
+        return
+    text, methods = iteration_table(runs, key, label)
+    md.append(intro + text)
+    png = plot(name, title, xlabel, "GMRES / Newton",
+               [(short(m), [(num(r[key]), per_newton(r)) for r in runs if r["method"] == m and per_newton(r)])
                 for m in methods])
     if png:
-        md.append(f"\n![GMRES per Newton vs k]({png})\n")
-if mg_E:
-    text, methods = iteration_table(mg_E, "E", "E [Pa] (k = 10)")
-    md.append("\nAgainst the stiffness, dt = 1e-3 s:\n\n" + text)
-    png = plot("multigrid_E", "GMRES per Newton vs E at dt = 1e-3 s (stiff_impulse)", "E [Pa]", "GMRES / Newton",
-               [(short(m), [(num(r["E"]), per_newton(r)) for r in mg_E if r["method"] == m and per_newton(r)])
-                for m in methods])
-    if png:
-        md.append(f"\n![GMRES per Newton vs E]({png})\n")
+        md.append(f"\n![{title}]({png})\n")
+
+
+iteration_section(mg_k, "k", "k (dt = k 1e-4 s)", "Against the step, E = 2e6:\n\n", "multigrid_k",
+                  "GMRES per Newton vs k (stiff_impulse)", "k")
+iteration_section(mg_E, "E", "E [Pa] (k = 10)", "\nAgainst the stiffness, dt = 1e-3 s:\n\n", "multigrid_E",
+                  "GMRES per Newton vs E at dt = 1e-3 s (stiff_impulse)", "E [Pa]")
 phase_names = ["t_linear_solve", "t_jacobian_products", "t_preconditioner_apply", "t_preconditioner_setup",
                "t_tangent_assembly", "t_krylov_overhead", "t_residual", "t_p2g", "t_dof_setup", "t_g2p"]
 if mg_k and "t_linear_solve" in mg_k[0]:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The benchmark harness. One command per experiment, or all of them:
-#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|scaling|report]...
+#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|scaling|report]...
 # Results (CSV), the markdown summary and PNG plots go to benchmarks/results (or
 # $IPG_BENCH_OUT). QUICK=1 runs every experiment at a token size (a smoke test).
 # Runs use $THREADS OpenMP threads (default 2); TIMEOUT caps each stability run [s].
@@ -72,8 +72,7 @@ stiffness() {
 }
 
 multigrid() {
-  # Preconditioners against dt and E (GMRES per Newton), E = 1e8 against explicit at
-  # its stable step, then explicit against implicit at three particle densities.
+  # Preconditioners against dt and E (GMRES per Newton and where the time goes).
   local ks="1,5,20,100,200" E="1e4,1e6,1e8" frames=(--frames 1) mg_timeout="${MG_TIMEOUT:-90}"
   local pcs=(--method implicit:preconditioner=block_jacobi --method implicit:preconditioner=amg
     --method implicit:preconditioner=gmg)
@@ -81,19 +80,19 @@ multigrid() {
   log "multigrid: GMRES per Newton against k on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/k" --ks "$ks" --timeout "$mg_timeout" \
     "${pcs[@]}" "${frames[@]}" "${K[@]}"
+  # amg is left out here: its set-up (1-2 s per step on this scene) times out at small k.
   log "multigrid: GMRES per Newton against E at k = 10 on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E" --ks 10 --E "$E" --timeout "$mg_timeout" \
-    "${pcs[@]}" "${frames[@]}" "${K[@]}"
-  local stable_k
-  stable_k=$("$BIN/stability_sweep" --scene stiff_impulse --print-cfl-k --E 1e8 --out "$OUT/multigrid/E1e8")
-  log "multigrid: E = 1e8, explicit at k = $stable_k (its stable step) against implicit"
-  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E1e8" --E 1e8 --timeout "$mg_timeout" \
-    --ks "$stable_k,10,50" --method explicit --method implicit --method implicit:preconditioner=gmg \
-    "${frames[@]}" "${K[@]}"
-  local densities=(1 2 3) pareto_ks="1,20,50,100,200"
+    --method implicit:preconditioner=block_jacobi --method implicit:preconditioner=gmg "${frames[@]}" "${K[@]}"
+}
+
+density() {
+  # Explicit against implicit (default block Jacobi, and gmg) at 1, 2 and 3 particles
+  # per cell per axis (2k, 16k, 52k particles; 2 frames).
+  local densities=(1 2 3) pareto_ks="1,20,100" mg_timeout="${MG_TIMEOUT:-60}"
   quick && densities=(1) && pareto_ks="1,20"
   for ppc in "${densities[@]}"; do
-    log "multigrid: explicit against implicit at $ppc particles per cell per axis"
+    log "density: explicit against implicit at $ppc particles per cell per axis"
     "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_$ppc" \
       --ks "$pareto_ks" --timeout "$mg_timeout" --method explicit --method implicit \
       --method implicit:preconditioner=gmg --frames 2 "${K[@]}"
@@ -135,9 +134,9 @@ report() {
 [[ $# -eq 0 ]] && set -- all
 for experiment in "$@"; do
   case "$experiment" in
-  all) reference && stability && pareto && stiffness && multigrid && scaling && report ;;
-  reference | stability | pareto | stiffness | multigrid | scaling | report) "$experiment" ;;
-  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid scaling report)" >&2
+  all) reference && stability && pareto && stiffness && multigrid && density && scaling && report ;;
+  reference | stability | pareto | stiffness | multigrid | density | scaling | report) "$experiment" ;;
+  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density scaling report)" >&2
     exit 2 ;;
   esac
 done
