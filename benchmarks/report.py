@@ -215,8 +215,8 @@ def iteration_section(runs, key, label, intro, name, title, xlabel):
     text, methods = iteration_table(runs, key, label)
     md.append(intro + text)
     png = plot(name, title, xlabel, "GMRES / Newton",
-               [(short(m), [(num(r[key]), per_newton(r)) for r in runs if r["method"] == m and per_newton(r)])
-                for m in methods])
+               [(short(m), [(num(r[key]), per_newton(r)) for r in runs
+                            if r["method"] == m and r["status"] == "ok" and per_newton(r)]) for m in methods])
     if png:
         md.append(f"\n![{title}]({png})\n")
 
@@ -271,7 +271,7 @@ for ppc in ("1", "2", "3", "4"):
                                                     if r["method"] == m and r["status"] == "ok"
                                                     and num(r["mwrmsd_ref"])]))
 if density_rows:
-    md.append("\n## Time to error at realistic densities (stiff_impulse, 2 frames = 0.08 s)\n\n")
+    md.append("\n## Time to error at realistic densities (stiff_impulse, 2 frames = 0.08 s; `density`)\n\n")
     md.append("Error ratio and time ratio are against explicit at k = 1 at the same density; the target is an "
               "implicit k >= 20 with error ratio <= 1.5 and time ratio <= 1/3.\n\n")
     md.append(table(["particles/cell/axis", "particles", "method", "k", "wall s", "mwRMSD vs ref",

@@ -59,9 +59,10 @@ int run(const Flags& flags) {
   }
 
   std::filesystem::create_directories(out_dir);
-  std::vector<std::string> columns = {"scene", "E", "method", "k", "dt", "status", "bmf_share", "max_bmf",
-                                      "comd", "mwrmsd", "comd_ref", "mwrmsd_ref", "wall_seconds", "steps",
-                                      "rejected", "newton", "gmres", "particles", "failure"};
+  std::vector<std::string> columns = {"scene",    "E",          "method",       "k",      "dt",
+                                      "status",   "bmf_share",  "max_bmf",      "comd",   "mwrmsd",
+                                      "comd_ref", "mwrmsd_ref", "wall_seconds", "steps",  "rejected",
+                                      "newton",   "gmres",      "particles",    "failure"};
   columns.insert(columns.end(), phase_column_names().begin(), phase_column_names().end());
   CsvTable runs(out_dir + "/runs.csv", columns);
   CsvTable summary(out_dir + "/summary.csv", {"scene", "E", "method", "k_max", "fail_pct", "measured", "timeouts",
