@@ -379,8 +379,4 @@ void ImplicitLinearSolver::apply(const TpetraVector& x, TpetraVector& y) const {
   impl_->product->apply(x, y, Teuchos::NO_TRANS, 1.0, 0.0);
 }
 
-int ImplicitLinearSolver::multigrid_levels() const {
-  return impl_->multigrid ? impl_->multigrid->statistics().levels : 0;
-}
-
 } // namespace ipg

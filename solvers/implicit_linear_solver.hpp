@@ -48,8 +48,6 @@ public:
   LinearSolveResult solve(const TpetraVector& b, TpetraVector& x, double tolerance);
   // y = H x with this step's product.
   void apply(const TpetraVector& x, TpetraVector& y) const;
-  // Multigrid levels of the current hierarchy (0 without multigrid).
-  int multigrid_levels() const;
 
 private:
   struct Impl;

@@ -191,13 +191,4 @@ Teuchos::RCP<Tpetra::Operator<double>> MultigridPreconditioner::node_block_opera
   return impl_->hierarchy;
 }
 
-MultigridStatistics MultigridPreconditioner::statistics() const {
-  MultigridStatistics s;
-  if (impl_->hierarchy.is_null()) return s;
-  auto h = impl_->hierarchy->GetHierarchy();
-  s.levels = h->GetNumLevels();
-  s.operator_complexity = h->GetOperatorComplexity();
-  return s;
-}
-
 } // namespace ipg

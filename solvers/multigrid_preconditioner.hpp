@@ -22,26 +22,20 @@ struct MultigridLayout {
   double h = 0;
 };
 
-struct MultigridStatistics {
-  int levels = 0;
-  double operator_complexity = 0; // sum of nonzeros over all levels / fine nonzeros
-};
-
 class MultigridPreconditioner {
 public:
   // `overrides` are merged over our MueLu defaults (the parameter file's "MueLu").
   MultigridPreconditioner(std::string kind, const Teuchos::ParameterList& overrides, PhaseTimers& timers);
   ~MultigridPreconditioner();
 
-  // A new node-block matrix object (new DOF layout): the next compute() builds
-  // the hierarchy from scratch.
+  // A new node-block matrix object (new DOF layout): the next compute() rebuilds
+  // the prolongators and near-null spaces too.
   void set_layout(Teuchos::RCP<Tpetra::CrsMatrix<double>> matrix, const MultigridLayout& layout);
   // After the matrix values changed: the hierarchy's set-up (the prolongators and
   // near-null spaces are built once per layout).
   void compute();
   // The V-cycle on the node-block map.
   Teuchos::RCP<Tpetra::Operator<double>> node_block_operator() const;
-  MultigridStatistics statistics() const;
 
 private:
   struct Impl;
