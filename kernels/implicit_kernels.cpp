@@ -575,7 +575,7 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
   TangentPattern pattern;
   pattern.layout = layout;
   const bool blocks = layout == MatrixLayout::NodeBlocks;
-  pattern.reach = shape == ShapeFunction::CubicBSpline ? 3 : 2;
+  pattern.reach = tangent_reach(shape);
   const int r = pattern.reach, width = 2 * r + 1, slots = width * width * width;
   auto dof = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.dof);
   auto free_nodes = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.free_nodes);

@@ -146,6 +146,10 @@ struct TangentPattern {
   int rows = 0;
   std::size_t nonzeros = 0;
 };
+// Node distance over which two nodes share a particle (couple in H).
+inline int tangent_reach(ShapeFunction shape) {
+  return shape == ShapeFunction::CubicBSpline ? 3 : 2;
+}
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
                                      MatrixLayout layout = MatrixLayout::FreeDofs);
 // Fills `values` (CSR order of the pattern) with H built from `tangent`.

@@ -301,7 +301,7 @@ void ImplicitLinearSolver::choose_product() {
   // product costs 1e-3 per nonzero (about 3 x 125 x 0.75 per free DOF), an assembly
   // 13.5 per particle; the products per Newton iteration are the running mean of
   // GMRES iterations.
-  const double particles = m.problem.particles_per_free_node() * m.problem.free_nodes();
+  const double particles = m.problem.particle_count();
   const double reach = 2 * m.problem.stencil_reach() + 1;
   const double nonzeros = m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75;
   const double saving = m.gmres_per_solve * (particles - 1e-3 * nonzeros);

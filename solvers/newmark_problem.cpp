@@ -200,16 +200,8 @@ std::vector<char> NewmarkProblem::fixed_components() const {
   return fixed;
 }
 
-int NewmarkProblem::stencil_reach() const {
-  return state_.scene.shape_function == ShapeFunction::CubicBSpline ? 3 : 2;
-}
-
 double NewmarkProblem::grid_spacing() const {
   return state_.grid.h;
-}
-
-double NewmarkProblem::particles_per_free_node() const {
-  return grid_.free_node_count > 0 ? static_cast<double>(state_.particles.count) / grid_.free_node_count : 0.0;
 }
 
 bool NewmarkProblem::trial_state_is(const ConstFreeVector& x) const {

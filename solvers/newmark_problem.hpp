@@ -40,9 +40,8 @@ public:
   std::vector<NodeIndex3> free_node_coordinates() const; // integer (i, j, k) per free node
   std::vector<char> fixed_components() const;            // 3 per free node
   double grid_spacing() const;
-  int stencil_reach() const; // node distance over which two nodes couple in H
-  // Particles per node with a free DOF: the matrix-free product's cost per node.
-  double particles_per_free_node() const;
+  int stencil_reach() const { return tangent_reach(state_.scene.shape_function); }
+  int particle_count() const { return state_.particles.count; }
 
   // G2P with the converged increment (recomputes F_trial at x first).
   void commit(const ConstFreeVector& x);
