@@ -1,5 +1,7 @@
 #include "core/particle_builder.hpp"
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 namespace ipg {
@@ -38,18 +40,12 @@ Vec3d shape_extent(const ShapeSource& s) {
   return s.half_size;
 }
 
-struct HostParticle {
-  Vec3d x, v;
-  double volume, spacing;
-  int material;
-};
-
 } // namespace
 
 ParticleSet build_particles(const SceneDescription& scene) {
   const double h = scene.h();
   const double lo = h, hi = scene.grid_lim - h;
-  std::vector<HostParticle> host;
+  std::vector<ParticleSeed> seeds;
   for (int mat = 0; mat < static_cast<int>(scene.materials.size()); ++mat) {
     for (std::size_t si = 0; si < scene.shapes.size(); ++si) {
       const ShapeSource& shape = scene.shapes[si];
@@ -74,16 +70,53 @@ ParticleSet build_particles(const SceneDescription& scene) {
                                  "shape reaches outside the grid's interior [h, grid_lim - h] = [" +
                                      std::to_string(lo) + ", " + std::to_string(hi) +
                                      "] where the B-spline stencil fits");
-            host.push_back({p, shape.velocity, spacing * spacing * spacing, spacing, mat});
+            ParticleSeed seed;
+            seed.x = p;
+            seed.v = shape.velocity;
+            seed.volume = spacing * spacing * spacing;
+            // Primitive-shape particles stand for isotropic Gaussians of half the spacing.
+            seed.cov0 = {0.25 * spacing * spacing, 0, 0, 0, 0.25 * spacing * spacing, 0, 0, 0,
+                         0.25 * spacing * spacing};
+            // A colour per material, so that renders tell materials apart.
+            const float palette[4][3] = {
+                {0.85f, 0.3f, 0.35f}, {0.3f, 0.6f, 0.9f}, {0.4f, 0.8f, 0.4f}, {0.9f, 0.8f, 0.3f}};
+            seed.colour = {palette[mat % 4][0], palette[mat % 4][1], palette[mat % 4][2]};
+            seed.material = mat;
+            seeds.push_back(seed);
           }
     }
   }
-  if (host.empty()) throw SceneError("particles", "the scene has no particles");
+  if (seeds.empty()) throw SceneError("particles", "the scene has no particles");
+  return make_particle_set(scene, seeds, "particles");
+}
+
+ParticleSet make_particle_set(const SceneDescription& scene, const std::vector<ParticleSeed>& seeds,
+                              const std::string& source_key) {
+  if (seeds.empty()) throw SceneError(source_key, "the scene has no particles");
+  if (seeds.size() > static_cast<std::size_t>(std::numeric_limits<int>::max()))
+    throw SceneError(source_key, std::to_string(seeds.size()) + " particles exceed the supported count");
+  const double lo = scene.h(), hi = scene.grid_lim - scene.h();
+  for (std::size_t p = 0; p < seeds.size(); ++p)
+    for (int d = 0; d < 3; ++d)
+      if (!(seeds[p].x[d] >= lo && seeds[p].x[d] <= hi))
+        throw SceneError(source_key,
+                         "particle " + std::to_string(p) + " at (" + std::to_string(seeds[p].x[0]) + ", " +
+                             std::to_string(seeds[p].x[1]) + ", " + std::to_string(seeds[p].x[2]) +
+                             ") lies outside the grid's interior [h, grid_lim - h] = [" + std::to_string(lo) +
+                             ", " + std::to_string(hi) + "] where the B-spline stencil fits");
+  // Kernels are dispatched per material over contiguous ranges: order by material,
+  // keeping the seeds' order within one material.
+  std::vector<int> order(seeds.size());
+  for (std::size_t p = 0; p < seeds.size(); ++p)
+    order[p] = static_cast<int>(p);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return seeds[a].material < seeds[b].material; });
 
   ParticleSet set;
   Particles& particles = set.particles;
-  const int n = static_cast<int>(host.size());
+  const int n = static_cast<int>(seeds.size());
   particles.allocate(n);
+  set.seed_index = order;
   auto x = Kokkos::create_mirror_view(particles.x);
   auto v = Kokkos::create_mirror_view(particles.v);
   auto f = Kokkos::create_mirror_view(particles.F);
@@ -96,13 +129,13 @@ ParticleSet build_particles(const SceneDescription& scene) {
   auto opacity = Kokkos::create_mirror_view(particles.opacity);
   auto colour = Kokkos::create_mirror_view(particles.colour);
   for (int p = 0; p < n; ++p) {
-    const HostParticle& hp = host[p];
-    MaterialParams params = scene.materials[hp.material];
+    const ParticleSeed& seed = seeds[order[p]];
+    MaterialParams params = scene.materials.at(seed.material);
     double density = params.density;
     for (const MaterialRegion& region : scene.material_regions) {
       bool inside = true;
       for (int d = 0; d < 3; ++d)
-        inside = inside && std::abs(hp.x[d] - region.center[d]) <= region.half_size[d];
+        inside = inside && std::abs(seed.x[d] - region.center[d]) <= region.half_size[d];
       if (inside) { // later regions win, as in PhysGaussian
         params.E = region.E;
         params.nu = region.nu;
@@ -110,24 +143,21 @@ ParticleSet build_particles(const SceneDescription& scene) {
       }
     }
     for (int d = 0; d < 3; ++d) {
-      x(p, d) = hp.x[d];
-      v(p, d) = hp.v[d];
+      x(p, d) = seed.x[d];
+      v(p, d) = seed.v[d];
       for (int e = 0; e < 3; ++e) {
         f(p, d, e) = d == e ? 1.0 : 0.0;
-        // Primitive-shape particles stand for isotropic Gaussians of half the spacing.
-        cov0(p, d, e) = d == e ? 0.25 * hp.spacing * hp.spacing : 0.0;
+        cov0(p, d, e) = seed.cov0[3 * d + e];
       }
     }
-    vol(p) = hp.volume;
-    mass(p) = density * hp.volume;
+    vol(p) = seed.volume;
+    mass(p) = density * seed.volume;
     mu(p) = params.mu();
     lambda(p) = params.lambda();
-    material(p) = hp.material;
-    opacity(p) = 1.0f;
-    // A colour per material, so that renders tell materials apart.
-    const float palette[4][3] = {{0.85f, 0.3f, 0.35f}, {0.3f, 0.6f, 0.9f}, {0.4f, 0.8f, 0.4f}, {0.9f, 0.8f, 0.3f}};
+    material(p) = seed.material;
+    opacity(p) = seed.opacity;
     for (int c = 0; c < 3; ++c)
-      colour(p, c) = palette[hp.material % 4][c];
+      colour(p, c) = seed.colour[c];
   }
   Kokkos::deep_copy(particles.x, x);
   Kokkos::deep_copy(particles.v, v);
@@ -146,13 +176,13 @@ ParticleSet build_particles(const SceneDescription& scene) {
   while (begin < n) {
     int end = begin;
     double c_max = 0;
-    while (end < n && host[end].material == host[begin].material) {
+    while (end < n && material(end) == material(begin)) {
       const double rho = mass(end) / vol(end);
       c_max = std::max(c_max, std::sqrt((lambda(end) + 2.0 * mu(end)) / rho));
       ++end;
     }
     MaterialRange range;
-    range.material = host[begin].material;
+    range.material = material(begin);
     range.model = scene.materials[range.material].elastic_model;
     range.begin = begin;
     range.end = end;

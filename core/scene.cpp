@@ -293,6 +293,9 @@ void validate_scene(const SceneDescription& scene) {
     validate_region(scene.material_regions[i], "additional_material_params[" + std::to_string(i) + "].");
   for (std::size_t i = 0; i < scene.shapes.size(); ++i)
     validate_shape(scene, scene.shapes[i], "particles[" + std::to_string(i) + "]");
+  require(scene.model_path.empty() || scene.shapes.empty(), "particles",
+          "a scene with a 3DGS model takes its particles from the model; remove \"particles\" (or the model)");
+  require_one_of(scene.output.ply_format, {"binary", "big_endian", "ascii"}, "output.ply_format");
   for (std::size_t i = 0; i < scene.boundary_conditions.size(); ++i)
     validate_boundary(scene, scene.boundary_conditions[i], "boundary_conditions[" + std::to_string(i) + "]");
 

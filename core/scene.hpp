@@ -128,10 +128,39 @@ const PreconditionerInfo* find_preconditioner(const std::string& name); // nullp
 std::string preconditioner_list();                                      // "a, b, c" for messages
 
 struct OutputSettings {
-  bool write_frames = true;
+  bool write_frames = true; // HDF5 frames
   bool write_xdmf = true;
+  bool write_ply = true;             // with a 3DGS model: ply/frame_NNNNNN.ply, the moved model
+  std::string ply_format = "binary"; // binary (little-endian) | big_endian | ascii
   bool render_png = false;
   int png_size = 256;
+};
+
+// PhysGaussian's particle_filling: interior particles for closed objects, found by
+// ray casting on an opacity-weighted density grid over the domain.
+struct ParticleFillingSettings {
+  int n_grid = 200;                 // filling grid cells per axis (PhysGaussian: 4 x the scene's n_grid)
+  double density_threshold = 5.0;   // a cell is dense when its density exceeds this
+  double search_threshold = 3.0;    // what a search must meet to count as a wall (a depth in cells with smooth)
+  int search_exclude_direction = 5; // 0..5 = +x, -x, +y, -y, +z, -z, not searched (the open side); -1: none
+  int ray_cast_direction = 4;       // the direction whose crossing parity decides "inside"; -1: no parity test
+  long long max_particles_num = 2000000;
+  int max_particles_per_cell = 1;
+  bool has_boundary = false;
+  std::array<double, 6> boundary{}; // [xmin, xmax, ymin, ymax, zmin, zmax], domain frame
+  bool smooth = false;
+  bool visualize = false; // filled particles take the nearest Gaussian's appearance
+};
+
+// What PhysGaussian does to a 3DGS model before simulating it (PHYSGAUSSIAN_CONFIG.md).
+struct ModelPreprocessing {
+  double opacity_threshold = 0.0;
+  std::vector<double> rotation_degree; // applied in order, about rotation_axis[i]
+  std::vector<int> rotation_axis;      // 0, 1, 2 = x, y, z
+  bool has_sim_area = false;
+  std::array<double, 6> sim_area{}; // [xmin, xmax, ymin, ymax, zmin, zmax], rotated model frame
+  double scale = 1.0;
+  std::optional<ParticleFillingSettings> particle_filling;
 };
 
 struct SceneDescription {
@@ -157,6 +186,11 @@ struct SceneDescription {
   double cfl_number = 0.3;
   ImplicitSettings implicit;
   OutputSettings output;
+  // A 3DGS model (a .ply, or a model folder whose largest point_cloud/iteration_N is
+  // used): its Gaussians become the particles, after `preprocessing`. Empty: the
+  // particles come from `shapes`.
+  std::string model_path;
+  ModelPreprocessing preprocessing;
 
   double h() const { return grid_lim / n_grid; }
   int steps_per_frame() const;

@@ -11,15 +11,17 @@
 //              particle_impulse, enforce_particle_translation. The types
 //              enforce_particle_velocity_rotation and release_particles_sequentially
 //              are recognised and rejected as not supported yet.
-//   Recognised, accepted without effect (they concern 3DGS input and rendering):
+//   3DGS-model preprocessing (used when the particles come from a model, --model):
 //              opacity_threshold, rotation_degree, rotation_axis, sim_area, scale,
-//              pic_damping, particle_filling {n_grid, density_threshold,
-//              search_threshold, search_exclude_direction, ray_cast_direction,
-//              max_particles_num, max_partciels_per_cell (sic) or max_particles_per_cell,
-//              boundary, smooth, visualize}, and the camera keys
-//              mpm_space_vertical_upward_axis, mpm_space_viewpoint_center,
-//              default_camera_index, show_hint, init_azimuthm (sic), init_elevation,
-//              init_radius, move_camera, delta_a, delta_e, delta_r.
+//              particle_filling {n_grid, density_threshold, search_threshold,
+//              search_exclude_direction, ray_cast_direction, max_particles_num,
+//              max_partciels_per_cell (sic) or max_particles_per_cell, boundary,
+//              smooth, visualize}.
+//   Accepted without effect: pic_damping (PhysGaussian reads it, its solver does not
+//              use it); the camera keys mpm_space_vertical_upward_axis,
+//              mpm_space_viewpoint_center, default_camera_index, show_hint,
+//              init_azimuthm (sic), init_elevation, init_radius, move_camera, delta_a,
+//              delta_e, delta_r, with a warning that they have no effect yet.
 //   Missing keys take PhysGaussian's defaults, so its files behave the same here:
 //   E = 1e5, frame_dt = 1e-2, frame_num = 100 (the others match scene.hpp).
 //   Flags may be written true/false or 0/1 (PhysGaussian writes "reset": 1).
@@ -44,7 +46,10 @@
 //                      max_newton, gmres_restart, gmres_max_iters, gmres_orthogonalization,
 //                      merit, preconditioner_update, parameter_file, max_step_halvings,
 //                      easy_steps_to_grow}: the fields of ImplicitSettings
-//   "output"          {write_frames, write_xdmf, render_png, png_size}
+//   "output"          {write_frames, write_xdmf, write_ply, ply_format (binary |
+//                      big_endian | ascii), render_png, png_size}
+//   "model"           a 3DGS model (.ply or model folder), relative to the scene
+//                     file's directory; --model on the command line overrides it
 //   in a bounding_box boundary condition: "layer_cells" (wall layer width in cells)
 //
 // Boundary conditions: geometry keys PhysGaussian requires are required here too
@@ -61,6 +66,7 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <set>
@@ -538,19 +544,121 @@ void read_output(const json& value, OutputSettings& output, const UnknownKeyPoli
   ObjectReader reader(value, "output", policy);
   reader.read("write_frames", output.write_frames);
   reader.read("write_xdmf", output.write_xdmf);
+  reader.read("write_ply", output.write_ply);
+  if (const json* format = reader.find("ply_format")) {
+    output.ply_format = to_string(*format, reader.path("ply_format"));
+    if (output.ply_format != "binary" && output.ply_format != "big_endian" && output.ply_format != "ascii")
+      throw SceneError(reader.path("ply_format"),
+                       "expected binary, big_endian or ascii, got '" + output.ply_format + "'");
+  }
   reader.read("render_png", output.render_png);
   reader.read("png_size", output.png_size);
   reader.finish();
 }
 
-// particle_filling only matters for 3DGS input, but its keys are still checked for typos.
-void check_particle_filling(const json& value, const UnknownKeyPolicy& policy) {
-  if (value.is_null()) return;
+std::vector<double> to_number_list(const json& value, const std::string& path) {
+  std::vector<double> numbers;
+  const json& list = require_array(value, path);
+  for (std::size_t i = 0; i < list.size(); ++i)
+    numbers.push_back(to_number(list[i], element_path(path, i)));
+  return numbers;
+}
+
+// A box [xmin, xmax, ymin, ymax, zmin, zmax] with min < max on every axis.
+std::array<double, 6> to_box(const json& value, const std::string& path) {
+  const std::vector<double> numbers = to_number_list(value, path);
+  if (numbers.size() != 6)
+    throw SceneError(path, "expected [xmin, xmax, ymin, ymax, zmin, zmax], got " + std::to_string(numbers.size()) +
+                               " number(s)");
+  std::array<double, 6> box{};
+  for (int axis = 0; axis < 3; ++axis) {
+    box[2 * axis] = numbers[2 * axis];
+    box[2 * axis + 1] = numbers[2 * axis + 1];
+    if (!(box[2 * axis] < box[2 * axis + 1]))
+      throw SceneError(path, "empty box: min >= max on axis " + std::to_string(axis));
+  }
+  return box;
+}
+
+int to_direction(const json& value, const std::string& path) {
+  const int direction = to_int(value, path);
+  if (direction < -1 || direction > 5)
+    throw SceneError(path, "a direction is 0..5 (+x, -x, +y, -y, +z, -z) or -1 (none), got " +
+                               std::to_string(direction));
+  return direction;
+}
+
+ParticleFillingSettings read_particle_filling(const json& value, const UnknownKeyPolicy& policy,
+                                              int scene_n_grid) {
   ObjectReader reader(value, "particle_filling", policy);
-  reader.accept({"n_grid", "density_threshold", "search_threshold", "search_exclude_direction",
-                 "ray_cast_direction", "max_particles_num", "max_partciels_per_cell", "max_particles_per_cell",
-                 "boundary", "smooth", "visualize"});
+  ParticleFillingSettings filling;
+  filling.n_grid = 4 * scene_n_grid; // PhysGaussian's default
+  reader.read("n_grid", filling.n_grid);
+  reader.read("density_threshold", filling.density_threshold);
+  reader.read("search_threshold", filling.search_threshold);
+  if (const json* direction = reader.find("search_exclude_direction"))
+    filling.search_exclude_direction = to_direction(*direction, reader.path("search_exclude_direction"));
+  if (const json* direction = reader.find("ray_cast_direction"))
+    filling.ray_cast_direction = to_direction(*direction, reader.path("ray_cast_direction"));
+  if (const json* cap = reader.find("max_particles_num")) {
+    const double number = to_number(*cap, reader.path("max_particles_num"));
+    if (std::floor(number) != number || number < 1 || number > 1e12)
+      throw SceneError(reader.path("max_particles_num"), "expected an integer in [1, 1e12]");
+    filling.max_particles_num = static_cast<long long>(number);
+  }
+  // PhysGaussian's files spell it "max_partciels_per_cell"; both spellings mean the same.
+  const json* misspelt = reader.find("max_partciels_per_cell");
+  const json* spelt = reader.find("max_particles_per_cell");
+  if (misspelt && spelt && *misspelt != *spelt)
+    throw SceneError(reader.path("max_particles_per_cell"),
+                     "given twice (also as max_partciels_per_cell) with different values");
+  if (const json* per_cell = spelt ? spelt : misspelt)
+    filling.max_particles_per_cell =
+        to_int(*per_cell, reader.path(spelt ? "max_particles_per_cell" : "max_partciels_per_cell"));
+  if (const json* box = reader.find("boundary")) {
+    filling.boundary = to_box(*box, reader.path("boundary"));
+    filling.has_boundary = true;
+  }
+  reader.read("smooth", filling.smooth);
+  reader.read("visualize", filling.visualize);
   reader.finish();
+  if (filling.n_grid < 2 || filling.n_grid > 1024)
+    throw SceneError("particle_filling.n_grid", "must be in [2, 1024], got " + std::to_string(filling.n_grid));
+  if (filling.density_threshold < 0) throw SceneError("particle_filling.density_threshold", "must be >= 0");
+  if (filling.search_threshold < 0) throw SceneError("particle_filling.search_threshold", "must be >= 0");
+  if (filling.max_particles_per_cell < 1 || filling.max_particles_per_cell > 1000)
+    throw SceneError("particle_filling.max_particles_per_cell", "must be in [1, 1000]");
+  return filling;
+}
+
+// The 3DGS-model preprocessing keys (PhysGaussian's order of application is in
+// core/model_preprocessing.cpp).
+void read_preprocessing(ObjectReader& top, ModelPreprocessing& preprocessing, const UnknownKeyPolicy& policy,
+                        int scene_n_grid) {
+  top.read("opacity_threshold", preprocessing.opacity_threshold);
+  if (const json* degrees = top.find("rotation_degree"))
+    preprocessing.rotation_degree = to_number_list(*degrees, "rotation_degree");
+  if (const json* axes = top.find("rotation_axis")) {
+    const json& list = require_array(*axes, "rotation_axis");
+    for (std::size_t i = 0; i < list.size(); ++i) {
+      const int axis = to_int(list[i], element_path("rotation_axis", i));
+      if (axis < 0 || axis > 2)
+        throw SceneError(element_path("rotation_axis", i), "an axis is 0, 1 or 2 (x, y, z)");
+      preprocessing.rotation_axis.push_back(axis);
+    }
+  }
+  if (preprocessing.rotation_degree.size() != preprocessing.rotation_axis.size())
+    throw SceneError("rotation_axis",
+                     "rotation_degree has " + std::to_string(preprocessing.rotation_degree.size()) +
+                         " entries but rotation_axis has " + std::to_string(preprocessing.rotation_axis.size()));
+  if (const json* area = top.find("sim_area")) {
+    preprocessing.sim_area = to_box(*area, "sim_area");
+    preprocessing.has_sim_area = true;
+  }
+  top.read("scale", preprocessing.scale);
+  if (!(preprocessing.scale > 0)) throw SceneError("scale", "must be > 0");
+  if (const json* filling = top.find("particle_filling"); filling && !filling->is_null())
+    preprocessing.particle_filling = read_particle_filling(*filling, policy, scene_n_grid);
 }
 
 SceneDescription read_scene(const json& root, const UnknownKeyPolicy& policy) {
@@ -620,14 +728,20 @@ SceneDescription read_scene(const json& root, const UnknownKeyPolicy& policy) {
   if (const json* implicit = top.find("implicit")) read_implicit(*implicit, scene.implicit, policy);
   if (const json* output = top.find("output")) read_output(*output, scene.output, policy);
 
-  if (const json* filling = top.find("particle_filling")) check_particle_filling(*filling, policy);
-  top.accept({// preprocessing of 3DGS input
-              "opacity_threshold", "rotation_degree", "rotation_axis", "sim_area", "scale",
-              // read by PhysGaussian, unused by its solver
-              "pic_damping",
-              // orbit camera for rendering
-              "mpm_space_vertical_upward_axis", "mpm_space_viewpoint_center", "default_camera_index", "show_hint",
-              "init_azimuthm", "init_elevation", "init_radius", "move_camera", "delta_a", "delta_e", "delta_r"});
+  top.read("model", scene.model_path);
+  read_preprocessing(top, scene.preprocessing, policy, scene.n_grid);
+  top.accept({// read by PhysGaussian, unused by its solver
+              "pic_damping"});
+  // The orbit camera drives PhysGaussian's renderer, which this engine does not have
+  // yet: the run goes on, and the user is told these keys have no effect.
+  std::string camera_keys;
+  for (const char* key :
+       {"mpm_space_vertical_upward_axis", "mpm_space_viewpoint_center", "default_camera_index", "show_hint",
+        "init_azimuthm", "init_elevation", "init_radius", "move_camera", "delta_a", "delta_e", "delta_r"})
+    if (top.find(key)) camera_keys += (camera_keys.empty() ? "" : ", ") + std::string(key);
+  if (!camera_keys.empty())
+    policy.warn("camera keys (" + camera_keys +
+                ") are not supported yet: there is no photometric renderer, so they have no effect");
   top.finish();
 
   validate_scene(scene);
@@ -658,7 +772,11 @@ SceneDescription load_scene_file(const std::string& path, bool allow_unknown_key
   std::ostringstream text;
   text << file.rdbuf();
   if (file.bad()) throw SceneError(path, "cannot read scene file");
-  return parse_with_source(text.str(), path, allow_unknown_keys, warnings);
+  SceneDescription scene = parse_with_source(text.str(), path, allow_unknown_keys, warnings);
+  // A model named in the file is found next to the file, wherever the run starts.
+  if (!scene.model_path.empty() && std::filesystem::path(scene.model_path).is_relative())
+    scene.model_path = (std::filesystem::path(path).parent_path() / scene.model_path).string();
+  return scene;
 }
 
 } // namespace ipg

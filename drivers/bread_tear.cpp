@@ -2,13 +2,8 @@
 // by two opposite prescribed translations of its ends at +-0.2 m/s.
 //   bread_tear [--integrator explicit|implicit] [--dt S] [--frames N] [--out DIR]
 #include "drivers/driver_common.hpp"
-#include "drivers/scenes.hpp"
-#include <Tpetra_Core.hpp>
 
+// The scene is scenes/bread_tear.json; this driver adds the side-view PNGs.
 int main(int argc, char** argv) {
-  Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
-  const ipg::DriverArguments args = ipg::parse_driver_arguments(argc, argv, false, "out/bread_tear");
-  ipg::SceneDescription scene = ipg::bread_tear_scene();
-  scene.output.render_png = true;
-  return ipg::run_driver(scene, args);
+  return ipg::run_scene_driver(argc, argv, "bread_tear");
 }

@@ -1,4 +1,8 @@
 #include "drivers/driver_common.hpp"
+#include "core/gaussian_ply.hpp"
+#include "drivers/scenes.hpp"
+#include <Tpetra_Core.hpp>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
@@ -6,25 +10,28 @@
 namespace ipg {
 namespace {
 
-[[noreturn]] void usage(const char* program, bool wants_scene_file, const std::string& problem) {
+[[noreturn]] void usage(const char* program, bool is_runner, const std::string& problem) {
   if (!problem.empty()) std::fprintf(stderr, "error: %s\n", problem.c_str());
   std::fprintf(stderr,
                "usage: %s %s[--out DIR] [--integrator explicit|implicit] [--dt SECONDS] [--frames N]\n"
-               "       [--preconditioner NAME] [--jvp exact|fd] [--quiet]%s [--kokkos-threads=N]\n",
-               program, wants_scene_file ? "SCENE.json " : "", wants_scene_file ? " [--allow-unknown-keys]" : "");
+               "       [--preconditioner NAME] [--jvp exact|fd] [--quiet] [--kokkos-threads=N]\n",
+               program, is_runner ? "SCENE.json | --config SCENE.json " : "");
+  if (is_runner)
+    std::fprintf(stderr, "       [--model PLY_OR_MODEL_DIR] [--ply-format binary|big_endian|ascii]\n"
+                         "       [--output_ply] [--output_h5] [--allow-unknown-keys]\n"
+                         "       (PhysGaussian's --model_path, --output_path, --config also work)\n");
   std::exit(2);
 }
 
 } // namespace
 
-DriverArguments parse_driver_arguments(int argc, char** argv, bool wants_scene_file,
-                                       const std::string& default_out) {
+DriverArguments parse_driver_arguments(int argc, char** argv, bool is_runner, const std::string& default_out) {
   DriverArguments args;
   args.out_dir = default_out;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&](const char* name) -> std::string {
-      if (i + 1 >= argc) usage(argv[0], wants_scene_file, std::string(name) + " needs a value");
+      if (i + 1 >= argc) usage(argv[0], is_runner, std::string(name) + " needs a value");
       return argv[++i];
     };
     auto number = [&](const char* name) {
@@ -32,38 +39,57 @@ DriverArguments parse_driver_arguments(int argc, char** argv, bool wants_scene_f
       try {
         std::size_t used = 0;
         const double x = std::stod(text, &used);
-        if (used != text.size()) throw std::invalid_argument(text);
+        if (used != text.size() || !std::isfinite(x)) throw std::invalid_argument(text);
         return x;
       } catch (const std::exception&) {
-        usage(argv[0], wants_scene_file, std::string(name) + " expects a number, got '" + text + "'");
+        usage(argv[0], is_runner, std::string(name) + " expects a number, got '" + text + "'");
       }
     };
-    if (a == "--out")
-      args.out_dir = value("--out");
+    if (a == "--out" || (is_runner && a == "--output_path"))
+      args.out_dir = value(a.c_str());
     else if (a == "--integrator")
       args.integrator = value("--integrator");
     else if (a == "--preconditioner")
       args.preconditioner = value("--preconditioner");
     else if (a == "--jvp")
       args.jvp = value("--jvp");
-    else if (a == "--dt")
+    else if (a == "--dt") {
       args.dt = number("--dt");
-    else if (a == "--frames")
-      args.frames = static_cast<int>(number("--frames"));
-    else if (a == "--quiet")
+      if (!(args.dt > 0)) usage(argv[0], is_runner, "--dt must be > 0");
+    } else if (a == "--frames") {
+      const double frames = number("--frames");
+      if (frames < 0 || frames > 1e7 || std::floor(frames) != frames)
+        usage(argv[0], is_runner, "--frames expects an integer in [0, 1e7]");
+      args.frames = static_cast<int>(frames);
+    } else if (a == "--quiet")
       args.quiet = true;
-    else if (a == "--allow-unknown-keys" && wants_scene_file)
+    else if (is_runner && a == "--allow-unknown-keys")
       args.allow_unknown_keys = true;
+    else if (is_runner && (a == "--model" || a == "--model_path"))
+      args.model_path = value(a.c_str());
+    else if (is_runner && a == "--config") {
+      if (!args.scene_file.empty()) usage(argv[0], true, "two scene files given");
+      args.scene_file = value("--config");
+    } else if (is_runner && a == "--ply-format") {
+      args.ply_format = value("--ply-format");
+      args.ply_format_given = true;
+    } else if (is_runner && a == "--output_ply")
+      args.output_ply = true;
+    else if (is_runner && a == "--output_h5")
+      args.output_h5 = true;
+    else if (is_runner && (a == "--render_img" || a == "--compile_video" || a == "--white_bg" || a == "--debug"))
+      args.warnings.push_back(a + " is accepted for PhysGaussian's command line but has no effect yet "
+                                  "(no photometric renderer)");
     else if (a == "--help" || a == "-h")
-      usage(argv[0], wants_scene_file, "");
+      usage(argv[0], is_runner, "");
     else if (a.rfind("--kokkos", 0) == 0)
       continue; // consumed by Kokkos
-    else if (wants_scene_file && args.scene_file.empty() && a.rfind("--", 0) != 0)
+    else if (is_runner && args.scene_file.empty() && a.rfind("--", 0) != 0)
       args.scene_file = a;
     else
-      usage(argv[0], wants_scene_file, "unknown argument '" + a + "'");
+      usage(argv[0], is_runner, "unknown argument '" + a + "'");
   }
-  if (wants_scene_file && args.scene_file.empty()) usage(argv[0], true, "no scene file given");
+  if (is_runner && args.scene_file.empty()) usage(argv[0], true, "no scene file given");
   return args;
 }
 
@@ -78,26 +104,55 @@ void apply_overrides(SceneDescription& scene, const DriverArguments& args) {
   if (args.frames >= 0) scene.frame_num = args.frames;
   if (!args.preconditioner.empty()) scene.implicit.preconditioner = args.preconditioner;
   if (!args.jvp.empty()) scene.implicit.jvp = args.jvp;
+  if (!args.model_path.empty()) scene.model_path = args.model_path;
+  if (args.ply_format_given) scene.output.ply_format = args.ply_format;
+  if (args.output_ply && scene.model_path.empty())
+    throw SceneError("--output_ply", "PLY frames need a 3DGS model (--model PATH)");
+  if (args.output_ply || args.output_h5) {
+    scene.output.write_frames = args.output_h5;
+    scene.output.write_ply = args.output_ply;
+  }
   validate_scene(scene);
 }
 
 int run_driver(SceneDescription scene, const DriverArguments& args) {
+  for (const std::string& warning : args.warnings)
+    std::fprintf(stderr, "warning: %s\n", warning.c_str());
   try {
     apply_overrides(scene, args);
     RunOptions options;
     options.out_dir = args.out_dir;
     options.progress = !args.quiet;
     const RunSummary summary = run_simulation(scene, options);
-    std::printf("%s: %d steps, %d frames in %s (summary.json, steps.csv, frames/, frames.xdmf)\n",
-                summary.diverged ? "FAILED" : "ok", summary.steps, summary.frames_written, args.out_dir.c_str());
+    std::printf("%s: %d steps, %d frames in %s (summary.json, steps.csv%s%s)\n",
+                summary.diverged ? "FAILED" : "ok", summary.steps, summary.frames_written, args.out_dir.c_str(),
+                scene.output.write_frames ? ", frames/, frames.xdmf" : "",
+                !scene.model_path.empty() && scene.output.write_ply ? ", ply/" : "");
     return summary.diverged ? 1 : 0;
   } catch (const SceneError& e) {
     std::fprintf(stderr, "scene error: %s\n", e.what());
+    return 2;
+  } catch (const PlyError& e) {
+    std::fprintf(stderr, "model error: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;
   }
+}
+
+int run_scene_driver(int argc, char** argv, const std::string& name) {
+  Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
+  const DriverArguments args = parse_driver_arguments(argc, argv, false, "out/" + name);
+  SceneDescription scene;
+  try {
+    scene = named_scene(name);
+  } catch (const SceneError& e) {
+    std::fprintf(stderr, "scene error in %s/%s.json: %s\n", scene_directory().c_str(), name.c_str(), e.what());
+    return 2;
+  }
+  scene.output.render_png = true;
+  return run_driver(scene, args);
 }
 
 } // namespace ipg

@@ -1,29 +1,43 @@
 #pragma once
-// Shared command line for the scene executables:
-//   DRIVER [--out DIR] [--integrator explicit|implicit] [--dt S] [--frames N] [--quiet]
-// plus Kokkos' own flags (--kokkos-threads=N; OMP_NUM_THREADS also works).
+// Shared command line of the executables:
+//   DRIVER [--out DIR] [--integrator explicit|implicit] [--dt S] [--frames N]
+//          [--preconditioner P] [--jvp exact|fd] [--quiet]
+//   ipg-sim SCENE.json | --config SCENE.json  [--model PATH] [--ply-format F]
+//          [--output_ply] [--output_h5] [--allow-unknown-keys]  (+ the flags above)
+// PhysGaussian's spellings --model_path, --output_path and --config work too.
+// Kokkos' own flags (--kokkos-threads=N; OMP_NUM_THREADS also works) pass through.
 #include "core/scene.hpp"
 #include "solvers/simulation.hpp"
 #include <string>
+#include <vector>
 
 namespace ipg {
 
 struct DriverArguments {
   std::string out_dir;
   std::string scene_file; // ipg-sim only
+  std::string model_path; // ipg-sim only: a 3DGS .ply or model folder
+  std::string ply_format;
+  bool ply_format_given = false;
   std::string integrator, preconditioner, jvp;
   double dt = 0;
   int frames = -1;
   bool quiet = false;
   bool allow_unknown_keys = false;
+  // PhysGaussian's output switches: when either is given only the named outputs are
+  // written; when neither is, HDF5 frames and (with a model) PLY frames both are.
+  bool output_ply = false, output_h5 = false;
+  std::vector<std::string> warnings; // accepted flags without effect here
 };
 
-// Parses the flags above; exits with a usage message on an unknown flag.
-DriverArguments parse_driver_arguments(int argc, char** argv, bool wants_scene_file,
-                                       const std::string& default_out);
+// Parses the flags above; exits with a usage message (code 2) on a bad one.
+DriverArguments parse_driver_arguments(int argc, char** argv, bool is_runner, const std::string& default_out);
 // Applies --integrator/--dt/--frames/... overrides to the scene (validated again).
 void apply_overrides(SceneDescription& scene, const DriverArguments& args);
-// Runs the scene and prints where the output went; returns the process exit code.
+// Runs the scene (with the model, if one is given) and prints where the output went;
+// returns the process exit code (0 ok, 1 the run failed, 2 bad input).
 int run_driver(SceneDescription scene, const DriverArguments& args);
+// A scene driver's whole main: scenes/NAME.json with side-view PNGs.
+int run_scene_driver(int argc, char** argv, const std::string& name);
 
 } // namespace ipg

@@ -1,6 +1,7 @@
 #pragma once
 // The scenes modelled on the paper's test scenes, built from primitive shapes (no
-// 3DGS model needed). The drivers run them; the benchmarks sweep them.
+// 3DGS model needed), each defined once, in scenes/NAME.json: the drivers run those
+// files, the benchmarks sweep them (IPG_SCENE_DIR overrides the directory).
 //   stiff_impulse: PhysGaussian's ficus: a stiff plant (E = 2e6) with a fixed pot,
 //                  struck once sideways.
 //   pillow_drop:   pillow2sofa: a soft heavy cushion (E = 1e4, nu = 0.3, density
@@ -13,7 +14,12 @@
 
 namespace ipg {
 
-// `particles_per_cell` per axis: 2 is the drivers' resolution, 1 the benchmarks'.
+// The scene directory: $IPG_SCENE_DIR, else the source tree's scenes/.
+std::string scene_directory();
+// scenes/NAME.json; particles_per_cell > 0 replaces every shape's (per axis).
+SceneDescription named_scene(const std::string& name, int particles_per_cell = 0);
+
+// `particles_per_cell` per axis: 2 is the drivers' resolution (the files'), 1 the benchmarks'.
 SceneDescription stiff_impulse_scene(int particles_per_cell = 2);
 SceneDescription pillow_drop_scene(int particles_per_cell = 2);
 SceneDescription bread_tear_scene(int particles_per_cell = 2);

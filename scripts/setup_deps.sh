@@ -148,3 +148,6 @@ else
   log "Trilinos installed at $PREFIX"
 fi
 echo "$PREFIX" >"$CACHE_ROOT/current-trilinos-prefix"
+
+# --- Node tools: the third-party 3DGS tool for test/third_party_ply_check.mjs ------
+IPG_CACHE_DIR="$CACHE_ROOT" bash "$(dirname "${BASH_SOURCE[0]}")/setup_node_tools.sh" >/dev/null

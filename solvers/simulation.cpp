@@ -73,7 +73,9 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
 } // namespace
 
 void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
-                       FrameWriter& writer) {
+                       FrameWriter* frames, ModelFrameWriter* ply) {
+  if (ply) ply->write(state, index);
+  if (!frames && !state.scene.output.render_png) return;
   const Particles& p = state.particles;
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
   auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.v);
@@ -109,7 +111,7 @@ void write_state_frame(const SimulationState& state, const std::string& out_dir,
   frame.mass = mass.data();
   frame.volume = volume.data();
   frame.material = material.data();
-  writer.write(frame);
+  if (frames) frames->write(frame);
   if (state.scene.output.render_png) {
     auto colour = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.colour);
     auto opacity = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.opacity);
@@ -134,7 +136,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   auto elapsed = [&] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   };
-  SimulationState state(scene);
+  SimulationState state(scene, options.progress);
   if (options.initialise) options.initialise(state);
   std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
   RunSummary summary;
@@ -144,12 +146,18 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   summary.particle_count = state.particles.count;
   summary.cfl_dt = integrator->cfl_dt();
   const double mass_total = total_mass(state.particles);
-  const bool writing = !options.out_dir.empty() && scene.output.write_frames;
+  const bool has_out_dir = !options.out_dir.empty();
   std::unique_ptr<FrameWriter> writer;
-  if (writing) {
-    std::filesystem::create_directories(options.out_dir);
+  std::unique_ptr<ModelFrameWriter> ply_writer;
+  if (has_out_dir) std::filesystem::create_directories(options.out_dir);
+  if (has_out_dir && scene.output.write_frames)
     writer = std::make_unique<FrameWriter>(options.out_dir, scene.output.write_xdmf);
-    write_state_frame(state, options.out_dir, 0, 0.0, *writer);
+  if (has_out_dir && state.model && scene.output.write_ply)
+    ply_writer =
+        std::make_unique<ModelFrameWriter>(state.model, options.out_dir, ply_format(scene.output.ply_format));
+  const bool writing = writer || ply_writer || (has_out_dir && scene.output.render_png);
+  if (writing) {
+    write_state_frame(state, options.out_dir, 0, 0.0, writer.get(), ply_writer.get());
     ++summary.frames_written;
   }
   if (options.on_frame) options.on_frame(state, 0, 0.0);
@@ -232,7 +240,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
     if (options.on_frame) options.on_frame(state, frame, t);
     if (writing) {
       auto timer = integrator->timers().scope("output");
-      write_state_frame(state, options.out_dir, frame, t, *writer);
+      write_state_frame(state, options.out_dir, frame, t, writer.get(), ply_writer.get());
       ++summary.frames_written;
     }
   }

@@ -50,8 +50,9 @@ struct RunSummary {
 
 RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options);
 
-// Writes frame `index` of the state to out_dir (HDF5, and PNG when asked).
+// Writes frame `index` of the state to out_dir: HDF5 (when `frames` is given), the
+// moved 3DGS model as PLY (when `ply` is given), and the PNG preview when asked.
 void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
-                       class FrameWriter& writer);
+                       class FrameWriter* frames, class ModelFrameWriter* ply);
 
 } // namespace ipg

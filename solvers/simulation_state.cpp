@@ -3,10 +3,16 @@
 
 namespace ipg {
 
-SimulationState::SimulationState(const SceneDescription& description)
+SimulationState::SimulationState(const SceneDescription& description, bool verbose)
     : scene(description), grid(description.n_grid, description.grid_lim) {
   validate_scene(scene);
-  ParticleSet set = build_particles(scene);
+  ParticleSet set;
+  if (scene.model_path.empty()) {
+    set = build_particles(scene);
+  } else {
+    model = load_model_input(scene.model_path, scene, verbose);
+    set = model_particle_set(*model, scene);
+  }
   particles = set.particles;
   materials = set.materials;
   fields.allocate(grid);

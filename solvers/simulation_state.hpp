@@ -5,6 +5,7 @@
 #include "core/particle_builder.hpp"
 #include "core/scene.hpp"
 #include "solvers/boundary_runtime.hpp"
+#include "solvers/model_input.hpp"
 #include <memory>
 
 namespace ipg {
@@ -16,9 +17,12 @@ struct SimulationState {
   std::vector<MaterialRange> materials;
   GridFields fields;
   std::unique_ptr<BoundaryRuntime> boundaries;
+  std::shared_ptr<ModelInput> model; // the 3DGS model the particles came from, if any
   Vec3 gravity{{0, 0, 0}};
 
-  explicit SimulationState(const SceneDescription& description);
+  // The particles come from the scene's 3DGS model when it has one (printing what the
+  // preprocessing did when `verbose`), else from its shapes.
+  explicit SimulationState(const SceneDescription& description, bool verbose = false);
   // sqrt((lambda + 2 mu) / rho) maximised over materials.
   double max_wave_speed() const;
   // CFL-limited explicit step: cfl * h / (c + |v|_max).

@@ -14,9 +14,11 @@ ipg_gtest(test_transfers)
 ipg_gtest(test_explicit)
 ipg_gtest(test_implicit)
 ipg_gtest(test_multigrid)
+ipg_gtest(test_particle_filling)
+ipg_gtest(test_model_input)
 
 # Plain C++ tests (no Kokkos needed).
-foreach(name test_scene_json test_io)
+foreach(name test_scene_json test_io test_gaussian_ply test_gaussian_math test_model_preprocessing test_model_generator)
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE ipg_core GTest::gtest_main ipg_warnings)
   target_compile_definitions(${name} PRIVATE IPG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -63,3 +65,30 @@ add_executable(perf_checks perf_checks.cpp)
 target_link_libraries(perf_checks PRIVATE ipg_test_main ipg_bench ipg_warnings)
 add_test(NAME perf_checks COMMAND perf_checks)
 set_tests_properties(perf_checks PROPERTIES ENVIRONMENT "OMP_PROC_BIND=false" LABELS perf)
+
+# Synthetic 3DGS models: ipg-make-model writes a 3DGS model folder (the fixture for the
+# model runs and the third-party check below); a bad flag gives the usage and exit code 2.
+add_test(NAME cli_make_model_plant
+         COMMAND ipg-make-model --shape plant --count 20000 --sh-degree 3 --seed 1
+                 --out ${CMAKE_CURRENT_BINARY_DIR}/synthetic_plant)
+set_tests_properties(cli_make_model_plant PROPERTIES PASS_REGULAR_EXPRESSION "ok: plant, 20000 Gaussians, SH degree 3"
+                     FIXTURES_SETUP synthetic_plant LABELS cli)
+add_test(NAME cli_make_model_bad_flag
+         COMMAND sh -c "\"$0\" --shape tree --out \"$1\" 2>&1; echo \"exit status $?\""
+                 $<TARGET_FILE:ipg-make-model> ${CMAKE_CURRENT_BINARY_DIR}/bad_model)
+set_tests_properties(cli_make_model_bad_flag PROPERTIES
+                     PASS_REGULAR_EXPRESSION "unknown shape 'tree'.*usage: ipg-make-model.*exit status 2" LABELS cli)
+
+# Our PLY opens in an independent third-party 3DGS tool, PlayCanvas' splat-transform
+# (installed by scripts/setup_node_tools.sh), which must read the count and positions
+# we wrote; and the check can fail. A missing tool fails the test: setup installs it.
+find_program(IPG_NODE node REQUIRED)
+set(IPG_SYNTHETIC_PLANT ${CMAKE_CURRENT_BINARY_DIR}/synthetic_plant)
+set(IPG_PLY_CHECK ${IPG_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/third_party_ply_check.mjs
+    --ply ${IPG_SYNTHETIC_PLANT}/point_cloud/iteration_30000/point_cloud.ply --info ${IPG_SYNTHETIC_PLANT}/model_info.json)
+add_test(NAME third_party_ply_check COMMAND ${IPG_PLY_CHECK})
+set_tests_properties(third_party_ply_check PROPERTIES FIXTURES_REQUIRED synthetic_plant
+                     PASS_REGULAR_EXPRESSION "ok: splat-transform [0-9.]+ read 20000 Gaussians" LABELS cli)
+add_test(NAME third_party_ply_check_wrong_count COMMAND ${IPG_PLY_CHECK} --count 19999)
+set_tests_properties(third_party_ply_check_wrong_count PROPERTIES FIXTURES_REQUIRED synthetic_plant LABELS cli
+                     PASS_REGULAR_EXPRESSION "FAIL.*count: the tool read 20000 Gaussians, expected 19999")

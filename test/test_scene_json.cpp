@@ -140,7 +140,7 @@ TEST(SceneJson, SceneFilesLoad) {
   EXPECT_EQ(jelly.gravity, (Vec3d{0, 0, -9.8}));
   ASSERT_EQ(jelly.shapes.size(), 1u);
   EXPECT_EQ(jelly.shapes[0].kind, ShapeKind::Box);
-  EXPECT_EQ(jelly.shapes[0].half_size, (Vec3d{0.15, 0.15, 0.15}));
+  EXPECT_EQ(jelly.shapes[0].half_size, (Vec3d{0.2, 0.2, 0.2}));
   EXPECT_EQ(jelly.shapes[0].particles_per_cell, 2);
   ASSERT_EQ(jelly.boundary_conditions.size(), 1u);
   EXPECT_EQ(jelly.boundary_conditions[0].kind, BoundaryKind::BoundingBox);
@@ -228,23 +228,87 @@ TEST(SceneJson, UnknownKeysBecomeWarningsWhenAllowed) {
   EXPECT_TRUE(contains(warnings[1], "substep_dt'")) << warnings[1];
 }
 
-TEST(SceneJson, RecognisedPhysGaussianKeysAreAccepted) {
+TEST(SceneJson, PreprocessingKeysAreRead) {
   json scene = jelly_drop();
   scene["particle_filling"] = {{"n_grid", 200},
-                               {"max_partciels_per_cell", 1},
-                               {"max_particles_per_cell", 1},
+                               {"max_partciels_per_cell", 3},
                                {"density_threshold", 5.0},
-                               {"boundary", {0, 2, 0, 2, 0, 2}},
-                               {"visualize", false}};
-  scene["mpm_space_viewpoint_center"] = {1, 1, 1};
-  scene["init_azimuthm"] = -76.8;
+                               {"search_exclude_direction", 1},
+                               {"ray_cast_direction", 2},
+                               {"max_particles_num", 5000},
+                               {"boundary", {0.5, 1.5, 0.5, 1.5, 0.2, 1.8}},
+                               {"visualize", true}};
   scene["sim_area"] = {-1, 1, -1, 1, -1, 1};
+  scene["opacity_threshold"] = 0.02;
+  scene["rotation_degree"] = {90.0, -30.0};
+  scene["rotation_axis"] = {0, 2};
+  scene["scale"] = 0.8;
   std::vector<std::string> warnings;
-  EXPECT_NO_THROW(parse_scene_json(scene.dump(), false, &warnings));
+  const SceneDescription parsed = parse_scene_json(scene.dump(), false, &warnings);
   EXPECT_TRUE(warnings.empty());
+  const ModelPreprocessing& pre = parsed.preprocessing;
+  EXPECT_DOUBLE_EQ(pre.opacity_threshold, 0.02);
+  EXPECT_EQ(pre.rotation_axis, (std::vector<int>{0, 2}));
+  EXPECT_EQ(pre.rotation_degree, (std::vector<double>{90.0, -30.0}));
+  EXPECT_TRUE(pre.has_sim_area);
+  EXPECT_DOUBLE_EQ(pre.sim_area[5], 1.0);
+  EXPECT_DOUBLE_EQ(pre.scale, 0.8);
+  ASSERT_TRUE(pre.particle_filling.has_value());
+  const ParticleFillingSettings& filling = *pre.particle_filling;
+  EXPECT_EQ(filling.n_grid, 200);
+  EXPECT_EQ(filling.max_particles_per_cell, 3); // the misspelt key of PhysGaussian's files
+  EXPECT_EQ(filling.search_exclude_direction, 1);
+  EXPECT_EQ(filling.ray_cast_direction, 2);
+  EXPECT_EQ(filling.max_particles_num, 5000);
+  EXPECT_TRUE(filling.has_boundary);
+  EXPECT_DOUBLE_EQ(filling.boundary[4], 0.2);
+  EXPECT_TRUE(filling.visualize);
 
+  // PhysGaussian's defaults: a filling grid of 4 x n_grid; -1 means no direction.
+  json defaults = jelly_drop();
+  defaults["particle_filling"] = {{"search_exclude_direction", -1}, {"ray_cast_direction", -1}};
+  const SceneDescription with_defaults = parse_scene_json(defaults.dump());
+  EXPECT_EQ(with_defaults.preprocessing.particle_filling->n_grid, 4 * with_defaults.n_grid);
+  EXPECT_EQ(with_defaults.preprocessing.particle_filling->search_exclude_direction, -1);
+  EXPECT_DOUBLE_EQ(with_defaults.preprocessing.particle_filling->density_threshold, 5.0);
+
+  scene["particle_filling"]["max_particles_per_cell"] = 2; // both spellings, disagreeing
+  EXPECT_EQ(error_of(scene).key, "particle_filling.max_particles_per_cell");
+  scene["particle_filling"]["max_particles_per_cell"] = 3; // agreeing
+  EXPECT_NO_THROW(parse_scene_json(scene.dump()));
   scene["particle_filling"]["max_partcles_per_cell"] = 1;
   EXPECT_EQ(error_of(scene).key, "particle_filling.max_partcles_per_cell");
+}
+
+TEST(SceneJson, BadPreprocessingValuesNameTheKey) {
+  auto key_of = [](const char* key, json value) {
+    json scene = jelly_drop();
+    scene[key] = std::move(value);
+    return error_of(scene).key;
+  };
+  EXPECT_EQ(key_of("sim_area", {0, 1, 0, 1, 0}), "sim_area");
+  EXPECT_EQ(key_of("sim_area", {0, 1, 1, 0, 0, 1}), "sim_area"); // empty on y
+  EXPECT_EQ(key_of("scale", -1.0), "scale");
+  EXPECT_EQ(key_of("rotation_axis", {3}), "rotation_axis[0]");
+  EXPECT_EQ(key_of("rotation_degree", {10.0}), "rotation_axis"); // no matching axis
+  json scene = jelly_drop();
+  scene["particle_filling"] = {{"ray_cast_direction", 6}};
+  EXPECT_EQ(error_of(scene).key, "particle_filling.ray_cast_direction");
+  scene["particle_filling"] = {{"n_grid", 0}};
+  EXPECT_EQ(error_of(scene).key, "particle_filling.n_grid");
+  scene["particle_filling"] = {{"boundary", {0, 2, 0, 2, 1, 1}}};
+  EXPECT_EQ(error_of(scene).key, "particle_filling.boundary");
+}
+
+TEST(SceneJson, CameraKeysRunWithAWarningNamingThem) {
+  json scene = jelly_drop();
+  scene["mpm_space_viewpoint_center"] = {1, 1, 1};
+  scene["init_azimuthm"] = -76.8;
+  std::vector<std::string> warnings;
+  EXPECT_NO_THROW(parse_scene_json(scene.dump(), false, &warnings));
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_TRUE(contains(warnings[0], "mpm_space_viewpoint_center, init_azimuthm")) << warnings[0];
+  EXPECT_TRUE(contains(warnings[0], "no effect")) << warnings[0];
 }
 
 TEST(SceneJson, UnknownMaterial) {
