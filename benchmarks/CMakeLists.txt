@@ -4,7 +4,11 @@ add_library(ipg_bench STATIC bench_common.cpp reference_problems.cpp)
 target_include_directories(ipg_bench PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(ipg_bench PUBLIC ipg_solvers ipg_scenes PRIVATE ipg_warnings)
 
-foreach(name stability_sweep bar_vibration cantilever rigid_motion scaling)
+foreach(name stability_sweep bar_vibration cantilever rigid_motion scaling filling_throughput)
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE ipg_bench ipg_warnings)
 endforeach()
+
+# The 3DGS PLY reader's and writer's speed (plain C++).
+add_executable(ply_load_throughput ply_load_throughput.cpp)
+target_link_libraries(ply_load_throughput PRIVATE ipg_core ipg_warnings)

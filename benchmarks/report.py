@@ -4,6 +4,7 @@
     report.py RESULTS_DIR
 """
 import csv
+import json
 import math
 import os
 import subprocess
@@ -280,6 +281,52 @@ if density_rows:
                "wall time [s]", "mwRMSD / grid_lim vs reference", pareto_series)
     if png:
         md.append(f"\n![error vs time per density]({png})\n")
+
+# --- 3DGS models --------------------------------------------------------------------------
+def jsonl(*parts):
+    path = os.path.join(OUT, *parts)
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def median(values):
+    values = sorted(v for v in values if v is not None)
+    return values[len(values) // 2] if values else None
+
+
+ply_runs = jsonl("model", "ply_throughput.jsonl")
+fill_runs = jsonl("model", "filling_throughput.jsonl")
+ficus = rows("model", "ficus", "runs.csv")
+if ply_runs or fill_runs or ficus:
+    md.append("\n## 3DGS models (`model`)\n\n")
+if ply_runs:
+    md.append(f"PLY throughput, {ply_runs[0]['count']} Gaussians of SH degree 3 (62 float properties), binary "
+              f"little-endian, median of {len(ply_runs)} runs: read "
+              f"{fmt(median([r['read_gaussians_per_s'] for r in ply_runs]))} Gaussians/s "
+              f"(warm memory {fmt(median([r.get('read_warm_memory_gaussians_per_s') for r in ply_runs]))}), write "
+              f"{fmt(median([r['write_gaussians_per_s'] for r in ply_runs]))} Gaussians/s "
+              f"({ply_runs[0].get('threads', '?')} threads).\n\n")
+if fill_runs:
+    keys = ["fill_s", "splat_s", "ray_cast_s", "place_s", "nearest_s"]
+    md.append(f"particle_filling of a closed sphere of {fill_runs[0]['gaussians']} surface Gaussians, filling grid "
+              f"{fill_runs[0]['n_grid']}^3, visualize on, {fill_runs[0]['threads']} threads, median of "
+              f"{len(fill_runs)} runs: {fill_runs[0]['filled']} interior particles; seconds per phase:\n\n")
+    md.append(table(keys, [[fmt(median([r[k] for r in fill_runs])) for k in keys]]))
+if ficus:
+    md.append("\nscenes/ficus_physgaussian.json unchanged, particles from a generated plant model "
+              f"({ficus[0]['particles']} Gaussians after the opacity threshold), 2 frames; error = mwRMSD / "
+              "grid_lim against an explicit reference:\n\n")
+    explicit = next((r for r in ficus if r["method"] == "explicit" and num(r["k"]) == 1 and r["status"] == "ok"),
+                    None)
+    body = []
+    for r in ficus:
+        time_ratio = num(r["wall_seconds"]) / num(explicit["wall_seconds"]) if explicit and r["method"] != "reference" else None
+        body.append([r["method"], fmt(r["k"]), fmt(r["dt"]), r["status"], fmt(r.get("mwrmsd_ref")),
+                     fmt(r["wall_seconds"]), fmt(time_ratio), r["steps"], r.get("newton", ""), r.get("gmres", "")])
+    md.append(table(["method", "k", "dt", "status", "mwRMSD vs ref", "wall s", "time / explicit k=1", "steps",
+                     "Newton", "GMRES"], body))
 
 # --- Reference problems ----------------------------------------------------------------
 bar = rows("reference", "bar.csv")

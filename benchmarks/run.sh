@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The benchmark harness. One command per experiment, or all of them:
-#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|scaling|report]...
+#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|model|scaling|report]...
 # Results (CSV), the markdown summary and PNG plots go to benchmarks/results (or
 # $IPG_BENCH_OUT). QUICK=1 runs every experiment at a token size (a smoke test).
 # Runs use $THREADS OpenMP threads (default 2); TIMEOUT caps each stability run [s].
@@ -126,6 +126,31 @@ scaling() {
   mv "$csv.tmp" "$csv"
 }
 
+model() {
+  # 3DGS models: PLY load/save and particle_filling throughput (1e6 Gaussians), and the
+  # ficus scene file unchanged on a generated >= 1e5-Gaussian plant, explicit against
+  # implicit (stability protocol, 2 frames; the reference at 5e-5 s, CFL/2 would take
+  # 3x longer at this size).
+  local count=1000000 plant=100000 ks="1,20,100" frames=(--frames 2) repeats="$REPEATS"
+  quick && count=20000 && plant=5000 && ks="1,20" && frames=(--frames 1) && repeats=1
+  mkdir -p "$OUT/model"
+  log "model: PLY read/write throughput, $count Gaussians (SH degree 3), $repeats runs"
+  : >"$OUT/model/ply_throughput.jsonl"
+  for _ in $(seq "$repeats"); do
+    "$BUILD/benchmarks/ply_load_throughput" --count "$count" >>"$OUT/model/ply_throughput.jsonl"
+  done
+  log "model: particle_filling of a closed sphere of $count Gaussians, $repeats runs"
+  : >"$OUT/model/filling_throughput.jsonl"
+  for _ in $(seq "$repeats"); do
+    "$BIN/filling_throughput" --count "$count" "${K[@]}" >>"$OUT/model/filling_throughput.jsonl"
+  done
+  log "model: ficus_physgaussian.json on a generated plant of $plant Gaussians"
+  "$BUILD/drivers/ipg-make-model" --shape plant --count "$plant" --sh-degree 3 --out "$OUT/model/plant_model" >/dev/null
+  "$BIN/stability_sweep" --scene ficus_physgaussian --model "$OUT/model/plant_model" --out "$OUT/model/ficus" \
+    --method explicit --method implicit --ks "$ks" --reference-dt 5e-5 --timeout "$TIMEOUT" "${frames[@]}" "${K[@]}"
+  rm -rf "$OUT/model/plant_model" # regenerated from the seed; not a result
+}
+
 report() {
   log "report: $OUT/SUMMARY.md and PNG plots"
   python3 "$ROOT/benchmarks/report.py" "$OUT"
@@ -134,9 +159,9 @@ report() {
 [[ $# -eq 0 ]] && set -- all
 for experiment in "$@"; do
   case "$experiment" in
-  all) reference && stability && pareto && stiffness && multigrid && density && scaling && report ;;
-  reference | stability | pareto | stiffness | multigrid | density | scaling | report) "$experiment" ;;
-  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density scaling report)" >&2
+  all) reference && stability && pareto && stiffness && multigrid && density && model && scaling && report ;;
+  reference | stability | pareto | stiffness | multigrid | density | model | scaling | report) "$experiment" ;;
+  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density model scaling report)" >&2
     exit 2 ;;
   esac
 done

@@ -1,6 +1,7 @@
 // The paper's stability protocol (METHOD.md section 6) plus error against a
 // converged reference, for one scene and any number of integrator methods:
-//   stability_sweep --scene stiff_impulse|pillow_drop|bread_tear --out DIR
+//   stability_sweep --scene stiff_impulse|pillow_drop|bread_tear|ficus_physgaussian --out DIR
+//       [--model PLY_OR_DIR] (a 3DGS model as the particles: ficus_physgaussian needs one)
 //       [--method explicit] [--method implicit[:key=value,...]] ...
 //       [--ks 1,2,4,...] [--ppc 1] [--frames N] [--E 1e3,1e4,...] [--timeout S]
 //       [--reference-dt S] [--verbose] [--print-cfl-k]
@@ -45,6 +46,7 @@ int run(const Flags& flags) {
   const double timeout = flags.number("timeout", 600);
   const bool verbose = flags.has("verbose");
   SceneDescription base = stability_scene(scene_name, ppc);
+  if (flags.has("model")) base.model_path = flags.get("model", "");
   if (flags.has("frames")) base.frame_num = static_cast<int>(flags.number("frames", base.frame_num));
   std::vector<double> stiffnesses = {base.materials.front().E};
   const bool sweeping_E = flags.has("E");
@@ -185,10 +187,11 @@ int run(const Flags& flags) {
 } // namespace
 
 int main(int argc, char** argv) {
-  return ipg::bench::tool_main(
-      argc, argv,
-      {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt", "verbose", "print-cfl-k"},
-      "--scene NAME --out DIR [--method SPEC]... [--ks LIST] [--ppc N] [--frames N] [--E LIST] "
-      "[--timeout S] [--reference-dt S] [--verbose] [--print-cfl-k]",
-      run);
+  return ipg::bench::tool_main(argc, argv,
+                               {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt",
+                                "verbose", "print-cfl-k", "model"},
+                               "--scene NAME --out DIR [--model PLY_OR_DIR] [--method SPEC]... [--ks LIST] [--ppc "
+                               "N] [--frames N] [--E LIST] "
+                               "[--timeout S] [--reference-dt S] [--verbose] [--print-cfl-k]",
+                               run);
 }

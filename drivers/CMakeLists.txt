@@ -20,3 +20,7 @@ ipg_driver(bread_tear bread_tear.cpp)
 # The synthetic 3DGS models (plant, loaf, box, sphere) for tests, demos, benchmarks.
 add_executable(ipg-make-model make_model.cpp)
 target_link_libraries(ipg-make-model PRIVATE ipg_core ipg_warnings)
+
+# A side-by-side splat preview PNG of PLY frames (a look without a 3DGS viewer).
+add_executable(ipg-ply-preview ply_preview.cpp)
+target_link_libraries(ipg-ply-preview PRIVATE ipg_core ipg_warnings)

@@ -92,3 +92,29 @@ set_tests_properties(third_party_ply_check PROPERTIES FIXTURES_REQUIRED syntheti
 add_test(NAME third_party_ply_check_wrong_count COMMAND ${IPG_PLY_CHECK} --count 19999)
 set_tests_properties(third_party_ply_check_wrong_count PROPERTIES FIXTURES_REQUIRED synthetic_plant LABELS cli
                      PASS_REGULAR_EXPRESSION "FAIL.*count: the tool read 20000 Gaussians, expected 19999")
+
+# PhysGaussian's ficus scene file, unchanged, on the generated plant: PhysGaussian's
+# command line, both integrators (implicit at 20x the base step), PLY + HDF5 frames;
+# a simulated PLY frame opens in the third-party tool; a malformed model is refused.
+add_test(NAME cli_model_ficus_implicit
+         COMMAND ipg-sim --model_path ${IPG_SYNTHETIC_PLANT} --config ${PROJECT_SOURCE_DIR}/scenes/ficus_physgaussian.json
+                 --output_path ${CMAKE_CURRENT_BINARY_DIR}/ficus_implicit --output_ply --output_h5
+                 --integrator implicit --dt 2e-3 --frames 1 --quiet)
+set_tests_properties(cli_model_ficus_implicit PROPERTIES FIXTURES_REQUIRED synthetic_plant LABELS cli
+                     PASS_REGULAR_EXPRESSION "ok: 20 steps, 2 frames .*frames/, frames.xdmf, ply/")
+add_test(NAME cli_model_ficus_explicit
+         COMMAND ipg-sim --model ${IPG_SYNTHETIC_PLANT}/point_cloud/iteration_30000/point_cloud.ply
+                 ${PROJECT_SOURCE_DIR}/scenes/ficus_physgaussian.json --out ${CMAKE_CURRENT_BINARY_DIR}/ficus_explicit
+                 --integrator explicit --frames 1 --quiet)
+set_tests_properties(cli_model_ficus_explicit PROPERTIES FIXTURES_REQUIRED synthetic_plant FIXTURES_SETUP ficus_frames
+                     LABELS cli PASS_REGULAR_EXPRESSION "ok: 400 steps, 2 frames .*ply/")
+add_test(NAME third_party_ply_check_simulated_frame
+         COMMAND ${IPG_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/third_party_ply_check.mjs
+                 --ply ${CMAKE_CURRENT_BINARY_DIR}/ficus_explicit/ply/frame_000001.ply --count 19600 --sh-degree 3)
+set_tests_properties(third_party_ply_check_simulated_frame PROPERTIES FIXTURES_REQUIRED ficus_frames LABELS cli
+                     PASS_REGULAR_EXPRESSION "ok: splat-transform [0-9.]+ read 19600 Gaussians")
+add_test(NAME cli_model_bad_ply
+         COMMAND ipg-sim --model ${CMAKE_CURRENT_SOURCE_DIR}/data/bad_count.ply
+                 ${PROJECT_SOURCE_DIR}/scenes/ficus_physgaussian.json --out ${CMAKE_CURRENT_BINARY_DIR}/bad_ply)
+set_tests_properties(cli_model_bad_ply PROPERTIES LABELS cli
+                     PASS_REGULAR_EXPRESSION "model error: PLY file '.*bad_count.ply'.*element 'vertex'.*truncated")
