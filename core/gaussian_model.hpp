@@ -57,6 +57,9 @@ struct GaussianModel {
   // Resizes every standard array for n Gaussians (normals only if with_normals), keeps
   // extra properties' width.
   void resize(std::size_t n, bool with_normals);
+  // Copies Gaussian `from` of `source` (every property) into slot `to`; both models
+  // have the same SH degree, normals and extra properties.
+  void copy_gaussian(const GaussianModel& source, std::size_t from, std::size_t to);
 };
 
 } // namespace ipg

@@ -57,6 +57,18 @@ template <class T> void resize_array(std::vector<T>& values, std::size_t n) {
 
 } // namespace
 
+void GaussianModel::copy_gaussian(const GaussianModel& source, std::size_t from, std::size_t to) {
+  const std::size_t rest = source.rest_per_gaussian(), extra = source.extra_properties.size();
+  position[to] = source.position[from];
+  if (!source.normal.empty()) normal[to] = source.normal[from];
+  f_dc[to] = source.f_dc[from];
+  std::copy_n(source.f_rest.begin() + from * rest, rest, f_rest.begin() + to * rest);
+  opacity_logit[to] = source.opacity_logit[from];
+  log_scale[to] = source.log_scale[from];
+  rotation[to] = source.rotation[from];
+  std::copy_n(source.extra_values.begin() + from * extra, extra, extra_values.begin() + to * extra);
+}
+
 void GaussianModel::resize(std::size_t n, bool with_normals) {
   count = n;
   resize_array(position, n);

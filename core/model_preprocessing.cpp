@@ -56,18 +56,8 @@ GaussianModel select_gaussians(const GaussianModel& model, const std::vector<std
   out.extra_properties = model.extra_properties;
   out.layout = model.layout;
   out.resize(kept.size(), !model.normal.empty());
-  const std::size_t rest = model.rest_per_gaussian(), extra = model.extra_properties.size();
-  for (std::size_t i = 0; i < kept.size(); ++i) {
-    const std::size_t g = kept[i];
-    out.position[i] = model.position[g];
-    if (!model.normal.empty()) out.normal[i] = model.normal[g];
-    out.f_dc[i] = model.f_dc[g];
-    std::copy_n(model.f_rest.begin() + g * rest, rest, out.f_rest.begin() + i * rest);
-    out.opacity_logit[i] = model.opacity_logit[g];
-    out.log_scale[i] = model.log_scale[g];
-    out.rotation[i] = model.rotation[g];
-    std::copy_n(model.extra_values.begin() + g * extra, extra, out.extra_values.begin() + i * extra);
-  }
+  for (std::size_t i = 0; i < kept.size(); ++i)
+    out.copy_gaussian(model, kept[i], i);
   return out;
 }
 

@@ -23,20 +23,6 @@ std::array<float, 3> preview_colour(const std::array<double, 3>& f_dc) {
   return rgb;
 }
 
-// Copies Gaussian `from` of `source` (every property) to slot `to` of `target`; both
-// share the layout.
-void copy_gaussian(const GaussianModel& source, std::size_t from, GaussianModel& target, std::size_t to) {
-  const std::size_t rest = source.rest_per_gaussian(), extra = source.extra_properties.size();
-  target.position[to] = source.position[from];
-  if (!source.normal.empty()) target.normal[to] = source.normal[from];
-  target.f_dc[to] = source.f_dc[from];
-  std::copy_n(source.f_rest.begin() + from * rest, rest, target.f_rest.begin() + to * rest);
-  target.opacity_logit[to] = source.opacity_logit[from];
-  target.log_scale[to] = source.log_scale[from];
-  target.rotation[to] = source.rotation[from];
-  std::copy_n(source.extra_values.begin() + from * extra, extra, target.extra_values.begin() + to * extra);
-}
-
 Mat3 to_mat3(const Mat3d& a) {
   Mat3 m;
   for (int i = 0; i < 3; ++i)
@@ -141,7 +127,7 @@ ModelFrameWriter::ModelFrameWriter(std::shared_ptr<const ModelInput> input, cons
     const std::size_t filled = input_->filled_position.size();
     output_.resize(model.count + filled, !model.normal.empty());
     for (std::size_t j = 0; j < filled; ++j)
-      copy_gaussian(model, input_->prepared.simulated[input_->filled_nearest[j]], output_, model.count + j);
+      output_.copy_gaussian(model, input_->prepared.simulated[input_->filled_nearest[j]], model.count + j);
     // At rest a filled particle sits at its own place with its neighbour's look.
     for (std::size_t j = 0; j < filled; ++j)
       output_.position[model.count + j] = input_->prepared.transform.to_model(input_->filled_position[j]);
