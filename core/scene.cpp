@@ -24,6 +24,10 @@ void rescale_time_step(SceneDescription& scene, double dt) {
     if (bc.kind == BoundaryKind::ParticleImpulse)
       for (double& f : bc.force)
         f *= scale;
+  // grid_v_damping_scale multiplies the grid velocity once per step: keep its decay per
+  // second, not per step, or 20x the step would damp 20x less.
+  if (scene.grid_v_damping_scale < 1.0)
+    scene.grid_v_damping_scale = std::pow(scene.grid_v_damping_scale, 1.0 / scale);
   scene.substep_dt = dt;
 }
 

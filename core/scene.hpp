@@ -204,7 +204,8 @@ struct SceneError : std::runtime_error {
 };
 
 // Sets the base step to dt keeping each impulse's total impulse: an impulse acts for
-// num_dt steps, so its force scales by old/new dt (the paper's time-step sweep).
+// num_dt steps, so its force scales by old/new dt (the paper's time-step sweep); and
+// the grid damping's decay per second: grid_v_damping_scale becomes s^(new/old dt).
 void rescale_time_step(SceneDescription& scene, double dt);
 
 // Checks values (E > 0, 0 <= nu < 0.5, dt > 0, ...) independent of the source.

@@ -147,6 +147,22 @@ TEST(SceneJson, SceneFilesLoad) {
   EXPECT_EQ(jelly.steps_per_frame(), 33);
 }
 
+TEST(SceneJson, RescaledStepKeepsImpulseAndDampingPerSecond) {
+  json text = jelly_drop();
+  text["substep_dt"] = 1e-4;
+  text["grid_v_damping_scale"] = 0.9999;
+  text["boundary_conditions"] = {{{"type", "particle_impulse"}, {"force", {-2.0, 0.0, 0.0}}, {"num_dt", 1}}};
+  SceneDescription scene = parse_scene_json(text.dump());
+  rescale_time_step(scene, 2e-3);
+  EXPECT_DOUBLE_EQ(scene.substep_dt, 2e-3);
+  EXPECT_NEAR(scene.boundary_conditions[0].force[0], -0.1, 1e-15); // force x dt kept
+  // 20 steps of 0.9999 become one: the same decay over 2e-3 s.
+  EXPECT_NEAR(scene.grid_v_damping_scale, std::pow(0.9999, 20), 1e-15);
+  scene.grid_v_damping_scale = 1.0; // no damping stays none
+  rescale_time_step(scene, 1e-3);
+  EXPECT_EQ(scene.grid_v_damping_scale, 1.0);
+}
+
 TEST(SceneJson, MissingGravityMeansNone) {
   json scene = jelly_drop();
   scene.erase("g");
