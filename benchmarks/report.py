@@ -307,17 +307,17 @@ if ply_runs:
               f"{fmt(median([r['read_gaussians_per_s'] for r in ply_runs]))} Gaussians/s "
               f"(warm memory {fmt(median([r.get('read_warm_memory_gaussians_per_s') for r in ply_runs]))}), write "
               f"{fmt(median([r['write_gaussians_per_s'] for r in ply_runs]))} Gaussians/s "
-              f"({ply_runs[0].get('threads', '?')} threads).\n\n")
+              f"({ply_runs[0].get('threads', '?')} threads).\n")
 if fill_runs:
     keys = ["fill_s", "splat_s", "ray_cast_s", "place_s", "nearest_s"]
     md.append(f"particle_filling of a closed sphere of {fill_runs[0]['gaussians']} surface Gaussians, filling grid "
               f"{fill_runs[0]['n_grid']}^3, visualize on, {fill_runs[0]['threads']} threads, median of "
-              f"{len(fill_runs)} runs: {fill_runs[0]['filled']} interior particles; seconds per phase:\n\n")
+              f"{len(fill_runs)} runs: {fill_runs[0]['filled']} interior particles; seconds per phase:\n")
     md.append(table(keys, [[fmt(median([r[k] for r in fill_runs])) for k in keys]]))
 if ficus:
     md.append("\nscenes/ficus_physgaussian.json unchanged, particles from a generated plant model "
               f"({ficus[0]['particles']} Gaussians after the opacity threshold), 2 frames; error = mwRMSD / "
-              "grid_lim against an explicit reference:\n\n")
+              "grid_lim against an explicit reference:\n")
     explicit = next((r for r in ficus if r["method"] == "explicit" and num(r["k"]) == 1 and r["status"] == "ok"),
                     None)
     body = []

@@ -86,7 +86,9 @@ ParticleSet build_particles(const SceneDescription& scene) {
           }
     }
   }
-  if (seeds.empty()) throw SceneError("particles", "the scene has no particles");
+  if (seeds.empty())
+    throw SceneError("particles", "the scene has no particles: list shapes under \"particles\", or run it "
+                                  "with a 3DGS model (ipg-sim --model PATH)");
   return make_particle_set(scene, seeds, "particles");
 }
 

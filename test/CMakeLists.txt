@@ -118,3 +118,7 @@ add_test(NAME cli_model_bad_ply
                  ${PROJECT_SOURCE_DIR}/scenes/ficus_physgaussian.json --out ${CMAKE_CURRENT_BINARY_DIR}/bad_ply)
 set_tests_properties(cli_model_bad_ply PROPERTIES LABELS cli
                      PASS_REGULAR_EXPRESSION "model error: PLY file '.*bad_count.ply'.*element 'vertex'.*truncated")
+add_test(NAME cli_model_missing
+         COMMAND ipg-sim ${PROJECT_SOURCE_DIR}/scenes/ficus_physgaussian.json --out ${CMAKE_CURRENT_BINARY_DIR}/no_model)
+set_tests_properties(cli_model_missing PROPERTIES LABELS cli
+                     PASS_REGULAR_EXPRESSION "scene error.*no particles.*--model PATH")
