@@ -11,6 +11,7 @@
 //  - Sigma = R S S^T R^T with S = diag(exp(log_scale)), R the rotation of the quaternion;
 //  - SH basis and coefficient order as utils/sh_utils.py eval_sh (see sh_basis).
 #include "core/math3.hpp"
+#include <algorithm>
 #include <cstddef>
 
 namespace ipg {
@@ -202,6 +203,11 @@ KOKKOS_INLINE_FUNCTION double sh_evaluate(int degree, double dc, const double* r
 // The colour channel the 3DGS rasteriser uses: max(sh_evaluate + 0.5, 0).
 KOKKOS_INLINE_FUNCTION double sh_color(int degree, double dc, const double* rest, const Vec3& dir) {
   return kmath::fmax(sh_evaluate(degree, dc, rest, dir) + 0.5, 0.0);
+}
+
+// The degree-0 (view-independent) colour channel, clamped to [0, 1]: for previews.
+inline float sh_dc_colour(double f_dc) {
+  return static_cast<float>(std::clamp(0.5 + kShC0 * f_dc, 0.0, 1.0));
 }
 
 // ---------------------------------------------------------------------------------------

@@ -1,4 +1,5 @@
 #include "core/model_generator.hpp"
+#include "core/gaussian_math.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -256,7 +257,7 @@ public:
 
     for (int c = 0; c < 3; ++c) {
       const double value = std::min(0.98, std::max(0.02, rgb[static_cast<std::size_t>(c)] + 0.03 * rng_.normal()));
-      model_.f_dc[g][static_cast<std::size_t>(c)] = (value - 0.5) / sh_c0;
+      model_.f_dc[g][static_cast<std::size_t>(c)] = (value - 0.5) / kShC0;
     }
     // View-dependent terms: small (standard deviation 0.05 / band), shrinking with the band.
     const int per_channel = model_.coefficients_per_channel();

@@ -72,7 +72,4 @@ constexpr double synthetic_floater_fraction = 0.02;
 GaussianModel generate_model(SyntheticShape shape, std::size_t count, int sh_degree, unsigned seed,
                              std::vector<SyntheticPart>* parts = nullptr);
 
-// The SH degree-0 constant: colour = 0.5 + C0 * f_dc.
-constexpr double sh_c0 = 0.28209479177387814;
-
 } // namespace ipg

@@ -9,44 +9,11 @@
 namespace ipg {
 namespace {
 
-Mat3d multiply(const Mat3d& a, const Mat3d& b) {
-  Mat3d c{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      for (int k = 0; k < 3; ++k)
-        c[i][j] += a[i][k] * b[k][j];
-  return c;
+Vec3 to_vec3(const Vec3d& v) {
+  return vec3(v[0], v[1], v[2]);
 }
-
-Mat3d transposed(const Mat3d& a) {
-  Mat3d t{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      t[i][j] = a[j][i];
-  return t;
-}
-
-Vec3d matrix_times(const Mat3d& a, const Vec3d& v) {
-  Vec3d r{};
-  for (int i = 0; i < 3; ++i)
-    r[i] = a[i][0] * v[0] + a[i][1] * v[1] + a[i][2] * v[2];
-  return r;
-}
-
-Mat3d from_sym(const Sym3d& s) {
-  Mat3d m{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      m[i][j] = s[3 * i + j];
-  return m;
-}
-
-Sym3d to_sym(const Mat3d& m) {
-  Sym3d s{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      s[3 * i + j] = m[i][j];
-  return s;
+Vec3d to_vec3d(const Vec3& v) {
+  return {v[0], v[1], v[2]};
 }
 
 // The Gaussians `kept` (increasing indices) of `model`, every property carried.
@@ -65,12 +32,7 @@ GaussianModel select_gaussians(const GaussianModel& model, const std::vector<std
 Sym3d model_covariance(const GaussianModel& model, std::size_t g) {
   const auto& s = model.log_scale[g];
   const auto& q = model.rotation[g];
-  const Mat3 c = covariance_from_log_scale_rotation(vec3(s[0], s[1], s[2]), Quat{q[0], q[1], q[2], q[3]});
-  Sym3d out{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      out[3 * i + j] = c(i, j);
-  return out;
+  return to_sym3d(covariance_from_log_scale_rotation(vec3(s[0], s[1], s[2]), Quat{q[0], q[1], q[2], q[3]}));
 }
 
 } // namespace
@@ -79,20 +41,36 @@ double sigmoid(double logit) {
   return 1.0 / (1.0 + std::exp(-logit));
 }
 
-Mat3d axis_rotation(int axis, double degrees) {
+Mat3 axis_rotation(int axis, double degrees) {
   const double angle = degrees * M_PI / 180.0, c = std::cos(angle), s = std::sin(angle);
   switch (axis) {
   case 0:
-    return {{{1, 0, 0}, {0, c, -s}, {0, s, c}}};
+    return Mat3{{{1, 0, 0}, {0, c, -s}, {0, s, c}}};
   case 1:
-    return {{{c, 0, s}, {0, 1, 0}, {-s, 0, c}}};
+    return Mat3{{{c, 0, s}, {0, 1, 0}, {-s, 0, c}}};
   default:
-    return {{{c, -s, 0}, {s, c, 0}, {0, 0, 1}}};
+    return Mat3{{{c, -s, 0}, {s, c, 0}, {0, 0, 1}}};
   }
 }
 
+Mat3 to_mat3(const Sym3d& s) {
+  Mat3 m;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      m(i, j) = s[3 * i + j];
+  return m;
+}
+
+Sym3d to_sym3d(const Mat3& m) {
+  Sym3d s{};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      s[3 * i + j] = m(i, j);
+  return s;
+}
+
 Vec3d ModelTransform::to_domain(const Vec3d& model) const {
-  const Vec3d rotated = matrix_times(rotation, model);
+  const Vec3 rotated = rotation * to_vec3(model);
   Vec3d x{};
   for (int d = 0; d < 3; ++d)
     x[d] = factor * (rotated[d] - center[d]) + offset[d];
@@ -100,30 +78,22 @@ Vec3d ModelTransform::to_domain(const Vec3d& model) const {
 }
 
 Vec3d ModelTransform::to_model(const Vec3d& domain) const {
-  Vec3d rotated{};
+  Vec3 rotated;
   for (int d = 0; d < 3; ++d)
     rotated[d] = (domain[d] - offset[d]) / factor + center[d];
-  return matrix_times(transposed(rotation), rotated);
+  return to_vec3d(transpose(rotation) * rotated);
 }
 
 Sym3d ModelTransform::covariance_to_domain(const Sym3d& model) const {
-  Mat3d c = multiply(multiply(rotation, from_sym(model)), transposed(rotation));
-  for (auto& row : c)
-    for (double& value : row)
-      value *= factor * factor;
-  return to_sym(c);
+  return to_sym3d((factor * factor) * (rotation * to_mat3(model) * transpose(rotation)));
 }
 
 Sym3d ModelTransform::covariance_to_model(const Sym3d& domain) const {
-  Mat3d c = multiply(multiply(transposed(rotation), from_sym(domain)), rotation);
-  for (auto& row : c)
-    for (double& value : row)
-      value /= factor * factor;
-  return to_sym(c);
+  return to_sym3d((1.0 / (factor * factor)) * (transpose(rotation) * to_mat3(domain) * rotation));
 }
 
-Mat3d ModelTransform::linear_to_model(const Mat3d& domain) const {
-  return multiply(multiply(transposed(rotation), domain), rotation);
+Mat3 ModelTransform::linear_to_model(const Mat3& domain) const {
+  return transpose(rotation) * domain * rotation;
 }
 
 PreparedModel preprocess_model(GaussianModel model, const ModelPreprocessing& settings) {
@@ -144,10 +114,10 @@ PreparedModel preprocess_model(GaussianModel model, const ModelPreprocessing& se
   ModelTransform& transform = prepared.transform;
   for (std::size_t i = 0; i < settings.rotation_degree.size(); ++i)
     transform.rotation =
-        multiply(axis_rotation(settings.rotation_axis[i], settings.rotation_degree[i]), transform.rotation);
+        axis_rotation(settings.rotation_axis[i], settings.rotation_degree[i]) * transform.rotation;
   std::vector<Vec3d> rotated(m.count);
   for (std::size_t g = 0; g < m.count; ++g)
-    rotated[g] = matrix_times(transform.rotation, m.position[g]);
+    rotated[g] = to_vec3d(transform.rotation * to_vec3(m.position[g]));
 
   // 4. sim_area: strictly inside the box, in the rotated frame.
   for (std::size_t g = 0; g < m.count; ++g) {

@@ -5,21 +5,23 @@
 // the simulation grid's cell counts. Filling (step 6) is a kernel
 // (kernels/particle_filling.hpp); the drivers compose the two.
 #include "core/gaussian_model.hpp"
+#include "core/math3.hpp"
 #include "core/scene.hpp"
 #include <array>
 #include <vector>
 
 namespace ipg {
 
-using Mat3d = std::array<std::array<double, 3>, 3>;
-using Sym3d = std::array<double, 9>; // a 3x3 matrix, row-major
+using Sym3d = std::array<double, 9>; // a 3x3 matrix, row-major (the filling kernel's layout)
+Mat3 to_mat3(const Sym3d& s);
+Sym3d to_sym3d(const Mat3& m);
 
 // x_domain = factor * (R x_model - center) + offset, and its inverse. Covariances
 // transform as factor^2 R Sigma R^T.
 struct ModelTransform {
-  Mat3d rotation{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}}; // the product of the rotations, in order
-  Vec3d center{};                                    // bounding-box centre (rotated frame)
-  double factor = 1.0;                               // scale / largest bounding-box extent
+  Mat3 rotation = identity_mat3(); // the product of the rotations, in order
+  Vec3d center{};                  // bounding-box centre (rotated frame)
+  double factor = 1.0;             // scale / largest bounding-box extent
   Vec3d offset{1, 1, 1};
 
   Vec3d to_domain(const Vec3d& model) const;
@@ -28,11 +30,11 @@ struct ModelTransform {
   Sym3d covariance_to_model(const Sym3d& domain) const;
   // A domain-frame linear map (a deformation gradient) expressed in the model frame:
   // R^T F R (the scale factor cancels).
-  Mat3d linear_to_model(const Mat3d& domain) const;
+  Mat3 linear_to_model(const Mat3& domain) const;
 };
 
 // PhysGaussian's rotation about axis 0/1/2 (x/y/z) by `degrees`, right-handed.
-Mat3d axis_rotation(int axis, double degrees);
+Mat3 axis_rotation(int axis, double degrees);
 
 struct PreparedModel {
   GaussianModel model;                // the input minus the Gaussians below opacity_threshold

@@ -4,6 +4,7 @@
 //   ipg-ply-preview OUT.png FRAME.ply [FRAME.ply ...] [--size PIXELS]
 #include "core/gaussian_math.hpp"
 #include "core/gaussian_ply.hpp"
+#include "core/model_preprocessing.hpp"
 #include "core/png_writer.hpp"
 #include "core/splat_preview.hpp"
 #include <algorithm>
@@ -53,8 +54,8 @@ std::vector<unsigned char> render(const GaussianModel& model, const Framing& fra
       for (int b = 0; b < 3; ++b)
         cov[9 * g + 3 * a + b] = c(a, b);
     for (int a = 0; a < 3; ++a)
-      colour[3 * g + a] = static_cast<float>(std::clamp(0.5 + kShC0 * model.f_dc[g][a], 0.0, 1.0));
-    opacity[g] = static_cast<float>(1.0 / (1.0 + std::exp(-model.opacity_logit[g])));
+      colour[3 * g + a] = sh_dc_colour(model.f_dc[g][a]);
+    opacity[g] = static_cast<float>(sigmoid(model.opacity_logit[g]));
   }
   SplatInput input;
   input.count = static_cast<int>(n);

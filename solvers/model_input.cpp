@@ -14,31 +14,6 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
-// 3DGS's degree-0 colour: 0.5 + C0 * f_dc, clamped to [0, 1].
-std::array<float, 3> preview_colour(const std::array<double, 3>& f_dc) {
-  const double c0 = 0.28209479177387814;
-  std::array<float, 3> rgb{};
-  for (int c = 0; c < 3; ++c)
-    rgb[c] = static_cast<float>(std::clamp(0.5 + c0 * f_dc[c], 0.0, 1.0));
-  return rgb;
-}
-
-Mat3 to_mat3(const Mat3d& a) {
-  Mat3 m;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      m(i, j) = a[i][j];
-  return m;
-}
-
-Mat3d to_mat3d(const Mat3& a) {
-  Mat3d m{};
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      m[i][j] = a(i, j);
-  return m;
-}
-
 } // namespace
 
 PlyFormat ply_format(const std::string& name) {
@@ -106,7 +81,8 @@ ParticleSet model_particle_set(ModelInput& input, const SceneDescription& scene)
       const std::size_t source = p < simulated ? p : static_cast<std::size_t>(input.filled_nearest[p - simulated]);
       seed.cov0 = prepared.covariance[source];
       seed.opacity = static_cast<float>(prepared.opacity[source]);
-      seed.colour = preview_colour(prepared.model.f_dc[prepared.simulated[source]]);
+      const auto& f_dc = prepared.model.f_dc[prepared.simulated[source]];
+      seed.colour = {sh_dc_colour(f_dc[0]), sh_dc_colour(f_dc[1]), sh_dc_colour(f_dc[2])};
     } else {
       const double variance = 0.25 * filling_spacing * filling_spacing;
       seed.cov0 = {variance, 0, 0, 0, variance, 0, 0, 0, variance};
@@ -146,7 +122,6 @@ void ModelFrameWriter::write(const SimulationState& state, int frame_index) {
   if (frame_index > 0) {
     auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
     auto f = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.F);
-    auto cov0 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.cov0);
     const std::vector<int>& seed_of = input.particle_seed;
     const int degree = model.sh_degree;
     const std::size_t rest_count = model.rest_per_gaussian();
@@ -157,43 +132,35 @@ void ModelFrameWriter::write(const SimulationState& state, int frame_index) {
           const std::size_t seed = static_cast<std::size_t>(seed_of[p]);
           const bool filled = seed >= simulated;
           if (filled && !input.filled_visible) return;
-          // Where this particle is written and whose appearance it carries.
+          // Where this particle is written and whose rest shape and appearance it carries
+          // (a visible filled particle: its nearest Gaussian's, as in model_particle_set).
           const std::size_t slot = filled ? model.count + (seed - simulated) : prepared.simulated[seed];
-          const std::size_t look = prepared.simulated[filled ? input.filled_nearest[seed - simulated] : seed];
-          Mat3d deformation{};
-          Sym3d covariance{};
-          for (int a = 0; a < 3; ++a)
-            for (int b = 0; b < 3; ++b) {
-              deformation[a][b] = f(p, a, b);
-              double sum = 0;
-              for (int k = 0; k < 3; ++k)
-                for (int l = 0; l < 3; ++l)
-                  sum += f(p, a, k) * cov0(p, k, l) * f(p, b, l);
-              covariance[3 * a + b] = sum;
-            }
-          out.position[slot] = prepared.transform.to_model({x(p, 0), x(p, 1), x(p, 2)});
-          const Sym3d model_covariance = prepared.transform.covariance_to_model(covariance);
-          Mat3 sigma;
+          const std::size_t source =
+              filled ? static_cast<std::size_t>(input.filled_nearest[seed - simulated]) : seed;
+          const std::size_t look = prepared.simulated[source];
+          Mat3 deformation;
           for (int a = 0; a < 3; ++a)
             for (int b = 0; b < 3; ++b)
-              sigma(a, b) = model_covariance[3 * a + b];
+              deformation(a, b) = f(p, a, b);
+          const Mat3 covariance = deformation * to_mat3(prepared.covariance[source]) * transpose(deformation);
+          out.position[slot] = prepared.transform.to_model({x(p, 0), x(p, 1), x(p, 2)});
           Vec3 log_scale;
           Quat rotation;
-          log_scale_rotation_from_covariance(sigma, log_scale, rotation);
+          log_scale_rotation_from_covariance(to_mat3(prepared.transform.covariance_to_model(to_sym3d(covariance))),
+                                             log_scale, rotation);
           out.log_scale[slot] = {log_scale[0], log_scale[1], log_scale[2]};
           out.rotation[slot] = {rotation.w, rotation.x, rotation.y, rotation.z};
           // The appearance turns with the material: the rotation part of F, in the model frame.
-          Mat3 domain_turn = polar_rotation(to_mat3(deformation));
-          const Mat3d turn = prepared.transform.linear_to_model(to_mat3d(domain_turn));
+          const Mat3 turn = prepared.transform.linear_to_model(polar_rotation(deformation));
           if (!model.normal.empty()) {
             const auto& n0 = model.normal[look];
-            for (int a = 0; a < 3; ++a)
-              out.normal[slot][a] = turn[a][0] * n0[0] + turn[a][1] * n0[1] + turn[a][2] * n0[2];
+            const Vec3 n = turn * vec3(n0[0], n0[1], n0[2]);
+            out.normal[slot] = {n[0], n[1], n[2]};
           }
           if (degree > 0) {
             double* rest = &out.f_rest[slot * rest_count];
             std::copy_n(&model.f_rest[look * rest_count], rest_count, rest);
-            rotate_sh_rest_rgb(to_mat3(turn), degree, rest);
+            rotate_sh_rest_rgb(turn, degree, rest);
           }
         });
   }

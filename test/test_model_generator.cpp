@@ -2,6 +2,7 @@
 // flat surface-oriented Gaussians, outward normals, floaters, SH layout, colours,
 // surface coverage, the plant's fit to PhysGaussian's ficus scene, and a lossless
 // round trip through the PLY writer and reader.
+#include "core/gaussian_math.hpp"
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -50,7 +51,7 @@ std::size_t smallest_axis(const V3& log_scale) {
 }
 
 V3 colour_of(const GaussianModel& m, std::size_t g) {
-  return {0.5 + sh_c0 * m.f_dc[g][0], 0.5 + sh_c0 * m.f_dc[g][1], 0.5 + sh_c0 * m.f_dc[g][2]};
+  return {0.5 + kShC0 * m.f_dc[g][0], 0.5 + kShC0 * m.f_dc[g][1], 0.5 + kShC0 * m.f_dc[g][2]};
 }
 
 // PhysGaussian's normalisation of the Gaussians kept by an opacity threshold: centre of

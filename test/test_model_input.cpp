@@ -95,10 +95,7 @@ TEST(ModelInput, RigidRotationTurnsPositionsCovariancesAndColours) {
   const GaussianModel& rest = input.prepared.model;
   ASSERT_EQ(frame.count, rest.count);
   // In the model frame the same rotation is Rm = T^T R T (T the preprocessing rotation).
-  Mat3 t;
-  for (int a = 0; a < 3; ++a)
-    for (int b = 0; b < 3; ++b)
-      t(a, b) = input.prepared.transform.rotation[a][b];
+  const Mat3& t = input.prepared.transform.rotation;
   const Mat3 rm = transpose(t) * r * t;
   const Vec3d centre_domain{1, 1, 1};
   const Vec3d centre = input.prepared.transform.to_model(centre_domain);

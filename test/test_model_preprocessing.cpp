@@ -84,12 +84,12 @@ TEST(ModelPreprocessing, RotationsApplyInOrder) {
   GaussianModel model = four_gaussians();
   const PreparedModel first = preprocess_model(model, settings);
   const Vec3d unit_x = {1, 0, 0};
-  const Mat3d& r = first.transform.rotation;
-  const Vec3d turned = {r[0][0] * unit_x[0], r[1][0] * unit_x[0], r[2][0] * unit_x[0]};
+  const Mat3& r = first.transform.rotation;
+  const Vec3d turned = {r(0, 0) * unit_x[0], r(1, 0) * unit_x[0], r(2, 0) * unit_x[0]};
   expect_near(turned, {0, 1, 0});
   settings.rotation_axis = {2, 0};
-  const Mat3d& r2 = preprocess_model(model, settings).transform.rotation;
-  expect_near({r2[0][0], r2[1][0], r2[2][0]}, {0, 0, 1});
+  const Mat3 r2 = preprocess_model(model, settings).transform.rotation;
+  expect_near({r2(0, 0), r2(1, 0), r2(2, 0)}, {0, 0, 1});
 }
 
 TEST(ModelPreprocessing, NothingLeftIsAnErrorNamingTheKey) {
