@@ -30,7 +30,7 @@ int run(const Flags& flags) {
   std::filesystem::create_directories(out + "/bar_history");
   CsvTable table(out + "/bar.csv", {"method", "h", "courant", "dt", "steps_per_period", "status", "max_error",
                                     "rms_error", "period_error", "time_error", "wall_seconds", "steps", "rejected",
-                                    "newton", "gmres", "particles"});
+                                    "newton", "gmres", "particles", "unknowns"});
   CsvTable orders(out + "/bar_orders.csv", {"method", "kind", "fixed", "order", "points"});
   for (std::size_t mi = 0; mi < methods.size(); ++mi) {
     const Method& method = methods[mi];

@@ -88,6 +88,8 @@ void apply_method(SceneDescription& scene, const Method& method) {
           static_cast<int>(parse_list(value, "method '" + method.label + "': gmres_restart").front());
     else if (key == "project_spd")
       s.project_spd = boolean(key, value);
+    else if (key == "rtol")
+      s.rtol = parse_list(value, "method '" + method.label + "': rtol").front();
     else
       throw std::invalid_argument("method '" + method.label + "': unknown option '" + key + "'");
   }
@@ -293,7 +295,8 @@ int tool_main(int argc, char** argv, const std::vector<std::string>& known, cons
 std::map<std::string, std::string> cost_columns(const RunSummary& s) {
   return {{"wall_seconds", format_number(s.wall_seconds)}, {"steps", std::to_string(s.steps)},
           {"rejected", std::to_string(s.rejected_steps)},  {"newton", std::to_string(s.total_newton)},
-          {"gmres", std::to_string(s.total_linear)},       {"particles", std::to_string(s.particle_count)}};
+          {"gmres", std::to_string(s.total_linear)},       {"particles", std::to_string(s.particle_count)},
+          {"unknowns", s.steps > 0 && s.total_unknowns > 0 ? format_number(static_cast<double>(s.total_unknowns) / s.steps) : ""}};
 }
 
 const std::vector<std::string>& phase_column_names() {

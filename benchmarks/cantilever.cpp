@@ -20,7 +20,7 @@ int run(const Flags& flags) {
   std::filesystem::create_directories(out);
   CsvTable table(out + "/cantilever.csv", {"method", "h", "dt", "status", "tip_deflection", "euler_bernoulli",
                                            "timoshenko", "relative_error", "last_tenth_change", "wall_seconds",
-                                           "steps", "rejected", "newton", "gmres", "particles"});
+                                           "steps", "rejected", "newton", "gmres", "particles", "unknowns"});
   CsvTable orders(out + "/cantilever_orders.csv", {"method", "dt", "order", "points"});
   for (const Method& method : methods) {
     for (double dt : dts) {

@@ -19,7 +19,7 @@ int run(const Flags& flags) {
   std::filesystem::create_directories(out);
   CsvTable table(out + "/rigid.csv",
                  {"problem", "method", "dt", "status", "com_error", "angular_momentum_drift", "angle_error",
-                  "wall_seconds", "steps", "rejected", "newton", "gmres", "particles"});
+                  "wall_seconds", "steps", "rejected", "newton", "gmres", "particles", "unknowns"});
   CsvTable orders(out + "/rigid_orders.csv", {"problem", "method", "metric", "order", "points"});
   for (const Method& method : methods) {
     for (RigidKind kind : {RigidKind::FreeFall, RigidKind::Spin}) {

@@ -4,8 +4,9 @@
 //       [--model PLY_OR_DIR] (a 3DGS model as the particles: ficus_physgaussian needs one)
 //       [--method explicit] [--method implicit[:key=value,...]] ...
 //       [--ks 1,2,4,...] [--ppc 1] [--frames N] [--E 1e3,1e4,...] [--timeout S]
-//       [--reference-dt S] [--verbose] [--print-cfl-k]
-// Each run uses dt = k * 1e-4 s with the frame time fixed and impulses scaled by 1/k.
+//       [--reference-dt S] [--repeats N] [--verbose] [--print-cfl-k]
+// Each run uses dt = k * 1e-4 s with the frame time fixed and impulses scaled by 1/k;
+// with --repeats N its wall time is the median of N runs (wall_runs lists them).
 // The reference is an explicit run at min(0.5e-4 s, CFL/2) on the same grid.
 // Writes DIR/runs.csv (one row per run) and DIR/summary.csv (k_max, Fail%, AUC).
 #include "benchmarks/bench_common.hpp"
@@ -30,6 +31,14 @@ void set_stiffness(SceneDescription& scene, double E) {
     r.E = E;
 }
 
+// "1.2;3.4" (a CSV cell).
+std::string join_numbers(const std::vector<double>& values) {
+  std::string text;
+  for (double v : values)
+    text += (text.empty() ? "" : ";") + format_number(v);
+  return text;
+}
+
 std::string status_of(const RunSummary& s, const BmfGate& gate) {
   if (s.timed_out) return "timeout";
   if (s.diverged) return "diverged";
@@ -45,6 +54,8 @@ int run(const Flags& flags) {
   const int ppc = static_cast<int>(flags.number("ppc", 1));
   const double timeout = flags.number("timeout", 600);
   const bool verbose = flags.has("verbose");
+  const int repeats = static_cast<int>(flags.number("repeats", 1));
+  if (repeats < 1) throw std::invalid_argument("--repeats must be at least 1");
   SceneDescription base = stability_scene(scene_name, ppc);
   if (flags.has("model")) base.model_path = flags.get("model", "");
   if (flags.has("frames")) base.frame_num = static_cast<int>(flags.number("frames", base.frame_num));
@@ -64,7 +75,7 @@ int run(const Flags& flags) {
   std::vector<std::string> columns = {"scene",    "E",          "method",       "k",      "dt",
                                       "status",   "bmf_share",  "max_bmf",      "comd",   "mwrmsd",
                                       "comd_ref", "mwrmsd_ref", "wall_seconds", "steps",  "rejected",
-                                      "newton",   "gmres",      "particles",    "failure"};
+                                      "newton",   "gmres",      "particles",    "failure",  "wall_runs", "unknowns"};
   columns.insert(columns.end(), phase_column_names().begin(), phase_column_names().end());
   CsvTable runs(out_dir + "/runs.csv", columns);
   CsvTable summary(out_dir + "/summary.csv", {"scene", "E", "method", "k_max", "fail_pct", "measured", "timeouts",
@@ -119,7 +130,20 @@ int run(const Flags& flags) {
         apply_method(s, method);
         rescale_time_step(s, k * kBaseDt);
         announce(method.label + " k = " + format_number(k) + ", E = " + e_text);
-        const RecordedRun r = run_recorded(s, timeout, verbose);
+        // Timings are the median of `repeats` runs (only of runs that finished: a
+        // divergence or timeout is not repeated); the row is the median run's.
+        std::vector<RecordedRun> repeated;
+        repeated.push_back(run_recorded(s, timeout, verbose));
+        while (static_cast<int>(repeated.size()) < repeats && !repeated.front().summary.diverged &&
+               !repeated.front().summary.timed_out)
+          repeated.push_back(run_recorded(s, timeout, verbose));
+        std::vector<double> walls;
+        for (const RecordedRun& run : repeated)
+          walls.push_back(run.summary.wall_seconds);
+        std::sort(repeated.begin(), repeated.end(), [](const RecordedRun& a, const RecordedRun& b) {
+          return a.summary.wall_seconds < b.summary.wall_seconds;
+        });
+        const RecordedRun& r = repeated[repeated.size() / 2];
         const BmfGate gate = bmf_gate(r.summary);
         const std::string status = status_of(r.summary, gate);
         std::map<std::string, std::string> row = {{"scene", scene_name},
@@ -129,6 +153,7 @@ int run(const Flags& flags) {
                                                   {"dt", format_number(k * kBaseDt)},
                                                   {"status", status},
                                                   {"failure", r.summary.failure}};
+        row["wall_runs"] = join_numbers(walls);
         row.merge(cost_columns(r.summary));
         row.merge(phase_columns(r.summary));
         if (status == "timeout") {
@@ -189,9 +214,9 @@ int run(const Flags& flags) {
 int main(int argc, char** argv) {
   return ipg::bench::tool_main(argc, argv,
                                {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt",
-                                "verbose", "print-cfl-k", "model"},
+                                "verbose", "print-cfl-k", "model", "repeats"},
                                "--scene NAME --out DIR [--model PLY_OR_DIR] [--method SPEC]... [--ks LIST] [--ppc "
                                "N] [--frames N] [--E LIST] "
-                               "[--timeout S] [--reference-dt S] [--verbose] [--print-cfl-k]",
+                               "[--timeout S] [--reference-dt S] [--repeats N] [--verbose] [--print-cfl-k]",
                                run);
 }

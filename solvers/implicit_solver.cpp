@@ -432,6 +432,7 @@ public:
     }
     outcome.newton_iterations = newton_iterations;
     outcome.linear_iterations = context.linear_iterations;
+    outcome.unknowns = problem_.free_dofs();
     outcome.residual_norm = solution->getNormF();
     outcome.residual_ratio = initial_norm > 0 ? outcome.residual_norm / initial_norm : 0.0;
     outcome.residual_history = context.residual_history;

@@ -111,6 +111,13 @@ struct MultigridPreconditioner::Impl {
 
   Teuchos::ParameterList parameters() {
     Teuchos::ParameterList p = default_parameters(kind);
+    // Another smoother type from the parameter file takes none of our Chebyshev
+    // parameters (Ifpack2 refuses unknown ones).
+    for (const char* level : {"smoother", "coarse"}) {
+      const std::string type = std::string(level) + ": type", params = std::string(level) + ": params";
+      if (overrides.isParameter(type) && overrides.get<std::string>(type) != p.get<std::string>(type))
+        p.remove(params, false);
+    }
     p.setParameters(overrides);
     const auto& map = matrix->getRowMap();
     if (kind != "gmg") {

@@ -37,12 +37,12 @@ std::string format_seconds(double s) {
 
 void write_step_csv(const std::string& path, const std::vector<StepRecord>& records) {
   std::string text = "step,time,dt,bmf,newton_iterations,linear_iterations,backtracks,"
-                     "rejected_before,residual_ratio,wall_seconds\n";
+                     "rejected_before,residual_ratio,wall_seconds,unknowns\n";
   char line[256];
   for (const StepRecord& r : records) {
-    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.3e,%.6f\n", r.step, r.time, r.dt, r.bmf,
+    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.3e,%.6f,%lld\n", r.step, r.time, r.dt, r.bmf,
                   r.newton_iterations, r.linear_iterations, r.backtracks, r.rejected_before, r.residual_ratio,
-                  r.wall_seconds);
+                  r.wall_seconds, r.unknowns);
     text += line;
   }
   write_file_atomically(path, text);
@@ -64,6 +64,7 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   j["phase_seconds"] = s.phase_seconds;
   j["newton_iterations"] = s.total_newton;
   j["linear_iterations"] = s.total_linear;
+  if (s.steps > 0 && s.total_unknowns > 0) j["mean_unknowns"] = static_cast<double>(s.total_unknowns) / s.steps;
   j["diverged"] = s.diverged;
   j["timed_out"] = s.timed_out;
   if (!s.failure.empty()) j["failure"] = s.failure;
@@ -212,6 +213,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
       record.bmf = outcome.clamped_mass / mass_total;
       record.newton_iterations = outcome.newton_iterations;
       record.linear_iterations = outcome.linear_iterations;
+      record.unknowns = outcome.unknowns;
       record.backtracks = outcome.line_search_backtracks;
       record.rejected_before = rejected_since_accept;
       record.residual_ratio = outcome.residual_ratio;
@@ -219,6 +221,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
       summary.records.push_back(record);
       summary.total_newton += outcome.newton_iterations;
       summary.total_linear += outcome.linear_iterations;
+      summary.total_unknowns += outcome.unknowns;
       rejected_since_accept = 0;
       if (options.on_step) options.on_step(state, t);
       // Grow a reduced step back after a run of easy steps.

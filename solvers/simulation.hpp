@@ -32,6 +32,7 @@ struct StepRecord {
   double bmf = 0; // mass clamped this step / total mass
   int newton_iterations = 0, linear_iterations = 0, backtracks = 0, rejected_before = 0;
   double residual_ratio = 0, wall_seconds = 0;
+  long long unknowns = 0; // implicit: free DOFs
 };
 
 struct RunSummary {
@@ -44,7 +45,7 @@ struct RunSummary {
   std::string failure;
   std::map<std::string, double> phase_seconds;
   std::vector<StepRecord> records;
-  long long total_newton = 0, total_linear = 0;
+  long long total_newton = 0, total_linear = 0, total_unknowns = 0; // unknowns: summed over steps
   int particle_count = 0;
 };
 

@@ -41,6 +41,7 @@ struct StepOutcome {
   double clamped_mass = 0; // mass clamped back into the grid this step (BMF numerator)
   int newton_iterations = 0;
   int linear_iterations = 0;
+  long long unknowns = 0; // implicit: the free DOFs of the step's Newton system
   int line_search_backtracks = 0;
   double residual_ratio = 0; // final ||R|| / ||R0||
   double residual_norm = 0;
