@@ -293,10 +293,15 @@ int tool_main(int argc, char** argv, const std::vector<std::string>& known, cons
 }
 
 std::map<std::string, std::string> cost_columns(const RunSummary& s) {
-  return {{"wall_seconds", format_number(s.wall_seconds)}, {"steps", std::to_string(s.steps)},
-          {"rejected", std::to_string(s.rejected_steps)},  {"newton", std::to_string(s.total_newton)},
-          {"gmres", std::to_string(s.total_linear)},       {"particles", std::to_string(s.particle_count)},
-          {"unknowns", s.steps > 0 && s.total_unknowns > 0 ? format_number(static_cast<double>(s.total_unknowns) / s.steps) : ""}};
+  return {{"wall_seconds", format_number(s.wall_seconds)},
+          {"steps", std::to_string(s.steps)},
+          {"rejected", std::to_string(s.rejected_steps)},
+          {"newton", std::to_string(s.total_newton)},
+          {"gmres", std::to_string(s.total_linear)},
+          {"particles", std::to_string(s.particle_count)},
+          {"unknowns", s.steps > 0 && s.total_unknowns > 0
+                           ? format_number(static_cast<double>(s.total_unknowns) / s.steps)
+                           : ""}};
 }
 
 const std::vector<std::string>& phase_column_names() {

@@ -3,7 +3,8 @@
 //   stability_sweep --scene stiff_impulse|pillow_drop|bread_tear|ficus_physgaussian --out DIR
 //       [--model PLY_OR_DIR] (a 3DGS model as the particles: ficus_physgaussian needs one)
 //       [--method explicit] [--method implicit[:key=value,...]] ...
-//       [--ks 1,2,4,...] [--ppc 1] [--frames N] [--E 1e3,1e4,...] [--timeout S]
+//       [--ks 1,2,4,...] [--explicit-ks LIST] [--implicit-ks LIST] [--ppc 1] [--frames N] [--E 1e3,1e4,...]
+//       [--timeout S]
 //       [--reference-dt S] [--repeats N] [--verbose] [--print-cfl-k]
 // Each run uses dt = k * 1e-4 s with the frame time fixed and impulses scaled by 1/k;
 // with --repeats N its wall time is the median of N runs (wall_runs lists them).
@@ -51,6 +52,13 @@ int run(const Flags& flags) {
   const std::vector<Method> methods = parse_methods(flags, {"explicit", "implicit"});
   std::vector<double> ks = parse_list(flags.get("ks", "1,2,4,6,8,10,12,14,16,18,20,40,100,200"), "--ks");
   std::sort(ks.begin(), ks.end());
+  // Per integrator (explicit only converges at small k, implicit is slow there).
+  std::map<Integrator, std::vector<double>> ks_of;
+  for (const auto& [integrator, flag] :
+       {std::pair{Integrator::Explicit, "explicit-ks"}, std::pair{Integrator::Implicit, "implicit-ks"}}) {
+    ks_of[integrator] = flags.has(flag) ? parse_list(flags.get(flag, ""), std::string("--") + flag) : ks;
+    std::sort(ks_of[integrator].begin(), ks_of[integrator].end());
+  }
   const int ppc = static_cast<int>(flags.number("ppc", 1));
   const double timeout = flags.number("timeout", 600);
   const bool verbose = flags.has("verbose");
@@ -72,16 +80,19 @@ int run(const Flags& flags) {
   }
 
   std::filesystem::create_directories(out_dir);
-  std::vector<std::string> columns = {"scene",    "E",          "method",       "k",      "dt",
-                                      "status",   "bmf_share",  "max_bmf",      "comd",   "mwrmsd",
-                                      "comd_ref", "mwrmsd_ref", "wall_seconds", "steps",  "rejected",
-                                      "newton",   "gmres",      "particles",    "failure",  "wall_runs", "unknowns"};
+  std::vector<std::string> columns = {"scene",        "E",         "method",   "k",      "dt",       "status",
+                                      "bmf_share",    "max_bmf",   "comd",     "mwrmsd", "comd_ref", "mwrmsd_ref",
+                                      "wall_seconds", "steps",     "rejected", "newton", "gmres",    "particles",
+                                      "failure",      "wall_runs", "unknowns"};
   columns.insert(columns.end(), phase_column_names().begin(), phase_column_names().end());
   CsvTable runs(out_dir + "/runs.csv", columns);
   CsvTable summary(out_dir + "/summary.csv", {"scene", "E", "method", "k_max", "fail_pct", "measured", "timeouts",
                                               "first_fail_k", "auc_comd", "auc_mwrmsd", "reference_dt"});
   const auto start = std::chrono::steady_clock::now();
-  const int total_runs = static_cast<int>(stiffnesses.size() * (1 + methods.size() * ks.size()));
+  std::size_t runs_per_stiffness = 1;
+  for (const Method& method : methods)
+    runs_per_stiffness += ks_of[method.integrator].size();
+  const int total_runs = static_cast<int>(stiffnesses.size() * runs_per_stiffness);
   int run_index = 0;
   auto announce = [&](const std::string& what) {
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -125,7 +136,8 @@ int run(const Flags& flags) {
       std::vector<std::pair<double, double>> comd_k, mwrmsd_k;
       int passing = 0, failing = 0, timeouts = 0;
       double k_max = 0, first_fail = 0;
-      for (double k : ks) {
+      const std::vector<double>& method_ks = ks_of[method.integrator];
+      for (double k : method_ks) {
         SceneDescription s = scene;
         apply_method(s, method);
         rescale_time_step(s, k * kBaseDt);
@@ -170,7 +182,7 @@ int run(const Flags& flags) {
           }
         }
         if (status == "ok" || status == "bmf_fail") {
-          if (k == ks.front()) self_reference = r.frames;
+          if (k == method_ks.front()) self_reference = r.frames;
           const Drift versus_reference = drift(r.frames, reference.frames, scene.grid_lim);
           row["comd_ref"] = format_number(versus_reference.comd);
           row["mwrmsd_ref"] = format_number(versus_reference.mwrmsd);
@@ -212,11 +224,13 @@ int run(const Flags& flags) {
 } // namespace
 
 int main(int argc, char** argv) {
-  return ipg::bench::tool_main(argc, argv,
-                               {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt",
-                                "verbose", "print-cfl-k", "model", "repeats"},
-                               "--scene NAME --out DIR [--model PLY_OR_DIR] [--method SPEC]... [--ks LIST] [--ppc "
-                               "N] [--frames N] [--E LIST] "
-                               "[--timeout S] [--reference-dt S] [--repeats N] [--verbose] [--print-cfl-k]",
-                               run);
+  return ipg::bench::tool_main(
+      argc, argv,
+      {"scene", "out", "method", "ks", "ppc", "frames", "E", "timeout", "reference-dt", "verbose", "print-cfl-k",
+       "model", "repeats", "explicit-ks", "implicit-ks"},
+      "--scene NAME --out DIR [--model PLY_OR_DIR] [--method SPEC]... [--ks LIST] [--ppc "
+      "N] [--frames N] [--E LIST] "
+      "[--explicit-ks LIST] [--implicit-ks LIST] [--timeout S] [--reference-dt S] [--repeats N] [--verbose] "
+      "[--print-cfl-k]",
+      run);
 }

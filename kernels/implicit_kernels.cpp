@@ -3,6 +3,7 @@
 #include "kernels/constitutive.hpp"
 #include "kernels/view_access.hpp"
 #include <cmath>
+#include <cstddef>
 
 namespace ipg {
 namespace {
@@ -674,6 +675,7 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   auto offsets = pattern.neighbour_offset;
   const bool blocks = pattern.layout == MatrixLayout::NodeBlocks;
   const int r = pattern.reach, width = 2 * r + 1;
+  const int centre = (r * width + r) * width + r; // the neighbour slot of the row node itself
   const double c = nm.deformation_scale();
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
@@ -695,15 +697,23 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
             const int row_i = plane - st.base[0]; // the stencil's local x index of this plane
             const Mat3 fnt = transpose(mat3_at(f_n, p));
             const double scale = c * volume0(p);
+            // Per stencil node: F^T grad w, its neighbour slot relative to the stencil's
+            // first node, and each component's column position within the neighbour's
+            // columns: the component (node blocks) or its rank among the free ones, -1
+            // when fixed (fixed components stay decoupled).
             Vec3 g[S3];
-            int node_of[S3], ijk[S3][3];
+            int node_of[S3], slot_of[S3], column_of[S3][3];
+            bool all_free = true;
             int n = 0;
             for_stencil<Shape>(grid, st, [&](int node, int i, int j, int k, double, const Vec3& grad) {
               g[n] = fnt * grad;
               node_of[n] = node;
-              ijk[n][0] = i;
-              ijk[n][1] = j;
-              ijk[n][2] = k;
+              slot_of[n] = (i * width + j) * width + k;
+              int rank = 0;
+              for (int cc = 0; cc < 3; ++cc) {
+                column_of[n][cc] = dof(node, cc) < 0 ? -1 : blocks ? cc : rank++;
+                all_free = all_free && column_of[n][cc] >= 0;
+              }
               ++n;
             });
             for (int ni = row_i * S * S; ni < (row_i + 1) * S * S; ++ni) {
@@ -719,27 +729,39 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
                     sum += tangent(p, 3 * a + b, cd) * g[ni][b];
                   t[a][cd] = scale * sum;
                 }
+              std::ptrdiff_t row_start[3]; // -1: a fixed component, no row
+              for (int a = 0; a < 3; ++a)
+                row_start[a] = dof(row_node, a) < 0 ? -1 : rows(blocks ? 3 * fi + a : dof(row_node, a));
+              // Neighbour slot of column node nj seen from this row node: slot_of[nj] + shift.
+              const int shift = centre - slot_of[ni];
+              if (all_free) {
+                // Every stencil component free (the common case): the pattern lists the
+                // neighbours z fastest, 3 columns each, so the S nodes along z of one
+                // stencil line are 3 S consecutive entries of a row. a outermost keeps
+                // T's row in registers.
+                for (int a = 0; a < 3; ++a)
+                  for (int line = 0; line < S * S; ++line) {
+                    double* out = &values(row_start[a] + offsets(fi, slot_of[S * line] + shift));
+                    for (int z = 0; z < S; ++z) {
+                      const Vec3& gj = g[S * line + z];
+                      for (int cc = 0; cc < 3; ++cc)
+                        out[3 * z + cc] +=
+                            t[a][3 * cc] * gj[0] + t[a][3 * cc + 1] * gj[1] + t[a][3 * cc + 2] * gj[2];
+                    }
+                  }
+                continue;
+              }
               for (int nj = 0; nj < S3; ++nj) {
-                const int col_node = node_of[nj];
-                const int slot = ((ijk[nj][0] - ijk[ni][0] + r) * width + (ijk[nj][1] - ijk[ni][1] + r)) * width +
-                                 (ijk[nj][2] - ijk[ni][2] + r);
-                const int base = offsets(fi, slot);
+                const int base = offsets(fi, slot_of[nj] + shift);
                 if (base < 0) continue;
-                // Column position within the neighbour: the component (node blocks)
-                // or its rank among the neighbour's free components.
-                int rank = 0;
                 for (int cc = 0; cc < 3; ++cc) {
-                  const bool col_free = dof(col_node, cc) >= 0;
-                  if (!col_free && !blocks) continue;
-                  const int position = blocks ? cc : rank++;
-                  if (!col_free) continue; // fixed components stay decoupled
+                  if (column_of[nj][cc] < 0) continue;
                   for (int a = 0; a < 3; ++a) {
-                    if (dof(row_node, a) < 0) continue;
-                    const int row = blocks ? 3 * fi + a : dof(row_node, a);
+                    if (row_start[a] < 0) continue;
                     double sum = 0;
                     for (int d = 0; d < 3; ++d)
                       sum += t[a][3 * cc + d] * g[nj][d];
-                    values(rows(row) + base + position) += sum;
+                    values(row_start[a] + base + column_of[nj][cc]) += sum;
                   }
                 }
               }
@@ -751,7 +773,6 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   auto free_nodes = ig.free_nodes;
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
-  const int centre = (r * width + r) * width + r;
   Kokkos::parallel_for(
       "ipg::assemble_hessian_mass", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
       KOKKOS_LAMBDA(const int fi) {

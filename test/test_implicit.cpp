@@ -444,8 +444,8 @@ TEST(Implicit, FailedStepIsRejectedAndRetriedWithSmallerStep) {
   std::printf("rejected %d steps, min dt %.3e\n", summary.rejected_steps, summary.min_dt);
 }
 
-// The assembled tangent (for Ifpack2) equals the matrix-free Hessian product, and
-// its 3x3 diagonal blocks equal the block-Jacobi preconditioner's blocks.
+// The assembled tangent (for Ifpack2) equals the matrix-free Hessian product, in
+// both layouts, on a body with several particles per cell and some fixed DOFs.
 TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
   for (ShapeFunction shape : {ShapeFunction::QuadraticBSpline, ShapeFunction::CubicBSpline}) {
     SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
@@ -456,7 +456,12 @@ TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
     slip.kind = BoundaryKind::Cuboid; // some fixed DOFs inside the body
     slip.point = {1.0, 1.0, 1.1};
     slip.size = {0.3, 0.3, 0.05};
-    scene.boundary_conditions = {slip};
+    BoundaryCondition wall; // fixes single components (the normal one) on the nodes it holds
+    wall.kind = BoundaryKind::SurfaceCollider;
+    wall.surface = SurfaceType::Slip;
+    wall.point = {1.0, 1.0, 1.1};
+    wall.normal = {0, 0, 1};
+    scene.boundary_conditions = {slip, wall};
     scene.implicit.project_spd = true; // assembly uses the projected tangent: compare like with like
     SimulationState state(scene);
     randomise_state(state.particles, 5);
@@ -500,6 +505,26 @@ TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
                 std::sqrt(err / ref), pattern.nonzeros, asym);
     EXPECT_LT(std::sqrt(err / ref), 1e-12);
     EXPECT_LT(asym, 1e-10); // H of a hyperelastic material is symmetric
+    // The node-block layout (multigrid's) gives the same product on the free DOFs.
+    const TangentPattern block_pattern = problem.tangent_pattern(MatrixLayout::NodeBlocks);
+    DeviceView<double*> block_values("block_values", block_pattern.nonzeros);
+    problem.assemble(block_pattern, block_values);
+    const int blocks = 3 * problem.free_nodes();
+    ASSERT_LT(n, blocks); // some nodes with both free and fixed components
+    FreeVector p_blocks("p_blocks", blocks), y_blocks("y_blocks", blocks), y_back("y_back", n);
+    problem.to_node_blocks(p, p_blocks);
+    for (int r = 0; r < blocks; ++r) {
+      double s = 0;
+      for (std::size_t k = block_pattern.row_offsets(r); k < block_pattern.row_offsets(r + 1); ++k)
+        s += block_values(k) * p_blocks(block_pattern.columns(k));
+      y_blocks(r) = s;
+    }
+    problem.from_node_blocks(y_blocks, y_back);
+    double block_err = 0;
+    for (int r = 0; r < n; ++r)
+      block_err += (y_back(r) - y(r)) * (y_back(r) - y(r));
+    std::printf("node blocks vs matrix-free: relative error %.3e\n", std::sqrt(block_err / ref));
+    EXPECT_LT(std::sqrt(block_err / ref), 1e-12);
   }
 }
 
