@@ -314,7 +314,10 @@ const std::vector<std::string>& phase_column_names() {
                                                  "t_residual",
                                                  "t_p2g",
                                                  "t_dof_setup",
-                                                 "t_g2p"};
+                                                 "t_g2p",
+                                                 "t_jacobian_setup",
+                                                 "t_particle_ops",
+                                                 "t_layout_rebuild"};
   return names;
 }
 

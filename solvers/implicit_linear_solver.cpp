@@ -297,16 +297,16 @@ void ImplicitLinearSolver::choose_product() {
   Impl& m = *impl_;
   const std::string& mode = m.settings.jacobian_product;
   // Cost per Newton iteration in units of one particle's matrix-free product, as
-  // measured here (2 threads, quadratic B-splines, 16k particles): an assembled
-  // product costs 1e-3 per nonzero (about 3 x 125 x 0.75 per free DOF), an assembly
-  // 13.5 per particle; the products per Newton iteration are the running mean of
-  // GMRES iterations.
+  // measured here (2 threads, quadratic B-splines, 16k and 53k particles): an
+  // assembled product costs 1e-3 per nonzero (about 3 x 125 x 0.75 per free DOF), an
+  // assembly 6.5 per particle (3.3 us against 0.5 us); the products per Newton
+  // iteration are the running mean of GMRES iterations.
   const double particles = m.problem.particle_count();
   const double reach = 2 * m.problem.stencil_reach() + 1;
   const double nonzeros = m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75;
   const double saving = m.gmres_per_solve * (particles - 1e-3 * nonzeros);
   m.use_assembled_product =
-      m.settings.jvp == "exact" && (mode == "assembled" || (mode == "auto" && saving > 13.5 * particles));
+      m.settings.jvp == "exact" && (mode == "assembled" || (mode == "auto" && saving > 6.5 * particles));
   if (!m.use_assembled_product) {
     m.product = m.matrix_free;
     return;
