@@ -265,8 +265,11 @@ for ppc in ("1", "2", "3", "4"):
             continue
         err_ratio = num(r["mwrmsd_ref"]) / num(explicit["mwrmsd_ref"]) if explicit and num(r["mwrmsd_ref"]) else None
         time_ratio = num(r["wall_seconds"]) / num(explicit["wall_seconds"]) if explicit else None
-        density_rows.append([ppc, r["particles"], r["method"], fmt(r["k"]), fmt(r["wall_seconds"]),
-                             fmt(r["mwrmsd_ref"]), fmt(err_ratio), fmt(time_ratio), r["newton"], r["gmres"]])
+        newton = num(r["newton"])
+        density_rows.append([ppc, r["particles"], fmt(r.get("unknowns", "")), r["method"], fmt(r["k"]),
+                             fmt(r["wall_seconds"]), (r.get("wall_runs") or "").replace(";", ", "),
+                             fmt(r["mwrmsd_ref"]), fmt(err_ratio), fmt(time_ratio), r["newton"],
+                             fmt(num(r["gmres"]) / newton) if newton else ""])
     for m in dict.fromkeys(r["method"] for r in runs if r["method"] != "reference"):
         pareto_series.append((f"{m}, {ppc}/axis", [(num(r["wall_seconds"]), num(r["mwrmsd_ref"])) for r in runs
                                                     if r["method"] == m and r["status"] == "ok"
@@ -274,10 +277,12 @@ for ppc in ("1", "2", "3", "4"):
 if density_rows:
     md.append("\n## Time to error at realistic densities (stiff_impulse, 2 frames = 0.08 s; `density`)\n\n")
     md.append("Error ratio and time ratio are against explicit at k = 1 at the same density; the target is an "
-              "implicit k >= 20 with error ratio <= 1.5 and time ratio <= 1/3.\n\n")
-    md.append(table(["particles/cell/axis", "particles", "method", "k", "wall s", "mwRMSD vs ref",
-                     "error / explicit", "time / explicit", "Newton", "GMRES"], density_rows))
-    png = plot("pareto_density", "stiff_impulse: error vs wall time at 1, 2 and 3 particles per cell per axis",
+              "implicit k >= 20 with error ratio <= 1.5 and time ratio <= 1/3. Wall time: the median of the "
+              "runs listed; unknowns: mean free DOFs per step.\n\n")
+    md.append(table(["particles/cell/axis", "particles", "unknowns", "method", "k", "wall s", "runs s",
+                     "mwRMSD vs ref", "error / explicit", "time / explicit", "Newton", "GMRES / Newton"],
+                    density_rows))
+    png = plot("pareto_density", "stiff_impulse: error vs wall time at 1 to 4 particles per cell per axis",
                "wall time [s]", "mwRMSD / grid_lim vs reference", pareto_series)
     if png:
         md.append(f"\n![error vs time per density]({png})\n")

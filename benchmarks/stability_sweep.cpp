@@ -3,9 +3,8 @@
 //   stability_sweep --scene stiff_impulse|pillow_drop|bread_tear|ficus_physgaussian --out DIR
 //       [--model PLY_OR_DIR] (a 3DGS model as the particles: ficus_physgaussian needs one)
 //       [--method explicit] [--method implicit[:key=value,...]] ...
-//       [--ks 1,2,4,...] [--explicit-ks LIST] [--implicit-ks LIST] [--ppc 1] [--frames N] [--E 1e3,1e4,...]
-//       [--timeout S]
-//       [--reference-dt S] [--repeats N] [--verbose] [--print-cfl-k]
+//       [--ks 1,2,4,...] [--explicit-ks LIST] [--implicit-ks LIST] [--ppc 1] [--frames N]
+//       [--E 1e3,1e4,...] [--timeout S] [--reference-dt S] [--repeats N] [--verbose] [--print-cfl-k]
 // Each run uses dt = k * 1e-4 s with the frame time fixed and impulses scaled by 1/k;
 // with --repeats N its wall time is the median of N runs (wall_runs lists them).
 // The reference is an explicit run at min(0.5e-4 s, CFL/2) on the same grid.

@@ -59,6 +59,19 @@ set_tests_properties(test_bench_metrics PROPERTIES ENVIRONMENT "OMP_PROC_BIND=fa
 add_test(NAME cli_bench_bad_method
          COMMAND stability_sweep --scene stiff_impulse --out ${CMAKE_CURRENT_BINARY_DIR}/bench_bad --method implicit:jvpp=fd)
 set_tests_properties(cli_bench_bad_method PROPERTIES PASS_REGULAR_EXPRESSION "unknown option 'jvpp'" LABELS cli)
+add_test(NAME cli_bench_bad_repeats
+         COMMAND stability_sweep --scene stiff_impulse --out ${CMAKE_CURRENT_BINARY_DIR}/bench_bad --repeats 0)
+set_tests_properties(cli_bench_bad_repeats PROPERTIES PASS_REGULAR_EXPRESSION "--repeats must be at least 1" LABELS cli)
+# Per-integrator steps and repeated runs: explicit only at k = 1, implicit only at
+# k = 100, each timed twice (wall_runs lists both), free DOFs reported for implicit.
+add_test(NAME cli_bench_repeats
+         COMMAND bash -c "$<TARGET_FILE:stability_sweep> --scene stiff_impulse --out bench_repeats --frames 1 \
+--explicit-ks 1 --implicit-ks 100 --repeats 2 --method explicit --method implicit --kokkos-threads=2 && \
+python3 -c \"import csv; rows = [r for r in csv.DictReader(open('bench_repeats/runs.csv')) if r['method'] != 'reference']; \
+assert [(r['method'], r['k']) for r in rows] == [('explicit', '1'), ('implicit', '100')], rows; \
+assert all(len(r['wall_runs'].split(';')) == 2 for r in rows), rows; \
+assert float(rows[1]['unknowns']) > 0 and rows[0]['unknowns'] == '', rows\"")
+set_tests_properties(cli_bench_repeats PROPERTIES ENVIRONMENT "OMP_PROC_BIND=false" LABELS cli)
 
 # Performance checks: the harness's stability and convergence claims, kept short.
 add_executable(perf_checks perf_checks.cpp)
