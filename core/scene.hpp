@@ -101,7 +101,8 @@ struct ImplicitSettings {
   std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
   double linear_tolerance = 1e-4;           // constant forcing term
   double forcing_initial_tolerance = 1e-2;  // Eisenstat-Walker: the first Newton iteration's
-  double atol = 1e-10, rtol = 1e-6; // rtol 1e-8 changed no trajectory, at 1.4x the Newton work
+  // rtol 1e-8 changed no trajectory (benchmarks), at 1.4x the Newton iterations.
+  double atol = 1e-10, rtol = 1e-6;
   int max_newton = 30;
   int gmres_restart = 50, gmres_max_iters = 500;
   std::string gmres_orthogonalization = "ICGS"; // Belos: ICGS | IMGS | DGKS
