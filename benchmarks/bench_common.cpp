@@ -299,9 +299,7 @@ std::map<std::string, std::string> cost_columns(const RunSummary& s) {
           {"newton", std::to_string(s.total_newton)},
           {"gmres", std::to_string(s.total_linear)},
           {"particles", std::to_string(s.particle_count)},
-          {"unknowns", s.steps > 0 && s.total_unknowns > 0
-                           ? format_number(static_cast<double>(s.total_unknowns) / s.steps)
-                           : ""}};
+          {"unknowns", mean_unknowns(s) > 0 ? format_number(mean_unknowns(s)) : ""}};
 }
 
 const std::vector<std::string>& phase_column_names() {

@@ -101,7 +101,7 @@ struct ImplicitSettings {
   std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
   double linear_tolerance = 1e-4;           // constant forcing term
   double forcing_initial_tolerance = 1e-2;  // Eisenstat-Walker: the first Newton iteration's
-  // rtol 1e-8 changed no trajectory (benchmarks), at 1.4x the Newton iterations.
+  // rtol 1e-8 changed no trajectory (benchmarks), at 1.3x the Newton iterations.
   double atol = 1e-10, rtol = 1e-6;
   int max_newton = 30;
   int gmres_restart = 50, gmres_max_iters = 500;

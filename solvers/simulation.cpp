@@ -64,7 +64,7 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   j["phase_seconds"] = s.phase_seconds;
   j["newton_iterations"] = s.total_newton;
   j["linear_iterations"] = s.total_linear;
-  if (s.steps > 0 && s.total_unknowns > 0) j["mean_unknowns"] = static_cast<double>(s.total_unknowns) / s.steps;
+  if (mean_unknowns(s) > 0) j["mean_unknowns"] = mean_unknowns(s);
   j["diverged"] = s.diverged;
   j["timed_out"] = s.timed_out;
   if (!s.failure.empty()) j["failure"] = s.failure;

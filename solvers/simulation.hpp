@@ -49,6 +49,11 @@ struct RunSummary {
   int particle_count = 0;
 };
 
+// Mean free DOFs per step of an implicit run; 0 for explicit runs or no steps.
+inline double mean_unknowns(const RunSummary& s) {
+  return s.steps > 0 ? static_cast<double>(s.total_unknowns) / s.steps : 0.0;
+}
+
 RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options);
 
 // Writes frame `index` of the state to out_dir: HDF5 (when `frames` is given), the
