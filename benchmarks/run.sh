@@ -87,20 +87,19 @@ multigrid() {
 }
 
 density() {
-  # Explicit against implicit (default block Jacobi, and gmg) at 1, 2, 3 and 4 particles
-  # per cell per axis (2k, 16k, 53k, 126k particles; 2 frames). Wall times are medians
-  # of $REPEATS runs (finished runs only).
-  # Explicit diverges beyond k = 1 here (stability sweep); implicit k = 20 never paid
-  # (benchmarks/README.md). The timeout must let explicit k = 1 finish at 126k particles.
-  local densities=(1 2 3 4) explicit_ks="1,20" implicit_ks="100,200" timeout="${DENSITY_TIMEOUT:-300}"
+  # Explicit against implicit (gmg, the faster preconditioner from 2 particles per cell
+  # per axis on) at 1, 2, 3 and 4 particles per cell per axis (2k, 16k, 53k, 126k
+  # particles; 2 frames). Wall times are medians of $REPEATS runs (finished runs only).
+  # Explicit diverges beyond k = 1 here (stability sweep). The timeout must let
+  # explicit k = 1 finish at 126k particles.
+  local densities=(1 2 3 4) explicit_ks="1,20" implicit_ks="20,50,100,200" timeout="${DENSITY_TIMEOUT:-300}"
   local repeats="$REPEATS"
   quick && densities=(1) && implicit_ks="20" && repeats=1
   for ppc in "${densities[@]}"; do
     log "density: explicit against implicit at $ppc particles per cell per axis"
     "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_$ppc" \
       --explicit-ks "$explicit_ks" --implicit-ks "$implicit_ks" --timeout "$timeout" --repeats "$repeats" \
-      --method explicit --method implicit \
-      --method implicit:preconditioner=gmg --frames 2 "${K[@]}"
+      --method explicit --method implicit:preconditioner=gmg --frames 2 "${K[@]}"
   done
 }
 

@@ -21,9 +21,7 @@ void rescale_time_step(SceneDescription& scene, double dt) {
   if (!(dt > 0)) throw SceneError("substep_dt", "must be > 0");
   const double scale = scene.substep_dt / dt;
   for (BoundaryCondition& bc : scene.boundary_conditions)
-    if (bc.kind == BoundaryKind::ParticleImpulse)
-      for (double& f : bc.force)
-        f *= scale;
+    if (bc.kind == BoundaryKind::ParticleImpulse && bc.duration <= 0) bc.duration = bc.num_dt * scene.substep_dt;
   // grid_v_damping_scale multiplies the grid velocity once per step: keep its decay per
   // second, not per step, or 20x the step would damp 20x less.
   if (scene.grid_v_damping_scale < 1.0)

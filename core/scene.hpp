@@ -71,7 +71,8 @@ struct BoundaryCondition {
   SurfaceType surface = SurfaceType::Sticky;
   double friction = 0.0;
   double start_time = 0.0, end_time = 1e30;
-  int num_dt = 1;      // particle_impulse
+  int num_dt = 1;      // particle_impulse: acts over num_dt base steps, or
+  double duration = 0; // particle_impulse: ... this many seconds once the step was rescaled
   bool reset = false;  // cuboid
   int layer_cells = 3; // bounding_box: width of the wall layer in cells
 };
@@ -204,9 +205,10 @@ struct SceneError : std::runtime_error {
       : std::runtime_error(key_path + ": " + message), key(key_path) {}
 };
 
-// Sets the base step to dt keeping each impulse's total impulse: an impulse acts for
-// num_dt steps, so its force scales by old/new dt (the paper's time-step sweep); and
-// the grid damping's decay per second: grid_v_damping_scale becomes s^(new/old dt).
+// Sets the base step to dt keeping the physical problem: each impulse keeps its window
+// in seconds (num_dt old steps) and its force, so a step longer than the window gets
+// the whole impulse; and the grid damping's decay per second: grid_v_damping_scale
+// becomes s^(new/old dt).
 void rescale_time_step(SceneDescription& scene, double dt);
 
 // Checks values (E > 0, 0 <= nu < 0.5, dt > 0, ...) independent of the source.

@@ -82,7 +82,7 @@ void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitG
   auto momentum = fields.momentum, particle_force = fields.force, ma = fields.acceleration;
   ig.mass = fields.mass;
   auto v_n = ig.v_n, a_n = ig.a_n, f_ext = ig.f_ext, du_star = ig.du_star, v_hist = ig.v_hist, du = ig.du;
-  const double dt = nm.dt, beta = nm.beta, gamma = nm.gamma;
+  const double dt = nm.dt, beta = nm.beta, gamma = nm.gamma, lever = nm.impulse_lever;
   const bool carry = nm.carry_acceleration, recompute = nm.recompute_acceleration;
   Kokkos::parallel_for(
       "ipg::implicit_prepare_grid", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
@@ -94,12 +94,16 @@ void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitG
             du(node, d) = 0;
             continue;
           }
-          const double v = momentum(node, d) / m;
-          f_ext(node, d) = particle_force(node, d) + m * gravity[d];
+          // An impulse is not a force constant over the step (that would place its
+          // momentum at the step's middle): v_n is the velocity after it, and the
+          // displacement carries it only for the lever's share of the step.
+          const double jump = dt * particle_force(node, d) / m;
+          const double v = momentum(node, d) / m + jump;
+          f_ext(node, d) = m * gravity[d];
           const double a = recompute ? (ma(node, d) + f_ext(node, d)) / m : carry ? ma(node, d) / m : 0.0;
           v_n(node, d) = v;
           a_n(node, d) = a;
-          du_star(node, d) = dt * v + dt * dt * (0.5 - beta) * a;
+          du_star(node, d) = dt * (v - (1.0 - lever) * jump) + dt * dt * (0.5 - beta) * a;
           v_hist(node, d) = v + dt * (1.0 - gamma) * a - gamma / (beta * dt) * du_star(node, d);
         }
       });
@@ -259,11 +263,12 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
 
 void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& nm, const FreeVector& x) {
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
-  auto v_n = ig.v_n, a_n = ig.a_n;
-  const double dt = nm.dt, w = nm.predictor_acceleration ? 0.5 * dt * dt : 0.0;
+  auto du_star = ig.du_star, a_n = ig.a_n;
+  // du* = dt v + dt^2 (1/2 - beta) a^n (v: the velocity the step's motion sees).
+  const double dt = nm.dt, w = nm.predictor_acceleration ? nm.beta * dt * dt : -(0.5 - nm.beta) * dt * dt;
   Kokkos::parallel_for(
       "ipg::implicit_predictor", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
-      KOKKOS_LAMBDA(const int i) { x(i) = dt * v_n(node(i), comp(i)) + w * a_n(node(i), comp(i)); });
+      KOKKOS_LAMBDA(const int i) { x(i) = du_star(node(i), comp(i)) + w * a_n(node(i), comp(i)); });
 }
 
 void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,

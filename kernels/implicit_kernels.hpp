@@ -24,6 +24,10 @@ struct NewmarkParameters {
   bool recompute_acceleration = true;
   // Newton's first iterate: dt v^n + dt^2 / 2 a^n (true) or dt v^n (false).
   bool predictor_acceleration = false;
+  // The P2G force field holds impulses (mean force over the step), delivered as a
+  // velocity jump at the impulse's centroid, impulse_lever * dt before the step's
+  // end: exact for free motion however short the impulse is against the step.
+  double impulse_lever = 1.0;
   // d F_trial / d(grad du): 1 (newmark kinematics) or gamma / beta (velocity).
   double deformation_scale() const { return velocity_kinematics ? gamma / beta : 1.0; }
   double mass_scale() const { return 1.0 / (beta * dt * dt); }  // m / (beta dt^2)

@@ -1,4 +1,5 @@
 #include "solvers/boundary_runtime.hpp"
+#include <algorithm>
 #include <cmath>
 
 namespace ipg {
@@ -47,19 +48,33 @@ BoundaryRuntime::BoundaryRuntime(const SceneDescription& scene, const Particles&
 
 BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& particles, double t, double dt) {
   ParticleState state;
-  // An impulse acts over num_dt of the scene's base steps, whatever step the
-  // integrator takes, so a retried (halved) step keeps the total impulse.
+  // An impulse acts over a window fixed in seconds (num_dt of the scene's base steps),
+  // whatever step the integrator takes, so a retried (halved) or a longer step
+  // delivers the same momentum over the same window.
+  auto covered = [&](const BoundaryCondition& bc, double& from, double& to) {
+    const double duration = bc.duration > 0 ? bc.duration : bc.num_dt * base_dt_;
+    from = std::max(t, bc.start_time);
+    to = std::min(t + dt, bc.start_time + duration);
+    return to - from > 1e-9 * dt;
+  };
+  double covered_time = 0, lever_sum = 0;
   for (const Selection& s : impulses_) {
-    const double end = s.condition.start_time + s.condition.num_dt * base_dt_;
-    if (t + 0.5 * dt > s.condition.start_time - 1e-12 && t + 0.5 * dt < end) state.impulse = true;
+    double from, to;
+    if (!covered(s.condition, from, to)) continue;
+    state.impulse = true;
+    covered_time += to - from;
+    lever_sum += (to - from) * (t + dt - 0.5 * (from + to)) / dt;
   }
+  if (state.impulse) state.impulse_lever = lever_sum / covered_time;
   if (state.impulse || impulse_was_active_) Kokkos::deep_copy(particles.external_force, 0.0);
   if (state.impulse) {
     auto force = particles.external_force;
     for (const Selection& s : impulses_) {
-      const double end = s.condition.start_time + s.condition.num_dt * base_dt_;
-      if (!(t + 0.5 * dt > s.condition.start_time - 1e-12 && t + 0.5 * dt < end)) continue;
-      const double f[3] = {s.condition.force[0], s.condition.force[1], s.condition.force[2]};
+      double from, to;
+      if (!covered(s.condition, from, to)) continue;
+      const double share = (to - from) / dt;
+      const double f[3] = {share * s.condition.force[0], share * s.condition.force[1],
+                           share * s.condition.force[2]};
       auto list = s.particles;
       Kokkos::parallel_for(
           "ipg::apply_particle_impulse", Kokkos::RangePolicy<ExecSpace>(0, list.extent(0)),

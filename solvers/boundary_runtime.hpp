@@ -16,9 +16,15 @@ public:
 
   // Pre-P2G particle operations for the step [t, t + dt): impulse forces and
   // prescribed velocities. Returns which particle-level conditions are active.
+  // particles.external_force holds each impulse's mean force over the step (its
+  // force times the share of the step its window covers), so the step delivers the
+  // window's momentum whatever its length. impulse_lever places that momentum in
+  // time: (t + dt - centroid of the covered window) / dt, 1 at the step's start, the
+  // overlap-weighted mean when several impulses act (exact when they share a window).
   struct ParticleState {
     bool impulse = false;
     bool prescribed = false;
+    double impulse_lever = 1.0;
   };
   ParticleState prepare_particles(Particles& particles, double t, double dt);
 

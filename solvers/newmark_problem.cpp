@@ -23,13 +23,14 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     auto timer = timers_.scope("particle_ops");
     particle_state = s.boundaries->prepare_particles(s.particles, t, dt);
   }
+  newmark_.impulse_lever = particle_state.impulse_lever;
   if (newmark_.carry_acceleration && !acceleration_initialised_) {
     // Start Newmark from the acceleration the initial state really has, a = f / m + g
-    // (with a^0 = 0 the first step would lag by dt a / 2 for ever, e.g. in free fall).
+    // (with a^0 = 0 the first step would lag by dt a / 2 for ever, e.g. in free fall);
+    // impulses are velocity jumps, not part of it.
     auto timer = timers_.scope("p2g");
     P2GOptions forces;
     forces.stress_force = true;
-    forces.external_force = particle_state.impulse;
     clear_grid(s.fields, forces);
     p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, forces);
     grid_acceleration(s.grid, s.fields, s.gravity);

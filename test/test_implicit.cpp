@@ -253,6 +253,46 @@ TEST(Implicit, FreeFallIsExact) {
   EXPECT_LT(worst, 1e-10);
 }
 
+// An impulse far shorter than the step, inside it: the step delivers its momentum
+// as a velocity jump at the impulse's centroid, so a free body moves exactly as
+// x0 + (J / m) (t - centroid). (A force constant over the step, the former
+// treatment, places the momentum at the step's middle: 2.5e-3 s late here.)
+TEST(Implicit, ImpulseShorterThanStepLandsAtItsCentroid) {
+  const double dt = 1e-2, start = 0.013, duration = 1e-4, force[3] = {200, -100, 50};
+  SceneDescription scene = test_support::cube_scene(1e4, dt);
+  scene.integrator = Integrator::Implicit;
+  scene.implicit.rtol = 1e-13;
+  BoundaryCondition impulse;
+  impulse.kind = BoundaryKind::ParticleImpulse;
+  impulse.force = {force[0], force[1], force[2]};
+  impulse.start_time = start;
+  impulse.duration = duration;
+  scene.boundary_conditions = {impulse};
+  SimulationState state(scene);
+  auto solver = make_implicit_solver(state);
+  const std::vector<double> x0 = host_positions(state.particles);
+  auto mass = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.mass);
+  const int steps = 4;
+  for (int n = 0; n < steps; ++n)
+    ASSERT_TRUE(solver->step(n * dt, dt).converged);
+  const double t = steps * dt, centroid = start + 0.5 * duration;
+  const std::vector<double> x = host_positions(state.particles);
+  auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
+  double worst_x = 0, worst_v = 0, shift = 0;
+  for (int i = 0; i < state.particles.count; ++i)
+    for (int d = 0; d < 3; ++d) {
+      const double jump = force[d] * duration / mass(i);
+      worst_v = std::max(worst_v, std::abs(v(i, d) - jump));
+      worst_x = std::max(worst_x, std::abs(x[3 * i + d] - (x0[3 * i + d] + jump * (t - centroid))));
+      shift = std::max(shift, std::abs(jump) * 0.5 * dt);
+    }
+  std::printf("max |v - J/m| = %.2e, max |x - exact| = %.2e (a mid-step impulse: %.2e)\n", worst_v, worst_x,
+              shift);
+  EXPECT_LT(worst_v, 1e-12);
+  EXPECT_LT(worst_x, 1e-12);
+  EXPECT_GT(shift, 1e-4); // the test can tell the two treatments apart
+}
+
 // Trapezoidal Newmark at 20x the explicit CFL step: the energy of an undamped
 // oscillation stays bounded. With the carried a_p (Guilkey & Weiss) it never grows
 // (APIC transfers only dissipate); with a^n recomputed from the forces each step

@@ -147,7 +147,7 @@ TEST(SceneJson, SceneFilesLoad) {
   EXPECT_EQ(jelly.steps_per_frame(), 33);
 }
 
-TEST(SceneJson, RescaledStepKeepsImpulseAndDampingPerSecond) {
+TEST(SceneJson, RescaledStepKeepsImpulseWindowAndDampingPerSecond) {
   json text = jelly_drop();
   text["substep_dt"] = 1e-4;
   text["grid_v_damping_scale"] = 0.9999;
@@ -155,7 +155,9 @@ TEST(SceneJson, RescaledStepKeepsImpulseAndDampingPerSecond) {
   SceneDescription scene = parse_scene_json(text.dump());
   rescale_time_step(scene, 2e-3);
   EXPECT_DOUBLE_EQ(scene.substep_dt, 2e-3);
-  EXPECT_NEAR(scene.boundary_conditions[0].force[0], -0.1, 1e-15); // force x dt kept
+  // The window stays one old step long in seconds, with the same force.
+  EXPECT_DOUBLE_EQ(scene.boundary_conditions[0].force[0], -2.0);
+  EXPECT_DOUBLE_EQ(scene.boundary_conditions[0].duration, 1e-4);
   // 20 steps of 0.9999 become one: the same decay over 2e-3 s.
   EXPECT_NEAR(scene.grid_v_damping_scale, std::pow(0.9999, 20), 1e-15);
   scene.grid_v_damping_scale = 1.0; // no damping stays none
