@@ -54,7 +54,7 @@ target_compile_options(ipg_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow=
 add_library(ipg_core
   core/scene.cpp core/scene_json.cpp core/particles.cpp core/particle_builder.cpp
   core/frame_writer.cpp core/summary_writer.cpp core/png_writer.cpp core/splat_preview.cpp
-  core/gaussian_ply.cpp core/gaussian_math.cpp core/model_preprocessing.cpp core/model_generator.cpp)
+  core/gaussian_ply.cpp core/gaussian_math.cpp core/model_preprocessing.cpp core/model_generator.cpp core/thread_placement.cpp)
 target_include_directories(ipg_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(ipg_core SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(ipg_core PUBLIC ipg_trilinos ${HDF5_C_LIBRARIES} nlohmann_json::nlohmann_json

@@ -1,5 +1,6 @@
 #include "benchmarks/bench_common.hpp"
 #include "core/summary_writer.hpp"
+#include "core/thread_placement.hpp"
 #include "solvers/simulation_state.hpp"
 #include <Tpetra_Core.hpp>
 #include <algorithm>
@@ -282,6 +283,7 @@ void Flags::fail(const std::string& problem) const {
 
 int tool_main(int argc, char** argv, const std::vector<std::string>& known, const std::string& usage,
               const std::function<int(const Flags&)>& body) {
+  apply_default_thread_placement(argv);
   Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
   const Flags flags(argc, argv, known, usage);
   try {

@@ -1,8 +1,9 @@
 // Wall time per step of either integrator for a falling, expanding jelly cube of about N
 // particles, with the thread count Kokkos was given. Prints one CSV row:
 //   integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres
-//   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] --kokkos-threads=T
+//   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic] --kokkos-threads=T
 #include "benchmarks/bench_common.hpp"
+#include "core/thread_placement.hpp"
 #include "solvers/integrator_factory.hpp"
 #include "solvers/simulation_state.hpp"
 #include <Tpetra_Core.hpp>
@@ -59,6 +60,7 @@ void stretch(Particles& particles, const ShapeSource& cube) {
 } // namespace
 
 int main(int argc, char** argv) {
+  ipg::apply_default_thread_placement(argv);
   Tpetra::ScopeGuard tpetra(&argc, &argv);
   std::vector<char*> rest = {argv[0]};
   int positional = 0;
@@ -69,13 +71,17 @@ int main(int argc, char** argv) {
       (positional++ == 0 ? target = std::atof(argv[i]) : steps = std::atoi(argv[i]));
     else
       rest.push_back(argv[i]);
-  const bench::Flags flags(static_cast<int>(rest.size()), rest.data(), {"integrator", "dt"},
-                           "PARTICLES [STEPS] [--integrator explicit|implicit] [--dt S] [--kokkos-threads=T]");
+  const bench::Flags flags(static_cast<int>(rest.size()), rest.data(), {"integrator", "dt", "scatter"},
+                           "PARTICLES [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter "
+                           "coloured|atomic] [--kokkos-threads=T]");
   if (target <= 0 || steps <= 0) flags.fail("PARTICLES and STEPS must be positive");
   try {
     SceneDescription scene = cube_scene(target);
     bench::apply_method(scene, bench::parse_method(flags.get("integrator", "explicit")));
     scene.substep_dt = flags.number("dt", scene.integrator == Integrator::Explicit ? 1e-4 : 1e-3);
+    const std::string scatter = flags.get("scatter", "coloured");
+    if (scatter != "coloured" && scatter != "atomic") flags.fail("--scatter must be coloured or atomic");
+    scene.atomic_scatter = scatter == "atomic";
     validate_scene(scene);
     SimulationState state(scene);
     stretch(state.particles, scene.shapes.front());

@@ -174,6 +174,8 @@ struct SceneDescription {
   int n_grid = 50;
   double grid_lim = 2.0;
   ShapeFunction shape_function = ShapeFunction::QuadraticBSpline;
+  // P2G: coloured blocks without atomics (the default: measured faster), or atomics.
+  bool atomic_scatter = false;
   // Physics
   Vec3d gravity{0, 0, 0};
   double grid_v_damping_scale = 1.1; // >= 1: no damping

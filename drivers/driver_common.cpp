@@ -1,5 +1,6 @@
 #include "drivers/driver_common.hpp"
 #include "core/gaussian_ply.hpp"
+#include "core/thread_placement.hpp"
 #include "drivers/scenes.hpp"
 #include <Tpetra_Core.hpp>
 #include <cmath>
@@ -142,6 +143,7 @@ int run_driver(SceneDescription scene, const DriverArguments& args) {
 }
 
 int run_scene_driver(int argc, char** argv, const std::string& name) {
+  apply_default_thread_placement(argv);
   Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
   const DriverArguments args = parse_driver_arguments(argc, argv, false, "out/" + name);
   SceneDescription scene;

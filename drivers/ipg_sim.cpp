@@ -1,10 +1,12 @@
 // The generic runner: ipg-sim SCENE.json --out DIR (PhysGaussian-style scene files).
 #include "core/scene_json.hpp"
+#include "core/thread_placement.hpp"
 #include "drivers/driver_common.hpp"
 #include <Tpetra_Core.hpp>
 #include <cstdio>
 
 int main(int argc, char** argv) {
+  ipg::apply_default_thread_placement(argv);
   Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
   const ipg::DriverArguments args = ipg::parse_driver_arguments(argc, argv, true, "out/ipg-sim");
   ipg::SceneDescription scene;

@@ -295,18 +295,20 @@ namespace {
 
 // One particle pass of the gradient for particles [begin, end) of one model.
 template <class Shape, class Model>
-double internal_force_pass(const Grid grid, const Particles& particles, int begin, int end, ImplicitGrid& ig,
-                           ImplicitParticles& ip, const NewmarkParameters& nm, bool want_energy, double& energy) {
+double internal_force_pass(const Grid grid, const Particles& particles, const ParticleBins* bins, int range_index,
+                           const MaterialRange& range, ImplicitGrid& ig, ImplicitParticles& ip,
+                           const NewmarkParameters& nm, bool want_energy, double& energy) {
   auto x = particles.x;
   auto f_n = particles.F, f_trial = ip.F_trial, base = ip.base_gradient;
   auto volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
   auto du = ig.du, force = ig.force;
   const double c = nm.velocity_kinematics ? nm.deformation_scale() : 1.0;
   const bool with_base = nm.velocity_kinematics;
-  double min_j = 1e300, e = 0;
-  Kokkos::parallel_reduce(
-      "ipg::implicit_internal_force", Kokkos::RangePolicy<ExecSpace>(begin, end),
-      KOKKOS_LAMBDA(const int p, double& local_min, double& local_energy) {
+  double min_j = 1e300;
+  reduce_each_scattering(
+      "ipg::implicit_internal_force", bins, range_index, range,
+      KOKKOS_LAMBDA(auto atomic, const int p, double& local_min, double& local_energy) {
+        constexpr bool kAtomic = decltype(atomic)::value;
         const Stencil<Shape> st(row3(x, p), grid.inv_h);
         Mat3 grad_du = zero_mat3();
         for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
@@ -325,32 +327,32 @@ double internal_force_pass(const Grid grid, const Particles& particles, int begi
         for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
           const Vec3 f = pft * grad;
           for (int d = 0; d < 3; ++d)
-            Kokkos::atomic_add(&force(node, d), f[d]);
+            scatter_add<kAtomic>(force(node, d), f[d]);
         });
       },
-      Kokkos::Min<double>(min_j), e);
-  energy += e;
+      min_j, energy);
   return min_j;
 }
 
 } // namespace
 
 InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
-                                      const std::vector<MaterialRange>& materials, ImplicitGrid& ig,
-                                      ImplicitParticles& ip, const NewmarkParameters& nm,
+                                      const std::vector<MaterialRange>& materials, const ParticleBins* bins,
+                                      ImplicitGrid& ig, ImplicitParticles& ip, const NewmarkParameters& nm,
                                       const ConstFreeVector& du_free, const FreeVector& gradient,
                                       bool want_energy) {
   scatter_free_to_nodes(ig, du_free, ig.du);
   zero_free_entries(ig, ig.force);
   InternalForceResult result;
   result.min_J = 1e300;
-  for (const MaterialRange& range : materials) {
+  for (std::size_t r = 0; r < materials.size(); ++r) {
+    const MaterialRange& range = materials[r];
     dispatch_shape(shape, [&](auto shape_tag) {
       dispatch_model(range.model, [&](auto model_tag) {
         using Shape = decltype(shape_tag);
         using Model = decltype(model_tag);
-        const double min_j = internal_force_pass<Shape, Model>(grid, particles, range.begin, range.end, ig, ip, nm,
-                                                               want_energy, result.elastic_energy);
+        const double min_j = internal_force_pass<Shape, Model>(grid, particles, bins, static_cast<int>(r), range,
+                                                               ig, ip, nm, want_energy, result.elastic_energy);
         result.min_J = std::min(result.min_J, min_j);
       });
     });
@@ -433,7 +435,8 @@ KOKKOS_INLINE_FUNCTION Mat3 tangent_times(const DeviceView<double* [9][9]>& tang
 }
 } // namespace
 
-void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
+void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                   const std::vector<MaterialRange>& materials, const ParticleBins* bins, ImplicitGrid& ig,
                    const ImplicitParticles& ip, const NewmarkParameters& nm, const ConstFreeVector& p_free,
                    const FreeVector& y) {
   scatter_free_to_nodes(ig, p_free, ig.direction); // zero elsewhere (classify_dofs)
@@ -446,23 +449,26 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
   const double c = nm.deformation_scale();
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
-    Kokkos::parallel_for(
-        "ipg::apply_hessian_particles", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
-        KOKKOS_LAMBDA(const int p) {
-          const Stencil<Shape> st(row3(x, p), grid.inv_h);
-          Mat3 grad_p = zero_mat3();
-          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
-            grad_p = grad_p + outer(row3(dir, node), grad);
+    // The tangent is per particle: one pass per material range only for the bins.
+    for (std::size_t r = 0; r < materials.size(); ++r)
+      for_each_scattering(
+          "ipg::apply_hessian_particles", bins, static_cast<int>(r), materials[r],
+          KOKKOS_LAMBDA(auto atomic, const int p) {
+            constexpr bool kAtomic = decltype(atomic)::value;
+            const Stencil<Shape> st(row3(x, p), grid.inv_h);
+            Mat3 grad_p = zero_mat3();
+            for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+              grad_p = grad_p + outer(row3(dir, node), grad);
+            });
+            const Mat3 fn = mat3_at(f_n, p);
+            const Mat3 dp = tangent_times(tangent, p, c * (grad_p * fn));
+            const Mat3 dpft = volume0(p) * (dp * transpose(fn));
+            for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+              const Vec3 f = dpft * grad;
+              for (int d = 0; d < 3; ++d)
+                scatter_add<kAtomic>(force(node, d), f[d]);
+            });
           });
-          const Mat3 fn = mat3_at(f_n, p);
-          const Mat3 dp = tangent_times(tangent, p, c * (grad_p * fn));
-          const Mat3 dpft = volume0(p) * (dp * transpose(fn));
-          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
-            const Vec3 f = dpft * grad;
-            for (int d = 0; d < 3; ++d)
-              Kokkos::atomic_add(&force(node, d), f[d]);
-          });
-        });
   });
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
   auto mass = ig.mass;

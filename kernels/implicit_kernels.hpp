@@ -102,10 +102,10 @@ struct InternalForceResult {
 };
 
 // G(du) = m (du - du*) / (beta dt^2) - f_int(du) - f_ext on the free DOFs, and
-// F_trial on the particles.
+// F_trial on the particles. `bins` (or null: atomics) as for p2g_apic.
 InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
-                                      const std::vector<MaterialRange>& materials, ImplicitGrid& ig,
-                                      ImplicitParticles& ip, const NewmarkParameters& newmark,
+                                      const std::vector<MaterialRange>& materials, const ParticleBins* bins,
+                                      ImplicitGrid& ig, ImplicitParticles& ip, const NewmarkParameters& newmark,
                                       const ConstFreeVector& du, const FreeVector& gradient, bool want_energy);
 
 // The incremental potential E(du) given the elastic energy from implicit_gradient.
@@ -117,8 +117,9 @@ double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& ne
 void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials,
                       ImplicitParticles& ip, bool project_spd, bool also_projected);
 
-// y = H p using the stored tangents (one particle pass).
-void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
+// y = H p using the stored tangents (one particle pass; `bins` as for p2g_apic).
+void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                   const std::vector<MaterialRange>& materials, const ParticleBins* bins, ImplicitGrid& ig,
                    const ImplicitParticles& ip, const NewmarkParameters& newmark, const ConstFreeVector& p,
                    const FreeVector& y);
 

@@ -12,70 +12,88 @@ template <class Model> KOKKOS_INLINE_FUNCTION Mat3 kirchhoff_stress(const Mat3& 
   return Model::first_piola(f, mu, lambda) * transpose(f);
 }
 
-template <class Shape, class Model>
-void p2g_range(const Grid grid, const Particles& particles, int begin, int end, GridFields& fields,
-               const P2GOptions options) {
-  constexpr int S = Shape::support;
-  auto x = particles.x, v = particles.v, a = particles.a, pv = particles.prescribed_velocity,
-       fext = particles.external_force;
-  auto c_apic = particles.C, f_def = particles.F;
-  auto mass = particles.mass, volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
-  auto prescribed = particles.prescribed;
-  auto gm = fields.mass, gpm = fields.prescribed_mass;
-  auto gp = fields.momentum, gf = fields.force, ga = fields.acceleration, gpp = fields.prescribed_momentum;
-  Kokkos::parallel_for(
-      "ipg::p2g_apic", Kokkos::RangePolicy<ExecSpace>(begin, end), KOKKOS_LAMBDA(const int p) {
-        const Vec3 xp = row3(x, p);
-        const Stencil<Shape> st(xp, grid.inv_h);
-        const double mp = mass(p);
-        const Vec3 vp = row3(v, p);
-        const Mat3 cp = options.apic ? mat3_at(c_apic, p) : zero_mat3();
-        Mat3 stress_term = zero_mat3(); // -V0 tau
-        if constexpr (!std::is_same<Model, NoStress>::value) {
-          if (options.stress_force)
-            stress_term = (-volume0(p)) * kirchhoff_stress<Model>(mat3_at(f_def, p), mu(p), lambda(p));
+// One particle's P2G contributions (mass, APIC momentum, forces, ...).
+template <class Shape, class Model> struct P2GParticle {
+  static constexpr int S = Shape::support;
+  Grid grid;
+  P2GOptions options;
+  DeviceView<double*[3]> x, v, a, pv, fext;
+  DeviceView<double*[3][3]> c_apic, f_def;
+  DeviceView<double*> mass, volume0, mu, lambda;
+  DeviceView<int*> prescribed;
+  DeviceView<double*> gm, gpm;
+  DeviceView<double*[3]> gp, gf, ga, gpp;
+
+  P2GParticle(const Grid& g, const Particles& particles, const GridFields& fields, const P2GOptions& o)
+      : grid(g), options(o), x(particles.x), v(particles.v), a(particles.a), pv(particles.prescribed_velocity),
+        fext(particles.external_force), c_apic(particles.C), f_def(particles.F), mass(particles.mass),
+        volume0(particles.volume0), mu(particles.mu), lambda(particles.lambda), prescribed(particles.prescribed),
+        gm(fields.mass), gpm(fields.prescribed_mass), gp(fields.momentum), gf(fields.force),
+        ga(fields.acceleration), gpp(fields.prescribed_momentum) {}
+
+  template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter(const int p) const {
+    const Vec3 xp = row3(x, p);
+    const Stencil<Shape> st(xp, grid.inv_h);
+    const double mp = mass(p);
+    const Vec3 vp = row3(v, p);
+    const Mat3 cp = options.apic ? mat3_at(c_apic, p) : zero_mat3();
+    Mat3 stress_term = zero_mat3(); // -V0 tau
+    if constexpr (!std::is_same<Model, NoStress>::value) {
+      if (options.stress_force)
+        stress_term = (-volume0(p)) * kirchhoff_stress<Model>(mat3_at(f_def, p), mu(p), lambda(p));
+    }
+    const bool is_prescribed = options.prescribed && prescribed(p) != 0;
+    for (int i = 0; i < S; ++i)
+      for (int j = 0; j < S; ++j)
+        for (int k = 0; k < S; ++k) {
+          const int node = grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k);
+          const double w = st.weight(i, j, k);
+          const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
+                               (st.base[2] + k) * grid.h - xp[2]);
+          const Vec3 affine = vp + cp * dx;
+          scatter_add<Atomic>(gm(node), w * mp);
+          for (int d = 0; d < 3; ++d)
+            scatter_add<Atomic>(gp(node, d), w * mp * affine[d]);
+          if (options.stress_force || options.external_force) {
+            Vec3 f = zero_vec3();
+            if (options.stress_force) f = stress_term * st.gradient(i, j, k);
+            if (options.external_force) f = f + w * row3(fext, p);
+            for (int d = 0; d < 3; ++d)
+              scatter_add<Atomic>(gf(node, d), f[d]);
+          }
+          if (options.acceleration)
+            for (int d = 0; d < 3; ++d)
+              scatter_add<Atomic>(ga(node, d), w * mp * a(p, d));
+          if (is_prescribed) {
+            scatter_add<Atomic>(gpm(node), w * mp);
+            for (int d = 0; d < 3; ++d)
+              scatter_add<Atomic>(gpp(node, d), w * mp * pv(p, d));
+          }
         }
-        const bool is_prescribed = options.prescribed && prescribed(p) != 0;
-        for (int i = 0; i < S; ++i)
-          for (int j = 0; j < S; ++j)
-            for (int k = 0; k < S; ++k) {
-              const int node = grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k);
-              const double w = st.weight(i, j, k);
-              const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
-                                   (st.base[2] + k) * grid.h - xp[2]);
-              const Vec3 affine = vp + cp * dx;
-              Kokkos::atomic_add(&gm(node), w * mp);
-              for (int d = 0; d < 3; ++d)
-                Kokkos::atomic_add(&gp(node, d), w * mp * affine[d]);
-              if (options.stress_force || options.external_force) {
-                Vec3 f = zero_vec3();
-                if (options.stress_force) f = stress_term * st.gradient(i, j, k);
-                if (options.external_force) f = f + w * row3(fext, p);
-                for (int d = 0; d < 3; ++d)
-                  Kokkos::atomic_add(&gf(node, d), f[d]);
-              }
-              if (options.acceleration)
-                for (int d = 0; d < 3; ++d)
-                  Kokkos::atomic_add(&ga(node, d), w * mp * a(p, d));
-              if (is_prescribed) {
-                Kokkos::atomic_add(&gpm(node), w * mp);
-                for (int d = 0; d < 3; ++d)
-                  Kokkos::atomic_add(&gpp(node, d), w * mp * pv(p, d));
-              }
-            }
-      });
+  }
+};
+
+template <class Shape, class Model>
+void p2g_range(const Grid grid, const Particles& particles, int range_index, const MaterialRange& range,
+               GridFields& fields, const P2GOptions options, const ParticleBins* bins) {
+  const P2GParticle<Shape, Model> body(grid, particles, fields, options);
+  for_each_scattering(
+      "ipg::p2g_apic", bins, range_index, range,
+      KOKKOS_LAMBDA(auto atomic, const int p) { body.template scatter<decltype(atomic)::value>(p); });
 }
 
 template <class Shape>
 void p2g_shape(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
-               GridFields& fields, const P2GOptions& options) {
-  for (const MaterialRange& range : materials) {
+               GridFields& fields, const P2GOptions& options, const ParticleBins* bins) {
+  for (std::size_t r = 0; r < materials.size(); ++r) {
+    const MaterialRange& range = materials[r];
+    const int index = static_cast<int>(r);
     if (!options.stress_force)
-      p2g_range<Shape, NoStress>(grid, particles, range.begin, range.end, fields, options);
+      p2g_range<Shape, NoStress>(grid, particles, index, range, fields, options, bins);
     else if (range.model == ElasticModel::NeoHookean)
-      p2g_range<Shape, NeoHookean>(grid, particles, range.begin, range.end, fields, options);
+      p2g_range<Shape, NeoHookean>(grid, particles, index, range, fields, options, bins);
     else
-      p2g_range<Shape, FixedCorotated>(grid, particles, range.begin, range.end, fields, options);
+      p2g_range<Shape, FixedCorotated>(grid, particles, index, range, fields, options, bins);
   }
 }
 
@@ -142,11 +160,75 @@ void clear_grid(GridFields& fields, const P2GOptions& options) {
 }
 
 void p2g_apic(const Grid& grid, ShapeFunction shape, const Particles& particles,
-              const std::vector<MaterialRange>& materials, GridFields& fields, const P2GOptions& options) {
+              const std::vector<MaterialRange>& materials, GridFields& fields, const P2GOptions& options,
+              const ParticleBins* bins) {
   if (shape == ShapeFunction::CubicBSpline)
-    p2g_shape<CubicBSpline>(grid, particles, materials, fields, options);
+    p2g_shape<CubicBSpline>(grid, particles, materials, fields, options, bins);
   else
-    p2g_shape<QuadraticBSpline>(grid, particles, materials, fields, options);
+    p2g_shape<QuadraticBSpline>(grid, particles, materials, fields, options, bins);
+}
+
+void bin_particles(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
+                   ParticleBins& bins) {
+  const int nb = (grid.n + ParticleBins::kBlock - 1) / ParticleBins::kBlock;
+  const int blocks = nb * nb * nb, keys = blocks * static_cast<int>(materials.size());
+  const int chunks = ExecSpace().concurrency(), n = particles.count;
+  bins.blocks_per_axis = nb;
+  if (static_cast<int>(bins.offsets.extent(0)) != keys + 1)
+    bins.offsets = DeviceView<int*>("bins.offsets", keys + 1);
+  if (static_cast<int>(bins.order.extent(0)) != n) {
+    bins.order = DeviceView<int*>("bins.order", n);
+    bins.key = DeviceView<int*>("bins.key", n);
+  }
+  if (static_cast<int>(bins.chunk_position.extent(0)) != chunks ||
+      static_cast<int>(bins.chunk_position.extent(1)) != keys)
+    bins.chunk_position = DeviceView<int**>("bins.chunk_position", chunks, keys);
+  auto key = bins.key, order = bins.order, offsets = bins.offsets;
+  auto position = bins.chunk_position;
+  auto x = particles.x;
+  for (std::size_t r = 0; r < materials.size(); ++r) {
+    const int first = static_cast<int>(r) * blocks, last_cell = grid.n - 1;
+    const double inv_h = grid.inv_h;
+    Kokkos::parallel_for(
+        "ipg::bin_keys", Kokkos::RangePolicy<ExecSpace>(materials[r].begin, materials[r].end),
+        KOKKOS_LAMBDA(const int p) {
+          int b[3];
+          for (int d = 0; d < 3; ++d) {
+            const int cell = static_cast<int>(kmath::floor(x(p, d) * inv_h));
+            b[d] = (cell < 0 ? 0 : cell > last_cell ? last_cell : cell) / ParticleBins::kBlock;
+          }
+          key(p) = first + (b[0] * nb + b[1]) * nb + b[2];
+        });
+  }
+  // A stable counting sort: each chunk of consecutive particles counts its keys, every
+  // (key, chunk) gets its slice, each chunk fills its slices in particle order.
+  auto chunk_begin = KOKKOS_LAMBDA(const int c) {
+    return static_cast<int>((static_cast<long long>(n) * c) / chunks);
+  };
+  Kokkos::deep_copy(position, 0);
+  Kokkos::parallel_for(
+      "ipg::bin_count", Kokkos::RangePolicy<ExecSpace>(0, chunks), KOKKOS_LAMBDA(const int c) {
+        for (int p = chunk_begin(c); p < chunk_begin(c + 1); ++p)
+          position(c, key(p)) += 1;
+      });
+  Kokkos::parallel_scan(
+      "ipg::bin_offsets", Kokkos::RangePolicy<ExecSpace>(0, keys),
+      KOKKOS_LAMBDA(const int k, int& running, const bool final) {
+        int sum = 0;
+        for (int c = 0; c < chunks; ++c) {
+          const int count = position(c, k);
+          if (final) position(c, k) = running + sum;
+          sum += count;
+        }
+        if (final) offsets(k) = running;
+        running += sum;
+        if (final && k == keys - 1) offsets(keys) = running;
+      });
+  Kokkos::parallel_for(
+      "ipg::bin_fill", Kokkos::RangePolicy<ExecSpace>(0, chunks), KOKKOS_LAMBDA(const int c) {
+        for (int p = chunk_begin(c); p < chunk_begin(c + 1); ++p)
+          order(position(c, key(p))++) = p;
+      });
 }
 
 void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,

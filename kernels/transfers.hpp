@@ -6,6 +6,7 @@
 #include "core/math3.hpp"
 #include "core/particles.hpp"
 #include "core/scene.hpp"
+#include <type_traits>
 #include <vector>
 
 namespace ipg {
@@ -18,13 +19,107 @@ struct P2GOptions {
   bool apic = true;            // false: PIC (C ignored)
 };
 
+// Particles grouped by blocks of kBlock^3 cells (per material range, so kernels stay
+// one instantiation per material), in index order within a block. A stencil reaches
+// one cell back and two ahead, so blocks two apart along every axis never write the
+// same node: P2G scatters the 8 block colours one after another without atomics, and
+// sums in the same order whatever the thread count. Rebuilt whenever particles move.
+struct ParticleBins {
+  static constexpr int kBlock = 4; // >= 3 keeps same-colour blocks' stencils apart
+  int blocks_per_axis = 0;
+  // Particles of key (range * blocks + block) are order[offsets(key), offsets(key + 1)).
+  DeviceView<int*> offsets, order;
+  DeviceView<int*> key;             // scratch: each particle's key
+  DeviceView<int**> chunk_position; // scratch: (thread chunk, key) slice cursors
+};
+
+// Bins the particles at their current positions (particles must be in the grid).
+void bin_particles(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
+                   ParticleBins& bins);
+
+// Adds v into a node field entry, atomically when other threads may write it.
+template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter_add(double& target, double v) {
+  if constexpr (Atomic)
+    Kokkos::atomic_add(&target, v);
+  else
+    target += v;
+}
+
+// Calls body(atomic, p) for the particles of materials[range_index], atomic a
+// std::integral_constant<bool, ...> telling the body how to scatter: without bins all
+// at once with atomics, else block colour by colour without them.
+template <class Body>
+void for_each_scattering(const char* label, const ParticleBins* bins, int range_index, const MaterialRange& range,
+                         const Body& body) {
+  if (!bins) {
+    Kokkos::parallel_for(
+        label, Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
+        KOKKOS_LAMBDA(const int p) { body(std::true_type{}, p); });
+    return;
+  }
+  // Blocks of one colour (parity per axis) are two blocks apart: their stencils never
+  // share a node.
+  const int nb = bins->blocks_per_axis, first = range_index * nb * nb * nb;
+  auto offsets = bins->offsets, order = bins->order;
+  for (int colour = 0; colour < 8; ++colour) {
+    const int c0 = colour & 1, c1 = (colour >> 1) & 1, c2 = colour >> 2;
+    const int n0 = (nb + 1 - c0) / 2, n1 = (nb + 1 - c1) / 2, n2 = (nb + 1 - c2) / 2;
+    Kokkos::parallel_for(
+        label, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n0 * n1 * n2),
+        KOKKOS_LAMBDA(const int w) {
+          const int bx = 2 * (w / (n1 * n2)) + c0, by = 2 * ((w / n2) % n1) + c1, bz = 2 * (w % n2) + c2;
+          const int key = first + (bx * nb + by) * nb + bz;
+          for (int q = offsets(key); q < offsets(key + 1); ++q)
+            body(std::false_type{}, order(q));
+        });
+  }
+}
+
+// for_each_scattering with a minimum and a sum reduced over the particles:
+// body(atomic, p, min, sum).
+template <class Body>
+void reduce_each_scattering(const char* label, const ParticleBins* bins, int range_index,
+                            const MaterialRange& range, const Body& body, double& min_value, double& sum) {
+  if (!bins) {
+    double m = min_value, s = 0;
+    Kokkos::parallel_reduce(
+        label, Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
+        KOKKOS_LAMBDA(const int p, double& lm, double& ls) { body(std::true_type{}, p, lm, ls); },
+        Kokkos::Min<double>(m), s);
+    min_value = m < min_value ? m : min_value;
+    sum += s;
+    return;
+  }
+  const int nb = bins->blocks_per_axis, first = range_index * nb * nb * nb;
+  auto offsets = bins->offsets, order = bins->order;
+  for (int colour = 0; colour < 8; ++colour) {
+    const int c0 = colour & 1, c1 = (colour >> 1) & 1, c2 = colour >> 2;
+    const int n0 = (nb + 1 - c0) / 2, n1 = (nb + 1 - c1) / 2, n2 = (nb + 1 - c2) / 2;
+    double m = min_value, s = 0;
+    Kokkos::parallel_reduce(
+        label, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n0 * n1 * n2),
+        KOKKOS_LAMBDA(const int w, double& lm, double& ls) {
+          const int bx = 2 * (w / (n1 * n2)) + c0, by = 2 * ((w / n2) % n1) + c1, bz = 2 * (w % n2) + c2;
+          const int key = first + (bx * nb + by) * nb + bz;
+          for (int q = offsets(key); q < offsets(key + 1); ++q)
+            body(std::false_type{}, order(q), lm, ls);
+        },
+        Kokkos::Min<double>(m), s);
+    min_value = m < min_value ? m : min_value;
+    sum += s;
+  }
+}
+
 // Zeroes the grid fields P2G accumulates into.
 void clear_grid(GridFields& fields, const P2GOptions& options);
 
 // Scatters mass, momentum (APIC), and per options stress and external forces,
 // accelerations and prescribed-particle masses. Leaves momentum (not velocity).
+// With `bins` (built at the particles' current positions) the scatter is coloured and
+// atomic-free, else atomic in particle order.
 void p2g_apic(const Grid& grid, ShapeFunction shape, const Particles& particles,
-              const std::vector<MaterialRange>& materials, GridFields& fields, const P2GOptions& options);
+              const std::vector<MaterialRange>& materials, GridFields& fields, const P2GOptions& options,
+              const ParticleBins* bins = nullptr);
 
 // Grid boundary conditions in a kernel-friendly form (only those active now).
 struct GridBoundary {

@@ -24,6 +24,11 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     particle_state = s.boundaries->prepare_particles(s.particles, t, dt);
   }
   newmark_.impulse_lever = particle_state.impulse_lever;
+  {
+    auto timer = timers_.scope("p2g");
+    bins_ = s.rebin(); // the positions stay put until the step is committed
+  }
+  const ParticleBins* bins = bins_;
   if (newmark_.carry_acceleration && !acceleration_initialised_) {
     // Start Newmark from the acceleration the initial state really has, a = f / m + g
     // (with a^0 = 0 the first step would lag by dt a / 2 for ever, e.g. in free fall);
@@ -32,7 +37,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     P2GOptions forces;
     forces.stress_force = true;
     clear_grid(s.fields, forces);
-    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, forces);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, forces, bins);
     grid_acceleration(s.grid, s.fields, s.gravity);
     G2POptions gather;
     gather.acceleration_only = true;
@@ -47,7 +52,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     P2GOptions internal;
     internal.stress_force = true;
     clear_grid(s.fields, internal);
-    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, internal);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, internal, bins);
     Kokkos::deep_copy(s.fields.acceleration, s.fields.force);
   }
   P2GOptions options;
@@ -59,7 +64,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     auto timer = timers_.scope("p2g");
     clear_grid(s.fields, options);
     if (!particle_state.impulse) Kokkos::deep_copy(s.fields.force, 0.0);
-    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options, bins);
     implicit_prepare_grid(s.grid, s.fields, grid_, newmark_, s.gravity);
     Kokkos::fence();
   }
@@ -91,8 +96,9 @@ void NewmarkProblem::predictor(const FreeVector& x) const {
 
 InternalForceResult NewmarkProblem::gradient(const ConstFreeVector& x, const FreeVector& g, bool want_energy) {
   auto timer = timers_.scope("residual");
-  InternalForceResult r = implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles,
-                                            state_.materials, grid_, particles_, newmark_, x, g, want_energy);
+  InternalForceResult r =
+      implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_, grid_,
+                        particles_, newmark_, x, g, want_energy);
   Kokkos::deep_copy(trial_x_, x);
   trial_valid_ = true;
   Kokkos::fence();
@@ -126,7 +132,8 @@ void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string&
 void NewmarkProblem::apply_jacobian(const ConstFreeVector& p, const FreeVector& y) {
   auto timer = timers_.scope("jacobian_products");
   if (settings_.jvp == "exact") {
-    apply_hessian(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_, newmark_, p, y);
+    apply_hessian(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_, grid_,
+                  particles_, newmark_, p, y);
     Kokkos::fence();
     return;
   }
@@ -147,9 +154,9 @@ void NewmarkProblem::apply_jacobian(const ConstFreeVector& p, const FreeVector& 
         plus(i) = base(i) + eps * p(i);
         minus(i) = base(i) - eps * p(i);
       });
-  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_,
+  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_, grid_,
                     particles_, newmark_, plus, y, false);
-  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_,
+  implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_, grid_,
                     particles_, newmark_, minus, scratch_, false);
   trial_valid_ = false;
   auto g_minus = scratch_;

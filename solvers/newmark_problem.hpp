@@ -58,6 +58,7 @@ private:
   bool trial_valid_ = false;
   bool trial_state_is(const ConstFreeVector& x) const;
   bool acceleration_initialised_ = false;
+  const ParticleBins* bins_ = nullptr; // this step's, for the coloured scatters (null: atomics)
 };
 
 } // namespace ipg

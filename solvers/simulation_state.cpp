@@ -32,3 +32,13 @@ double SimulationState::cfl_dt() const {
 }
 
 } // namespace ipg
+
+namespace ipg {
+
+const ParticleBins* SimulationState::rebin() {
+  if (scene.atomic_scatter) return nullptr;
+  bin_particles(grid, particles, materials, bins);
+  return &bins;
+}
+
+} // namespace ipg

@@ -4,6 +4,7 @@
 #include "core/grid.hpp"
 #include "core/particle_builder.hpp"
 #include "core/scene.hpp"
+#include "kernels/transfers.hpp"
 #include "solvers/boundary_runtime.hpp"
 #include "solvers/model_input.hpp"
 #include <memory>
@@ -17,6 +18,7 @@ struct SimulationState {
   std::vector<MaterialRange> materials;
   GridFields fields;
   std::unique_ptr<BoundaryRuntime> boundaries;
+  ParticleBins bins;                 // for the coloured P2G; rebuilt at each step's positions
   std::shared_ptr<ModelInput> model; // the 3DGS model the particles came from, if any
   Vec3 gravity{{0, 0, 0}};
 
@@ -27,6 +29,9 @@ struct SimulationState {
   double max_wave_speed() const;
   // CFL-limited explicit step: cfl * h / (c + |v|_max).
   double cfl_dt() const;
+  // Bins the particles where they are now, for the coloured P2G; returns the bins to
+  // pass to p2g_apic (null when the scene asks for the atomic scatter).
+  const ParticleBins* rebin();
 };
 
 } // namespace ipg

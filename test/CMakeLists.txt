@@ -73,6 +73,18 @@ assert all(len(r['wall_runs'].split(';')) == 2 for r in rows), rows; \
 assert float(rows[1]['unknowns']) > 0 and rows[0]['unknowns'] == '', rows\"")
 set_tests_properties(cli_bench_repeats PROPERTIES ENVIRONMENT "OMP_PROC_BIND=false" LABELS cli)
 
+# Thread placement: without OMP_PROC_BIND / OMP_PLACES the tools re-execute with
+# spread / threads, so Kokkos has nothing to warn about; opted out, it warns.
+add_test(NAME cli_default_thread_placement
+         COMMAND env -u OMP_PROC_BIND -u OMP_PLACES $<TARGET_FILE:stability_sweep> --scene stiff_impulse
+                 --out ${CMAKE_CURRENT_BINARY_DIR}/bench_bad --print-cfl-k)
+set_tests_properties(cli_default_thread_placement PROPERTIES PASS_REGULAR_EXPRESSION "^[0-9.]+"
+                     FAIL_REGULAR_EXPRESSION "OMP_PROC_BIND" LABELS cli)
+add_test(NAME cli_thread_placement_off
+         COMMAND env -u OMP_PROC_BIND -u OMP_PLACES IPG_THREAD_PLACEMENT=off $<TARGET_FILE:stability_sweep>
+                 --scene stiff_impulse --out ${CMAKE_CURRENT_BINARY_DIR}/bench_bad --print-cfl-k)
+set_tests_properties(cli_thread_placement_off PROPERTIES PASS_REGULAR_EXPRESSION "OMP_PROC_BIND" LABELS cli)
+
 # Performance checks: the harness's stability and convergence claims, kept short.
 add_executable(perf_checks perf_checks.cpp)
 target_link_libraries(perf_checks PRIVATE ipg_test_main ipg_bench ipg_warnings)

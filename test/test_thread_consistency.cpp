@@ -1,6 +1,8 @@
 // Runs the same stiff elastic scene with 1 and 2 OpenMP threads, each in its own
 // process (Kokkos fixes the thread count at start), and compares the final states.
-// Atomic scatter changes the summation order, so agreement is to round-off, not bits.
+// The coloured P2G sums in the same order on any thread count and nothing else in an
+// explicit step reduces across particles into the state, so the states are equal to
+// the bit (the atomic scatter agreed to round-off only).
 #include "solvers/explicit_solver.hpp"
 #include "test/test_helpers.hpp"
 #include <cmath>
@@ -68,7 +70,7 @@ int main(int argc, char** argv) {
     scale = std::max(scale, std::abs(a[i]));
   }
   std::printf("max |1 thread - 2 threads| = %.3e (scale %.3g)\n", worst, scale);
-  const bool ok = worst <= 1e-9 * scale;
+  const bool ok = worst == 0;
   std::printf("%s\n", ok ? "1 passed, 0 failed" : "0 passed, 1 failed");
   return ok ? 0 : 1;
 }

@@ -1,6 +1,8 @@
 #include "kernels/transfers.hpp"
 #include "test/test_helpers.hpp"
+#include <cmath>
 #include <gtest/gtest.h>
+#include <random>
 
 using namespace ipg;
 
@@ -92,6 +94,89 @@ TEST_P(Transfers, TransfersConserveAngularMomentum) {
     EXPECT_NEAR(on_grid.angular[d], before.angular[d], 1e-11 * scale);
     EXPECT_NEAR(after.angular[d], on_grid.angular[d], 1e-11 * scale);
   }
+}
+
+// The coloured, atomic-free P2G scatters what the atomic one does (two material
+// ranges, stresses and external forces on, a grid whose blocks do not divide it), and
+// the bins are a stable permutation: every particle once, in its own block, in index
+// order within it.
+TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
+  const Grid grid(18, 1.0);
+  const int n = 3000;
+  Particles p = test_support::random_particles(n, 0.1, 0.9, 7);
+  {
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> u(-0.1, 0.1);
+    auto f = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.F);
+    auto fext = Kokkos::create_mirror_view(p.external_force);
+    auto mu = Kokkos::create_mirror_view(p.mu);
+    auto lambda = Kokkos::create_mirror_view(p.lambda);
+    for (int i = 0; i < n; ++i) {
+      mu(i) = 1e3;
+      lambda(i) = 2e3;
+      for (int a = 0; a < 3; ++a) {
+        fext(i, a) = 10 * u(rng);
+        for (int b = 0; b < 3; ++b)
+          f(i, a, b) += u(rng);
+      }
+    }
+    Kokkos::deep_copy(p.F, f);
+    Kokkos::deep_copy(p.external_force, fext);
+    Kokkos::deep_copy(p.mu, mu);
+    Kokkos::deep_copy(p.lambda, lambda);
+  }
+  std::vector<MaterialRange> ranges = test_support::one_range(n);
+  ranges.push_back(ranges[0]);
+  ranges[0].end = ranges[1].begin = 1200;
+  ranges[1].model = ElasticModel::NeoHookean;
+
+  ParticleBins bins;
+  bin_particles(grid, p, ranges, bins);
+  const int nb = bins.blocks_per_axis, blocks = nb * nb * nb;
+  ASSERT_EQ(nb, 5);
+  auto offsets = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins.offsets);
+  auto order = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins.order);
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
+  ASSERT_EQ(offsets(2 * blocks), n);
+  std::vector<int> seen(n, 0);
+  for (int key = 0; key < 2 * blocks; ++key)
+    for (int q = offsets(key); q < offsets(key + 1); ++q) {
+      const int i = order(q);
+      ++seen[i];
+      if (q > offsets(key)) {
+        EXPECT_LT(order(q - 1), i) << "not stable in block " << key;
+      }
+      int b[3];
+      for (int d = 0; d < 3; ++d)
+        b[d] = static_cast<int>(std::floor(x(i, d) * grid.inv_h)) / ParticleBins::kBlock;
+      EXPECT_EQ(key, (i < 1200 ? 0 : blocks) + (b[0] * nb + b[1]) * nb + b[2]);
+    }
+  for (int i = 0; i < n; ++i)
+    ASSERT_EQ(seen[i], 1) << "particle " << i;
+
+  P2GOptions options;
+  options.external_force = true;
+  GridFields atomic, coloured;
+  atomic.allocate(grid);
+  coloured.allocate(grid);
+  clear_grid(atomic, options);
+  clear_grid(coloured, options);
+  p2g_apic(grid, GetParam(), p, ranges, atomic, options);
+  p2g_apic(grid, GetParam(), p, ranges, coloured, options, &bins);
+  auto compare = [](auto a_view, auto b_view, const char* what) {
+    auto a = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), a_view);
+    auto b = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), b_view);
+    double worst = 0, scale = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
+      scale = std::max(scale, std::abs(a.data()[i]));
+    }
+    EXPECT_GT(scale, 0) << what;
+    EXPECT_LE(worst, 1e-13 * scale) << what;
+  };
+  compare(atomic.mass, coloured.mass, "mass");
+  compare(atomic.momentum, coloured.momentum, "momentum");
+  compare(atomic.force, coloured.force, "force");
 }
 
 INSTANTIATE_TEST_SUITE_P(Shapes, Transfers,
