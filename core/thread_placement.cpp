@@ -13,7 +13,7 @@ void apply_default_thread_placement(char** argv) {
   setenv("OMP_PLACES", "threads", 0);
   // /proc/self/exe: the running binary whatever argv[0] and PATH say (Linux).
   execv("/proc/self/exe", argv);
-  // Not re-executed: the variables now only silence Kokkos' warning; say so.
+  // Not re-executed: leave the environment as the user had it (Kokkos will warn).
   unsetenv("OMP_PROC_BIND");
   unsetenv("OMP_PLACES");
 }

@@ -45,6 +45,23 @@ template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter_add(double& target, d
     target += v;
 }
 
+// The blocks of one colour (parity per axis): two blocks apart, so their stencils
+// never share a node. count() of them; key(w) is the w-th one's bin key.
+struct BlockColour {
+  int first, nb, c[3], n[3];
+  BlockColour(const ParticleBins& bins, int range_index, int colour)
+      : first(range_index * bins.blocks_per_axis * bins.blocks_per_axis * bins.blocks_per_axis),
+        nb(bins.blocks_per_axis), c{colour & 1, (colour >> 1) & 1, colour >> 2}, n{(nb + 1 - c[0]) / 2,
+                                                                                   (nb + 1 - c[1]) / 2,
+                                                                                   (nb + 1 - c[2]) / 2} {}
+  int count() const { return n[0] * n[1] * n[2]; }
+  KOKKOS_INLINE_FUNCTION int key(int w) const {
+    const int bx = 2 * (w / (n[1] * n[2])) + c[0], by = 2 * ((w / n[2]) % n[1]) + c[1], bz = 2 * (w % n[2]) + c[2];
+    return first + (bx * nb + by) * nb + bz;
+  }
+};
+using ColourPolicy = Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>;
+
 // Calls body(atomic, p) for the particles of materials[range_index], atomic a
 // std::integral_constant<bool, ...> telling the body how to scatter: without bins all
 // at once with atomics, else block colour by colour without them.
@@ -57,18 +74,12 @@ void for_each_scattering(const char* label, const ParticleBins* bins, int range_
         KOKKOS_LAMBDA(const int p) { body(std::true_type{}, p); });
     return;
   }
-  // Blocks of one colour (parity per axis) are two blocks apart: their stencils never
-  // share a node.
-  const int nb = bins->blocks_per_axis, first = range_index * nb * nb * nb;
   auto offsets = bins->offsets, order = bins->order;
   for (int colour = 0; colour < 8; ++colour) {
-    const int c0 = colour & 1, c1 = (colour >> 1) & 1, c2 = colour >> 2;
-    const int n0 = (nb + 1 - c0) / 2, n1 = (nb + 1 - c1) / 2, n2 = (nb + 1 - c2) / 2;
+    const BlockColour blocks(*bins, range_index, colour);
     Kokkos::parallel_for(
-        label, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n0 * n1 * n2),
-        KOKKOS_LAMBDA(const int w) {
-          const int bx = 2 * (w / (n1 * n2)) + c0, by = 2 * ((w / n2) % n1) + c1, bz = 2 * (w % n2) + c2;
-          const int key = first + (bx * nb + by) * nb + bz;
+        label, ColourPolicy(0, blocks.count()), KOKKOS_LAMBDA(const int w) {
+          const int key = blocks.key(w);
           for (int q = offsets(key); q < offsets(key + 1); ++q)
             body(std::false_type{}, order(q));
         });
@@ -80,33 +91,32 @@ void for_each_scattering(const char* label, const ParticleBins* bins, int range_
 template <class Body>
 void reduce_each_scattering(const char* label, const ParticleBins* bins, int range_index,
                             const MaterialRange& range, const Body& body, double& min_value, double& sum) {
+  auto add = [&](double m, double s) {
+    min_value = m < min_value ? m : min_value;
+    sum += s;
+  };
   if (!bins) {
     double m = min_value, s = 0;
     Kokkos::parallel_reduce(
         label, Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
         KOKKOS_LAMBDA(const int p, double& lm, double& ls) { body(std::true_type{}, p, lm, ls); },
         Kokkos::Min<double>(m), s);
-    min_value = m < min_value ? m : min_value;
-    sum += s;
+    add(m, s);
     return;
   }
-  const int nb = bins->blocks_per_axis, first = range_index * nb * nb * nb;
   auto offsets = bins->offsets, order = bins->order;
   for (int colour = 0; colour < 8; ++colour) {
-    const int c0 = colour & 1, c1 = (colour >> 1) & 1, c2 = colour >> 2;
-    const int n0 = (nb + 1 - c0) / 2, n1 = (nb + 1 - c1) / 2, n2 = (nb + 1 - c2) / 2;
+    const BlockColour blocks(*bins, range_index, colour);
     double m = min_value, s = 0;
     Kokkos::parallel_reduce(
-        label, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n0 * n1 * n2),
+        label, ColourPolicy(0, blocks.count()),
         KOKKOS_LAMBDA(const int w, double& lm, double& ls) {
-          const int bx = 2 * (w / (n1 * n2)) + c0, by = 2 * ((w / n2) % n1) + c1, bz = 2 * (w % n2) + c2;
-          const int key = first + (bx * nb + by) * nb + bz;
+          const int key = blocks.key(w);
           for (int q = offsets(key); q < offsets(key + 1); ++q)
             body(std::false_type{}, order(q), lm, ls);
         },
         Kokkos::Min<double>(m), s);
-    min_value = m < min_value ? m : min_value;
-    sum += s;
+    add(m, s);
   }
 }
 
