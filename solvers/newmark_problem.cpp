@@ -28,7 +28,6 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     auto timer = timers_.scope("p2g");
     bins_ = s.rebin(); // the positions stay put until the step is committed
   }
-  const ParticleBins* bins = bins_;
   if (newmark_.carry_acceleration && !acceleration_initialised_) {
     // Start Newmark from the acceleration the initial state really has, a = f / m + g
     // (with a^0 = 0 the first step would lag by dt a / 2 for ever, e.g. in free fall);
@@ -37,7 +36,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     P2GOptions forces;
     forces.stress_force = true;
     clear_grid(s.fields, forces);
-    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, forces, bins);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, forces, bins_);
     grid_acceleration(s.grid, s.fields, s.gravity);
     G2POptions gather;
     gather.acceleration_only = true;
@@ -52,7 +51,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     P2GOptions internal;
     internal.stress_force = true;
     clear_grid(s.fields, internal);
-    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, internal, bins);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, internal, bins_);
     Kokkos::deep_copy(s.fields.acceleration, s.fields.force);
   }
   P2GOptions options;
@@ -64,7 +63,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     auto timer = timers_.scope("p2g");
     clear_grid(s.fields, options);
     if (!particle_state.impulse) Kokkos::deep_copy(s.fields.force, 0.0);
-    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options, bins);
+    p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options, bins_);
     implicit_prepare_grid(s.grid, s.fields, grid_, newmark_, s.gravity);
     Kokkos::fence();
   }
