@@ -52,7 +52,7 @@ target_compile_options(ipg_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow=
 # core: data model and I/O. kernels: Kokkos kernels (never Tpetra/Belos/NOX).
 # solvers: integrators; only implicit_*.cpp include the heavy Trilinos solvers.
 add_library(ipg_core
-  core/scene.cpp core/scene_json.cpp core/particles.cpp core/particle_builder.cpp
+  core/scene.cpp core/scene_json.cpp core/grid.cpp core/particles.cpp core/particle_builder.cpp
   core/frame_writer.cpp core/summary_writer.cpp core/png_writer.cpp core/splat_preview.cpp
   core/gaussian_ply.cpp core/gaussian_math.cpp core/model_preprocessing.cpp core/model_generator.cpp core/thread_placement.cpp)
 target_include_directories(ipg_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

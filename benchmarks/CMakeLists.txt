@@ -9,6 +9,10 @@ foreach(name stability_sweep bar_vibration cantilever rigid_motion scaling filli
   target_link_libraries(${name} PRIVATE ipg_bench ipg_warnings)
 endforeach()
 
+# Memory bandwidth (STREAM triad) for the scaling experiment's bandwidth fraction.
+add_executable(stream_triad stream_triad.cpp)
+target_link_libraries(stream_triad PRIVATE ipg_core ipg_warnings)
+
 # The 3DGS PLY reader's and writer's speed (plain C++).
 add_executable(ply_load_throughput ply_load_throughput.cpp)
 target_link_libraries(ply_load_throughput PRIVATE ipg_core ipg_warnings)

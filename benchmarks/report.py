@@ -409,23 +409,63 @@ if rigid:
                                                       o["points"]] for o in orders]))
 
 # --- Scaling ---------------------------------------------------------------------------
+# Bytes an explicit APIC step moves per particle at least: P2G reads x, v, C, F, mass,
+# V0, mu, lambda (28 doubles); G2P reads x, F and writes x, v, C, F (36): 64 doubles.
+EXPLICIT_BYTES_PER_PARTICLE_STEP = 64 * 8
+stream_rows = rows("scaling", "stream.csv")
 if scaling_rows:
+    integrators = [r for r in scaling_rows if r["integrator"] in ("explicit", "implicit")]
+    # The particles x threads grid: the first row of each (integrator, particles, threads).
+    main, seen = [], set()
+    for r in integrators:
+        key = (r["integrator"], r["particles"], r["threads"])
+        if key not in seen:
+            seen.add(key)
+            main.append(r)
     md.append("\n## Scaling (median of the harness's REPEATS runs)\n\n")
     body = [[r["integrator"], r["particles"], r["threads"], fmt(r["dt"]), fmt(r["seconds_per_step"]),
-             fmt(r["particle_steps_per_second"]), r["newton"], r["gmres"]] for r in scaling_rows]
-    md.append(table(["integrator", "particles", "threads", "dt", "s/step", "particle-steps/s", "Newton", "GMRES"],
-                    body))
+             fmt(r["particle_steps_per_second"]), r["newton"], r["gmres"], r.get("n_grid", ""),
+             r.get("active_nodes", ""), r.get("peak_rss_mb", "")] for r in main]
+    md.append(table(["integrator", "particles", "threads", "dt", "s/step", "particle-steps/s", "Newton", "GMRES",
+                     "n_grid", "active nodes", "peak RSS [MB]"], body))
     speedups = []
-    for r in scaling_rows:
+    for r in main:
         if r["threads"] == "2":
-            one = next((o for o in scaling_rows if o["integrator"] == r["integrator"] and
+            one = next((o for o in main if o["integrator"] == r["integrator"] and
                         o["particles"] == r["particles"] and o["threads"] == "1"), None)
             if one:
                 speedups.append(f"{r['integrator']} {r['particles']}: "
                                 f"{num(one['seconds_per_step']) / num(r['seconds_per_step']):.2f}x")
     if speedups:
         md.append("\n2 threads against 1 (same run): " + "; ".join(speedups) + "\n")
-    series = [(f"{i} {t} thread(s)", [(num(r["particles"]), num(r["seconds_per_step"])) for r in scaling_rows
+    triad = {r["threads"]: num(r["triad_gb_per_s"]) for r in stream_rows}
+    if triad:
+        md.append("\nSTREAM triad (`stream_triad`, 2^25 doubles per array): " +
+                  "; ".join(f"{t} thread(s) {fmt(g)} GB/s" for t, g in sorted(triad.items())) + ".")
+        fractions = [f"{r['particles']} on {r['threads']}: "
+                     f"{100 * num(r['particle_steps_per_second']) * EXPLICIT_BYTES_PER_PARTICLE_STEP / 1e9 / triad[r['threads']]:.1f} %"
+                     for r in main if r["integrator"] == "explicit" and r["threads"] in triad]
+        md.append(" Explicit steps move at least 512 bytes per particle; at the throughput above that is "
+                  "this fraction of the triad bandwidth: " + "; ".join(fractions) + ".\n")
+    kernels = [r for r in scaling_rows if r["integrator"] in ("residual", "jacobian_product", "assembly")]
+    if kernels:
+        md.append("\nImplicit kernels alone (`scaling N 20 --kernel K`, the matrix-free product exact):\n\n")
+        md.append(table(["kernel", "particles", "threads", "s per application", "particle-products/s"],
+                        [[r["integrator"], r["particles"], r["threads"], fmt(r["seconds_per_step"]),
+                          fmt(r["particle_steps_per_second"])] for r in kernels]))
+    # The grid sweep's rows come after the kernel rows (run.sh's order).
+    first_kernel = next((i for i, r in enumerate(scaling_rows) if r in kernels), len(scaling_rows))
+    grid_rows = [r for r in scaling_rows[first_kernel:] if r["integrator"] == "explicit"]
+    if grid_rows:
+        base = next((r for r in grid_rows if r.get("grid") == "sparse" and r.get("n_grid") == "128"), None)
+        md.append("\n\nThe same body in larger grids (`scaling 1e5 20 --n-grid N [--grid dense]`, "
+                  "explicit, 2 threads, the cell size fixed):\n\n")
+        md.append(table(["n_grid", "grid", "particles", "s/step", "vs sparse n = 128", "active nodes",
+                         "peak RSS [MB]"],
+                        [[r["n_grid"], r["grid"], r["particles"], fmt(r["seconds_per_step"]),
+                          f"{num(r['seconds_per_step']) / num(base['seconds_per_step']):.2f}x" if base else "",
+                          r["active_nodes"], r["peak_rss_mb"]] for r in grid_rows]))
+    series = [(f"{i} {t} thread(s)", [(num(r["particles"]), num(r["seconds_per_step"])) for r in main
                                       if r["integrator"] == i and r["threads"] == t])
               for i in ("explicit", "implicit") for t in ("1", "2")]
     png = plot("scaling", "wall time per step vs particles", "particles", "seconds per step", series)

@@ -104,30 +104,51 @@ density() {
 }
 
 scaling() {
-  log "scaling: particles x threads, both integrators (median of $REPEATS)"
-  local sizes=(1e4 1e5 1e6) repeats="$REPEATS"
-  quick && sizes=(1e4) && repeats=1
+  log "scaling: particles x threads, both integrators, implicit kernels, sparse grid (median of $REPEATS)"
+  local sizes=(1e4 1e5 1e6) repeats="$REPEATS" grids=(0 128 512)
+  quick && sizes=(1e4) && repeats=1 && grids=(0 128)
   mkdir -p "$OUT/scaling"
   local csv="$OUT/scaling/scaling.csv"
-  echo "integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres" >"$csv.tmp"
+  median_of() { # the median row by seconds per step of `repeats` runs of: scaling ARGS...
+    local rows=()
+    for _ in $(seq "$repeats"); do rows+=("$("$BIN/scaling" "$@")"); done
+    printf '%s\n' "${rows[@]}" | sort -t, -k6 -g | sed -n "$(((repeats + 1) / 2))p"
+  }
+  echo "integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres,n_grid,grid,active_nodes,peak_rss_mb" >"$csv.tmp"
   for n in "${sizes[@]}"; do
     for integrator in explicit implicit; do
       local steps=20
       [[ $integrator == implicit ]] && steps=5
       [[ $n == 1e6 ]] && steps=$((steps / 5 > 0 ? steps / 5 : 1))
       for t in 1 2; do
-        local rows=()
-        for _ in $(seq "$repeats"); do
-          rows+=("$("$BIN/scaling" "$n" "$steps" --integrator "$integrator" --kokkos-threads="$t")")
-        done
-        local median
-        median=$(printf '%s\n' "${rows[@]}" | sort -t, -k6 -g | sed -n "$(((repeats + 1) / 2))p")
-        echo "$median" >>"$csv.tmp"
-        log "$median"
+        median_of "$n" "$steps" --integrator "$integrator" --kokkos-threads="$t" | tee -a "$csv.tmp"
       done
     done
   done
+  # Implicit kernels alone, per particle: the residual, the matrix-free product, the
+  # tangent assembly.
+  local kernel_n=1e5
+  quick && kernel_n=1e4
+  for kernel in residual jacobian_product assembly; do
+    for t in 1 2; do
+      median_of "$kernel_n" 20 --kernel "$kernel" --kokkos-threads="$t" | tee -a "$csv.tmp"
+    done
+  done
+  # The same 1e5-particle body in ever larger grids (same cell size): the sparse grid's
+  # cost follows the body; n = 0 is the default grid, 2.5 times the body.
+  local grid_n=1e5
+  quick && grid_n=1e4
+  for g in "${grids[@]}"; do
+    median_of "$grid_n" 20 --integrator explicit --n-grid "$g" --kokkos-threads=2 | tee -a "$csv.tmp"
+  done
+  median_of "$grid_n" 20 --integrator explicit --n-grid 128 --grid dense --kokkos-threads=2 | tee -a "$csv.tmp"
   mv "$csv.tmp" "$csv"
+  # Memory bandwidth, for the fraction of it the kernels reach.
+  local stream="$OUT/scaling/stream.csv" elements=33554432
+  quick && elements=4194304
+  echo "threads,elements,best_seconds,triad_gb_per_s" >"$stream.tmp"
+  for t in 1 2; do "$BIN/stream_triad" "$elements" --kokkos-threads="$t" | tee -a "$stream.tmp"; done
+  mv "$stream.tmp" "$stream"
 }
 
 model() {

@@ -1,27 +1,43 @@
 // Wall time per step of either integrator for a falling, expanding jelly cube of about N
-// particles, with the thread count Kokkos was given. Prints one CSV row:
-//   integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres
-//   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic] --kokkos-threads=T
+// particles, with the thread count Kokkos was given; or (--kernel) the time of one
+// implicit residual, matrix-free Jacobian product or tangent assembly, per particle. Prints one CSV row:
+//   integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres,
+//   n_grid,grid,active_nodes,peak_rss_mb
+// (with --kernel: integrator is the kernel's name, steps the applications and
+// particle_steps_per_second particle-products per second).
+//   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic]
+//           [--n-grid N] [--grid sparse|dense] [--kernel residual|jacobian_product|assembly]
+//           [--order filled|shuffled] --kokkos-threads=T
+// --n-grid keeps the cell size and the body and enlarges the domain around them;
+// --order shuffled puts the particles in random order (as a 3DGS model's may be)
+// instead of the filling's spatially coherent one.
 #include "benchmarks/bench_common.hpp"
 #include "core/thread_placement.hpp"
 #include "solvers/integrator_factory.hpp"
+#include "solvers/newmark_problem.hpp"
 #include "solvers/simulation_state.hpp"
 #include <Tpetra_Core.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <numeric>
+#include <random>
+#include <sys/resource.h>
 
 namespace {
 
 using namespace ipg;
 
-// A cube of side cells * h filled with 8 particles per cell: (2 cells)^3 particles.
-SceneDescription cube_scene(double target_particles) {
+// A cube of side cells * h filled with 8 particles per cell: (2 cells)^3 particles, in
+// the middle of a grid 2.5 times its size (or of n_grid cells of the same size).
+SceneDescription cube_scene(double target_particles, int n_grid) {
   const int cells_in_cube = std::max(4, static_cast<int>(std::lround(std::cbrt(target_particles) / 2.0)));
   SceneDescription scene;
-  scene.n_grid = static_cast<int>(std::ceil(cells_in_cube / 0.8 * 2.0));
-  scene.grid_lim = 2.0;
+  const int default_n = static_cast<int>(std::ceil(cells_in_cube / 0.8 * 2.0));
+  scene.n_grid = n_grid > 0 ? n_grid : default_n;
+  scene.grid_lim = 2.0 * scene.n_grid / default_n; // h = 2 / default_n either way
   scene.gravity = {0, 0, -9.8};
   MaterialParams jelly;
   jelly.E = 1e5;
@@ -29,7 +45,8 @@ SceneDescription cube_scene(double target_particles) {
   jelly.density = 1000;
   scene.materials = {jelly};
   ShapeSource cube;
-  cube.center = {1.0, 1.0, 1.0};
+  const double middle = 0.5 * scene.grid_lim;
+  cube.center = {middle, middle, middle};
   const double half = 0.5 * cells_in_cube * scene.h();
   cube.half_size = {half, half, half};
   cube.particles_per_cell = 2;
@@ -59,6 +76,59 @@ void stretch(Particles& particles, const ShapeSource& cube) {
 
 } // namespace
 
+void shuffle(Particles& particles) {
+  std::vector<int> order(particles.count);
+  std::iota(order.begin(), order.end(), 0);
+  std::shuffle(order.begin(), order.end(), std::mt19937(12345));
+  DeviceView<int*> device_order("order", particles.count);
+  auto host = Kokkos::create_mirror_view(device_order);
+  for (int p = 0; p < particles.count; ++p)
+    host(p) = order[p];
+  Kokkos::deep_copy(device_order, host);
+  particles.permute(device_order);
+}
+
+double peak_rss_mb() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0; // kB on Linux
+}
+
+// Seconds per application of the residual, the exact matrix-free product or the
+// assembly of the exact tangent (free-DOF layout), at the
+// state after one step (so that F and the tangents are not trivial).
+double time_kernel(SimulationState& state, const std::string& kernel, int applications, double dt) {
+  PhaseTimers timers;
+  NewmarkProblem problem(state, timers);
+  problem.begin_step(dt, dt);
+  const int n = problem.free_dofs();
+  FreeVector x("x", n), p("p", n), y("y", n);
+  problem.predictor(x);
+  Kokkos::deep_copy(p, 1.0);
+  problem.setup_jacobian(x, "none");
+  TangentPattern pattern;
+  DeviceView<double*> values;
+  if (kernel == "assembly") {
+    pattern = problem.tangent_pattern();
+    values = DeviceView<double*>("values", pattern.nonzeros);
+  }
+  auto apply = [&] {
+    if (kernel == "residual")
+      problem.gradient(x, y, false);
+    else if (kernel == "assembly")
+      problem.assemble(pattern, values, false);
+    else
+      problem.apply_jacobian(p, y);
+  };
+  apply(); // warm-up
+  Kokkos::fence();
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < applications; ++i)
+    apply();
+  Kokkos::fence();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / applications;
+}
+
 int main(int argc, char** argv) {
   ipg::apply_default_thread_placement(argv);
   Tpetra::ScopeGuard tpetra(&argc, &argv);
@@ -71,13 +141,27 @@ int main(int argc, char** argv) {
       (positional++ == 0 ? target = std::atof(argv[i]) : steps = std::atoi(argv[i]));
     else
       rest.push_back(argv[i]);
-  const bench::Flags flags(static_cast<int>(rest.size()), rest.data(), {"integrator", "dt", "scatter"},
+  const bench::Flags flags(static_cast<int>(rest.size()), rest.data(),
+                           {"integrator", "dt", "scatter", "n-grid", "grid", "kernel", "order"},
                            "PARTICLES [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter "
-                           "coloured|atomic] [--kokkos-threads=T]");
+                           "coloured|atomic] [--n-grid N] [--grid sparse|dense] [--kernel "
+                           "residual|jacobian_product|assembly] [--order filled|shuffled] [--kokkos-threads=T]");
   if (target <= 0 || steps <= 0) flags.fail("PARTICLES and STEPS must be positive");
   try {
-    SceneDescription scene = cube_scene(target);
-    bench::apply_method(scene, bench::parse_method(flags.get("integrator", "explicit")));
+    const double n_grid = flags.number("n-grid", 0);
+    if (n_grid < 0 || n_grid > 2048 || n_grid != std::floor(n_grid)) flags.fail("--n-grid must be in [1, 2048]");
+    SceneDescription scene = cube_scene(target, static_cast<int>(n_grid));
+    const std::string grid = flags.get("grid", "sparse"), kernel = flags.get("kernel", "");
+    if (grid != "sparse" && grid != "dense") flags.fail("--grid must be sparse or dense");
+    if (!kernel.empty() && kernel != "residual" && kernel != "jacobian_product" && kernel != "assembly")
+      flags.fail("--kernel must be residual, jacobian_product or assembly");
+    scene.dense_grid = grid == "dense";
+    bench::apply_method(scene,
+                        bench::parse_method(flags.get("integrator", kernel.empty() ? "explicit" : "implicit")));
+    if (!kernel.empty()) {
+      if (scene.integrator != Integrator::Implicit) flags.fail("--kernel times implicit kernels");
+      scene.implicit.jacobian_product = "matrix_free";
+    }
     scene.substep_dt = flags.number("dt", scene.integrator == Integrator::Explicit ? 1e-4 : 1e-3);
     const std::string scatter = flags.get("scatter", "coloured");
     if (scatter != "coloured" && scatter != "atomic") flags.fail("--scatter must be coloured or atomic");
@@ -85,9 +169,21 @@ int main(int argc, char** argv) {
     validate_scene(scene);
     SimulationState state(scene);
     stretch(state.particles, scene.shapes.front());
+    const std::string order = flags.get("order", "filled");
+    if (order != "filled" && order != "shuffled") flags.fail("--order must be filled or shuffled");
+    if (order == "shuffled") shuffle(state.particles);
     std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
     const double dt = scene.substep_dt;
     integrator->step(0.0, dt); // warm-up: first touch of the grid, solver set-up
+    auto print_row = [&](const std::string& name, double seconds_per_step, long long newton, long long gmres) {
+      std::printf("%s,%d,%d,%d,%g,%.6e,%.6e,%lld,%lld,%d,%s,%d,%.1f\n", name.c_str(), state.particles.count,
+                  ExecSpace::concurrency(), steps, dt, seconds_per_step, state.particles.count / seconds_per_step,
+                  newton, gmres, scene.n_grid, grid.c_str(), state.grid.node_count(), peak_rss_mb());
+    };
+    if (!kernel.empty()) {
+      print_row(kernel, time_kernel(state, kernel, steps, dt), 0, 0);
+      return 0;
+    }
     long long newton = 0, gmres = 0;
     const auto start = std::chrono::steady_clock::now();
     for (int n = 1; n <= steps; ++n) {
@@ -101,9 +197,7 @@ int main(int argc, char** argv) {
     }
     Kokkos::fence();
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    std::printf("%s,%d,%d,%d,%g,%.6e,%.6e,%lld,%lld\n", integrator->name().c_str(), state.particles.count,
-                ExecSpace::concurrency(), steps, dt, seconds / steps,
-                state.particles.count * double(steps) / seconds, newton, gmres);
+    print_row(integrator->name(), seconds / steps, newton, gmres);
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

@@ -1,5 +1,4 @@
 #include "core/particles.hpp"
-#include "core/grid.hpp"
 
 namespace ipg {
 
@@ -25,15 +24,46 @@ void Particles::allocate(int n, int n_colour) {
   prescribed_velocity = decltype(prescribed_velocity)("particles.prescribed_velocity", n);
 }
 
-void GridFields::allocate(const Grid& grid) {
-  const int n = grid.node_count();
-  mass = decltype(mass)("grid.mass", n);
-  momentum = decltype(momentum)("grid.momentum", n);
-  force = decltype(force)("grid.force", n);
-  acceleration = decltype(acceleration)("grid.acceleration", n);
-  external_force = decltype(external_force)("grid.external_force", n);
-  prescribed_mass = decltype(prescribed_mass)("grid.prescribed_mass", n);
-  prescribed_momentum = decltype(prescribed_momentum)("grid.prescribed_momentum", n);
+namespace {
+template <class View> void permute_view(View& view, const DeviceView<int*>& order) {
+  View out(view.label(), view.layout());
+  auto in = view;
+  Kokkos::parallel_for(
+      "ipg::permute_particles", Kokkos::RangePolicy<ExecSpace>(0, order.extent(0)), KOKKOS_LAMBDA(const int q) {
+        const int from = order(q);
+        if constexpr (View::rank == 1) {
+          out(q) = in(from);
+        } else if constexpr (View::rank == 2) {
+          for (std::size_t a = 0; a < in.extent(1); ++a)
+            out(q, a) = in(from, a);
+        } else {
+          for (std::size_t a = 0; a < in.extent(1); ++a)
+            for (std::size_t b = 0; b < in.extent(2); ++b)
+              out(q, a, b) = in(from, a, b);
+        }
+      });
+  view = out;
+}
+} // namespace
+
+void Particles::permute(const DeviceView<int*>& order) {
+  permute_view(x, order);
+  permute_view(v, order);
+  permute_view(a, order);
+  permute_view(C, order);
+  permute_view(F, order);
+  permute_view(plastic, order);
+  permute_view(volume0, order);
+  permute_view(mass, order);
+  permute_view(mu, order);
+  permute_view(lambda, order);
+  permute_view(material, order);
+  permute_view(cov0, order);
+  permute_view(opacity, order);
+  permute_view(colour, order);
+  permute_view(external_force, order);
+  permute_view(prescribed, order);
+  permute_view(prescribed_velocity, order);
 }
 
 } // namespace ipg

@@ -27,6 +27,8 @@ struct Particles {
   DeviceView<double* [3]> prescribed_velocity;
 
   void allocate(int n, int n_colour = 3);
+  // Reorders every per-particle array: particle q becomes the old particle order(q).
+  void permute(const DeviceView<int*>& order);
 };
 
 // Particles [begin, end) share one material (particles are built material by

@@ -279,7 +279,9 @@ void validate_scene(const SceneDescription& scene) {
           "frame_dt / substep_dt = " + format_number(scene.frame_dt / scene.substep_dt) +
               " steps per frame is more than this engine will run");
 
-  require(scene.n_grid >= 4, "n_grid", "must be >= 4, got " + std::to_string(scene.n_grid));
+  // The sparse grid's block table costs n^3 / 16 bytes (0.5 GiB at the limit).
+  require(scene.n_grid >= 4 && scene.n_grid <= 2048, "n_grid",
+          "must be in [4, 2048], got " + std::to_string(scene.n_grid));
   require_positive(scene.grid_lim, "grid_lim");
 
   require_finite(scene.gravity, "g");

@@ -176,6 +176,9 @@ struct SceneDescription {
   ShapeFunction shape_function = ShapeFunction::QuadraticBSpline;
   // P2G: coloured blocks without atomics (the default: measured faster), or atomics.
   bool atomic_scatter = false;
+  // Every grid block active (a dense grid, for comparisons) instead of the blocks the
+  // particles reach.
+  bool dense_grid = false;
   // Physics
   Vec3d gravity{0, 0, 0};
   double grid_v_damping_scale = 1.1; // >= 1: no damping

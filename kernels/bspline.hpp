@@ -9,8 +9,10 @@ struct QuadraticBSpline {
   static constexpr int support = 3;
   // APIC inertia-like tensor D_p = h^2 / 4 I, so C_p = (4 / h^2) B_p.
   static constexpr double inverse_D_factor = 4.0;
+  // The first stencil node at xi = x / h.
+  KOKKOS_INLINE_FUNCTION static int base_node(double xi) { return static_cast<int>(kmath::floor(xi - 0.5)); }
   KOKKOS_INLINE_FUNCTION static void weights_1d(double xi, int& base, double w[3], double dw[3]) {
-    base = static_cast<int>(kmath::floor(xi - 0.5));
+    base = base_node(xi);
     const double fx = xi - base; // in [0.5, 1.5)
     w[0] = 0.5 * (1.5 - fx) * (1.5 - fx);
     w[1] = 0.75 - (fx - 1.0) * (fx - 1.0);
@@ -24,8 +26,9 @@ struct QuadraticBSpline {
 struct CubicBSpline {
   static constexpr int support = 4;
   static constexpr double inverse_D_factor = 3.0; // D_p = h^2 / 3 I
+  KOKKOS_INLINE_FUNCTION static int base_node(double xi) { return static_cast<int>(kmath::floor(xi)) - 1; }
   KOKKOS_INLINE_FUNCTION static void weights_1d(double xi, int& base, double w[4], double dw[4]) {
-    base = static_cast<int>(kmath::floor(xi)) - 1;
+    base = base_node(xi);
     for (int i = 0; i < 4; ++i) {
       const double d = xi - (base + i);
       const double ad = kmath::fabs(d);

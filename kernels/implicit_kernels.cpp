@@ -52,8 +52,9 @@ void zero_free_entries(const ImplicitGrid& ig, const DeviceView<double* [3]>& fi
 
 } // namespace
 
-void ImplicitGrid::allocate(const Grid& grid) {
-  const int n = grid.node_count();
+void ImplicitGrid::fit(const Grid& grid) {
+  if (static_cast<int>(dof.extent(0)) >= grid.node_count()) return;
+  const int n = grid.node_count() + grid.node_count() / 4 + Grid::kBlockNodes;
   v_n = decltype(v_n)("implicit.v_n", n);
   a_n = decltype(a_n)("implicit.a_n", n);
   f_ext = decltype(f_ext)("implicit.f_ext", n);
@@ -222,7 +223,10 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
           diff += (dof(node, d) >= 0) != (previous(node, d) >= 0);
       },
       changed);
-  const bool layout_changed = changed != 0 || free_total != ig.free_dofs;
+  // Node ids name other nodes once the grid's blocks change.
+  const bool layout_changed =
+      changed != 0 || free_total != ig.free_dofs || ig.grid_layout_version != grid.layout_version;
+  ig.grid_layout_version = grid.layout_version;
   ig.free_dofs = free_total;
   if (layout_changed || ig.free_dof_node.extent(0) != static_cast<std::size_t>(free_total)) {
     ig.free_dof_node = DeviceView<int*>("implicit.free_dof_node", free_total);
@@ -478,8 +482,9 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
       KOKKOS_LAMBDA(const int i) { y(i) = mass(node(i)) * ms * p_free(i) + force(node(i), comp(i)); });
 }
 
-void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
-                            const NewmarkParameters& nm) {
+void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                            const std::vector<MaterialRange>& materials, const ParticleBins* bins,
+                            ImplicitGrid& ig, const NewmarkParameters& nm) {
   auto w = ig.paper_diagonal;
   Kokkos::deep_copy(w, 0.0);
   auto x = particles.x;
@@ -488,16 +493,17 @@ void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particl
   const double c = nm.deformation_scale();
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
-    Kokkos::parallel_for(
-        "ipg::paper_diagonal", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
-          const Stencil<Shape> st(row3(x, p), grid.inv_h);
-          const Mat3 fnt = transpose(mat3_at(f_n, p));
-          const double stiffness = c * volume0(p) * (lambda(p) + 2.0 * mu(p));
-          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
-            const Vec3 g = fnt * grad;
-            Kokkos::atomic_add(&w(node), stiffness * dot(g, g));
-          });
-        });
+    auto body = KOKKOS_LAMBDA(auto atomic, const int p) {
+      const Stencil<Shape> st(row3(x, p), grid.inv_h);
+      const Mat3 fnt = transpose(mat3_at(f_n, p));
+      const double stiffness = c * volume0(p) * (lambda(p) + 2.0 * mu(p));
+      for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+        const Vec3 g = fnt * grad;
+        scatter_add<decltype(atomic)::value>(w(node), stiffness * dot(g, g));
+      });
+    };
+    for (std::size_t m = 0; m < materials.size(); ++m)
+      for_each_scattering("ipg::paper_diagonal", bins, static_cast<int>(m), materials[m], body);
   });
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
@@ -507,6 +513,7 @@ void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particl
 }
 
 void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                                    const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                                     ImplicitGrid& ig, const ImplicitParticles& ip, const NewmarkParameters& nm) {
   auto block = ig.block_inverse;
   Kokkos::deep_copy(block, 0.0);
@@ -517,24 +524,25 @@ void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const
   const double c = nm.deformation_scale();
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
-    Kokkos::parallel_for(
-        "ipg::block_diagonal", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
-          const Stencil<Shape> st(row3(x, p), grid.inv_h);
-          const Mat3 fnt = transpose(mat3_at(f_n, p));
-          const double scale = c * volume0(p);
-          for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
-            const Vec3 g = fnt * grad;
-            // B^{ac} = c V0 sum_bd A[3a+b][3c+d] g_b g_d
-            for (int a = 0; a < 3; ++a)
-              for (int cc = 0; cc < 3; ++cc) {
-                double s = 0;
-                for (int b = 0; b < 3; ++b)
-                  for (int d = 0; d < 3; ++d)
-                    s += tangent(p, 3 * a + b, 3 * cc + d) * g[b] * g[d];
-                Kokkos::atomic_add(&block(node, a, cc), scale * s);
-              }
-          });
-        });
+    auto body = KOKKOS_LAMBDA(auto atomic, const int p) {
+      const Stencil<Shape> st(row3(x, p), grid.inv_h);
+      const Mat3 fnt = transpose(mat3_at(f_n, p));
+      const double scale = c * volume0(p);
+      for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
+        const Vec3 g = fnt * grad;
+        // B^{ac} = c V0 sum_bd A[3a+b][3c+d] g_b g_d
+        for (int a = 0; a < 3; ++a)
+          for (int cc = 0; cc < 3; ++cc) {
+            double s = 0;
+            for (int b = 0; b < 3; ++b)
+              for (int d = 0; d < 3; ++d)
+                s += tangent(p, 3 * a + b, 3 * cc + d) * g[b] * g[d];
+            scatter_add<decltype(atomic)::value>(block(node, a, cc), scale * s);
+          }
+      });
+    };
+    for (std::size_t m = 0; m < materials.size(); ++m)
+      for_each_scattering("ipg::block_diagonal", bins, static_cast<int>(m), materials[m], body);
   });
   auto mass = ig.mass;
   auto dof = ig.dof;
@@ -610,9 +618,8 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
         for (int dk = -r; dk <= r; ++dk) {
           const int slot = ((di + r) * width + (dj + r)) * width + (dk + r);
           offsets(fi, slot) = -1;
-          const int ni = i + di, nj = j + dj, nk = k + dk;
-          if (ni < 0 || nj < 0 || nk < 0 || ni > grid.n || nj > grid.n || nk > grid.n) continue;
-          const int other = grid.node_index(ni, nj, nk);
+          const int other = grid.find_node(i + di, j + dj, k + dk);
+          if (other < 0) continue;
           const int other_fi = free_node_index(other);
           if (other_fi < 0) continue; // no free DOF there
           offsets(fi, slot) = static_cast<int>(row_columns.size());
@@ -641,41 +648,11 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
   return pattern;
 }
 
-namespace {
-// Particles grouped by their stencil's first x-plane of nodes (CSR over planes).
-struct PlaneBins {
-  DeviceView<int*> offsets, particles;
-};
-
-template <class Shape> PlaneBins bin_particles_by_plane(const Grid& grid, const Particles& particles) {
-  PlaneBins bins;
-  const int planes = grid.n + 1;
-  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
-  std::vector<int> base(particles.count), count(planes + 1, 0);
-  for (int p = 0; p < particles.count; ++p) {
-    const Stencil<Shape> st(Vec3{x(p, 0), x(p, 1), x(p, 2)}, grid.inv_h);
-    base[p] = st.base[0];
-    ++count[base[p] + 1];
-  }
-  for (int i = 0; i < planes; ++i)
-    count[i + 1] += count[i];
-  bins.offsets = DeviceView<int*>("implicit.plane_offsets", planes + 1);
-  bins.particles = DeviceView<int*>("implicit.plane_particles", particles.count);
-  auto offsets = Kokkos::create_mirror_view(bins.offsets);
-  auto order = Kokkos::create_mirror_view(bins.particles);
-  for (int i = 0; i <= planes; ++i)
-    offsets(i) = count[i];
-  for (int p = 0; p < particles.count; ++p)
-    order(count[base[p]]++) = p;
-  Kokkos::deep_copy(bins.offsets, offsets);
-  Kokkos::deep_copy(bins.particles, order);
-  return bins;
-}
-} // namespace
-
-void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, const ImplicitGrid& ig,
-                      const DeviceView<double* [9][9]>& tangent, const NewmarkParameters& nm,
-                      const TangentPattern& pattern, const DeviceView<double*>& values) {
+void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                      const std::vector<MaterialRange>& materials, const ParticleBins* bins,
+                      const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
+                      const NewmarkParameters& nm, const TangentPattern& pattern,
+                      const DeviceView<double*>& values) {
   Kokkos::deep_copy(values, 0.0);
   auto x = particles.x;
   auto f_n = particles.F;
@@ -691,94 +668,85 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
     constexpr int S = Shape::support, S3 = S * S * S;
-    // Owner computes, no atomics: one task per x-plane of row nodes, visiting the
-    // particles whose stencil reaches that plane (S planes of bins) and adding only
-    // to rows in it. Each particle's node terms are computed S times, but the
-    // 27 x 27 block products, the bulk of the work, once; atomics cost more here.
-    const PlaneBins bins = bin_particles_by_plane<Shape>(grid, particles);
-    auto plane_offsets = bins.offsets;
-    auto plane_particles = bins.particles;
-    Kokkos::parallel_for(
-        "ipg::assemble_hessian", Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, grid.n + 1),
-        KOKKOS_LAMBDA(const int plane) {
-          const int first = plane - (S - 1) < 0 ? 0 : plane - (S - 1);
-          for (int q = plane_offsets(first); q < plane_offsets(plane + 1); ++q) {
-            const int p = plane_particles(q);
-            const Stencil<Shape> st(row3(x, p), grid.inv_h);
-            const int row_i = plane - st.base[0]; // the stencil's local x index of this plane
-            const Mat3 fnt = transpose(mat3_at(f_n, p));
-            const double scale = c * volume0(p);
-            // Per stencil node: F^T grad w, its neighbour slot relative to the stencil's
-            // first node, and each component's column position within the neighbour's
-            // columns: the component (node blocks) or its rank among the free ones, -1
-            // when fixed (fixed components stay decoupled).
-            Vec3 g[S3];
-            int node_of[S3], slot_of[S3], column_of[S3][3];
-            bool all_free = true;
-            int n = 0;
-            for_stencil<Shape>(grid, st, [&](int node, int i, int j, int k, double, const Vec3& grad) {
-              g[n] = fnt * grad;
-              node_of[n] = node;
-              slot_of[n] = (i * width + j) * width + k;
-              int rank = 0;
-              for (int cc = 0; cc < 3; ++cc) {
-                column_of[n][cc] = dof(node, cc) < 0 ? -1 : blocks ? cc : rank++;
-                all_free = all_free && column_of[n][cc] >= 0;
-              }
-              ++n;
-            });
-            for (int ni = row_i * S * S; ni < (row_i + 1) * S * S; ++ni) {
-              const int row_node = node_of[ni];
-              const int fi = free_node_index(row_node);
-              if (fi < 0) continue;
-              // T[a][cd] = c V0 sum_b A[3a+b][cd] g_ni^b
-              double t[3][9];
-              for (int a = 0; a < 3; ++a)
-                for (int cd = 0; cd < 9; ++cd) {
-                  double sum = 0;
-                  for (int b = 0; b < 3; ++b)
-                    sum += tangent(p, 3 * a + b, cd) * g[ni][b];
-                  t[a][cd] = scale * sum;
-                }
-              std::ptrdiff_t row_start[3]; // -1: a fixed component, no row
-              for (int a = 0; a < 3; ++a)
-                row_start[a] = dof(row_node, a) < 0 ? -1 : rows(blocks ? 3 * fi + a : dof(row_node, a));
-              // Neighbour slot of column node nj seen from this row node: slot_of[nj] + shift.
-              const int shift = centre - slot_of[ni];
-              if (all_free) {
-                // Every stencil component free (the common case): the pattern lists the
-                // neighbours z fastest, 3 columns each, so the S nodes along z of one
-                // stencil line are 3 S consecutive entries of a row. a outermost keeps
-                // T's row in registers.
-                for (int a = 0; a < 3; ++a)
-                  for (int line = 0; line < S * S; ++line) {
-                    double* out = &values(row_start[a] + offsets(fi, slot_of[S * line] + shift));
-                    for (int z = 0; z < S; ++z) {
-                      const Vec3& gj = g[S * line + z];
-                      for (int cc = 0; cc < 3; ++cc)
-                        out[3 * z + cc] +=
-                            t[a][3 * cc] * gj[0] + t[a][3 * cc + 1] * gj[1] + t[a][3 * cc + 2] * gj[2];
-                    }
-                  }
-                continue;
-              }
-              for (int nj = 0; nj < S3; ++nj) {
-                const int base = offsets(fi, slot_of[nj] + shift);
-                if (base < 0) continue;
-                for (int cc = 0; cc < 3; ++cc) {
-                  if (column_of[nj][cc] < 0) continue;
-                  for (int a = 0; a < 3; ++a) {
-                    if (row_start[a] < 0) continue;
-                    double sum = 0;
-                    for (int d = 0; d < 3; ++d)
-                      sum += t[a][3 * cc + d] * g[nj][d];
-                    values(row_start[a] + base + column_of[nj][cc]) += sum;
-                  }
-                }
+    // One particle's S3 x S3 node-block products, added to the rows of its stencil
+    // nodes (coloured: no other thread writes those rows meanwhile).
+    auto body = KOKKOS_LAMBDA(auto atomic, const int p) {
+      constexpr bool kAtomic = decltype(atomic)::value;
+      const Stencil<Shape> st(row3(x, p), grid.inv_h);
+      const Mat3 fnt = transpose(mat3_at(f_n, p));
+      const double scale = c * volume0(p);
+      // Per stencil node: F^T grad w, its neighbour slot relative to the stencil's
+      // first node, and each component's column position within the neighbour's
+      // columns: the component (node blocks) or its rank among the free ones, -1
+      // when fixed (fixed components stay decoupled).
+      Vec3 g[S3];
+      int node_of[S3], slot_of[S3], column_of[S3][3];
+      bool all_free = true;
+      int n = 0;
+      for_stencil<Shape>(grid, st, [&](int node, int i, int j, int k, double, const Vec3& grad) {
+        g[n] = fnt * grad;
+        node_of[n] = node;
+        slot_of[n] = (i * width + j) * width + k;
+        int rank = 0;
+        for (int cc = 0; cc < 3; ++cc) {
+          column_of[n][cc] = dof(node, cc) < 0 ? -1 : blocks ? cc : rank++;
+          all_free = all_free && column_of[n][cc] >= 0;
+        }
+        ++n;
+      });
+      for (int ni = 0; ni < S3; ++ni) {
+        const int row_node = node_of[ni];
+        const int fi = free_node_index(row_node);
+        if (fi < 0) continue;
+        // T[a][cd] = c V0 sum_b A[3a+b][cd] g_ni^b
+        double t[3][9];
+        for (int a = 0; a < 3; ++a)
+          for (int cd = 0; cd < 9; ++cd) {
+            double sum = 0;
+            for (int b = 0; b < 3; ++b)
+              sum += tangent(p, 3 * a + b, cd) * g[ni][b];
+            t[a][cd] = scale * sum;
+          }
+        std::ptrdiff_t row_start[3]; // -1: a fixed component, no row
+        for (int a = 0; a < 3; ++a)
+          row_start[a] = dof(row_node, a) < 0 ? -1 : rows(blocks ? 3 * fi + a : dof(row_node, a));
+        // Neighbour slot of column node nj seen from this row node: slot_of[nj] + shift.
+        const int shift = centre - slot_of[ni];
+        if (all_free) {
+          // Every stencil component free (the common case): the pattern lists the
+          // neighbours z fastest, 3 columns each, so the S nodes along z of one
+          // stencil line are 3 S consecutive entries of a row. a outermost keeps
+          // T's row in registers.
+          for (int a = 0; a < 3; ++a)
+            for (int line = 0; line < S * S; ++line) {
+              double* out = &values(row_start[a] + offsets(fi, slot_of[S * line] + shift));
+              for (int z = 0; z < S; ++z) {
+                const Vec3& gj = g[S * line + z];
+                for (int cc = 0; cc < 3; ++cc)
+                  scatter_add<kAtomic>(out[3 * z + cc],
+                                       t[a][3 * cc] * gj[0] + t[a][3 * cc + 1] * gj[1] + t[a][3 * cc + 2] * gj[2]);
               }
             }
+          continue;
+        }
+        for (int nj = 0; nj < S3; ++nj) {
+          const int base = offsets(fi, slot_of[nj] + shift);
+          if (base < 0) continue;
+          for (int cc = 0; cc < 3; ++cc) {
+            if (column_of[nj][cc] < 0) continue;
+            for (int a = 0; a < 3; ++a) {
+              if (row_start[a] < 0) continue;
+              double sum = 0;
+              for (int d = 0; d < 3; ++d)
+                sum += t[a][3 * cc + d] * g[nj][d];
+              scatter_add<kAtomic>(values(row_start[a] + base + column_of[nj][cc]), sum);
+            }
           }
-        });
+        }
+      }
+    };
+    for (std::size_t m = 0; m < materials.size(); ++m)
+      for_each_scattering("ipg::assemble_hessian", bins, static_cast<int>(m), materials[m], body);
   });
   // Mass term on the diagonal (node blocks: also on the decoupled fixed components).
   auto free_nodes = ig.free_nodes;

@@ -38,8 +38,8 @@ struct NewmarkParameters {
 constexpr int kInactiveDof = -2;
 constexpr int kFixedDof = -1;
 
-// The grid side of one implicit step; node-indexed fields span the whole grid,
-// but kernels touch active nodes only.
+// The grid side of one implicit step; node-indexed fields span the grid's active
+// nodes (at least; fit() sizes them).
 struct ImplicitGrid {
   DeviceView<double*> mass; // the P2G node mass (shared with GridFields)
   DeviceView<double*[3]> v_n, a_n, f_ext, du_star, v_hist;
@@ -56,8 +56,10 @@ struct ImplicitGrid {
   DeviceView<double* [3][3]> block_inverse;           // per free node (preconditioner)
   DeviceView<double*> paper_diagonal;                 // per node (preconditioner)
   int free_dofs = 0, free_node_count = 0;
+  long long grid_layout_version = -1; // the grid layout `previous_dof` refers to
 
-  void allocate(const Grid& grid);
+  // Sizes the fields for the grid's active nodes (reallocating only to grow).
+  void fit(const Grid& grid);
 };
 
 // Per-particle state of the trial deformation.
@@ -125,9 +127,12 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
 
 // The paper's diagonal W_I = m_I / (beta dt^2) + c sum V0 (lambda + 2 mu) |F^T grad w|^2
 // and the exact 3x3 node-block diagonal of H (inverted), both from the stored state.
-void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles, ImplicitGrid& ig,
-                            const NewmarkParameters& newmark);
+// `bins` as for p2g_apic.
+void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                            const std::vector<MaterialRange>& materials, const ParticleBins* bins,
+                            ImplicitGrid& ig, const NewmarkParameters& newmark);
 void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                                    const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                                     ImplicitGrid& ig, const ImplicitParticles& ip,
                                     const NewmarkParameters& newmark);
 void apply_paper_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& y);
@@ -157,10 +162,13 @@ inline int tangent_reach(ShapeFunction shape) {
 }
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
                                      MatrixLayout layout = MatrixLayout::FreeDofs);
-// Fills `values` (CSR order of the pattern) with H built from `tangent`.
-void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles, const ImplicitGrid& ig,
-                      const DeviceView<double* [9][9]>& tangent, const NewmarkParameters& newmark,
-                      const TangentPattern& pattern, const DeviceView<double*>& values);
+// Fills `values` (CSR order of the pattern) with H built from `tangent` (`bins` as for
+// p2g_apic).
+void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
+                      const std::vector<MaterialRange>& materials, const ParticleBins* bins,
+                      const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
+                      const NewmarkParameters& newmark, const TangentPattern& pattern,
+                      const DeviceView<double*>& values);
 
 // Free-DOF vector <-> node-block vector (3 per free node, zero on fixed components).
 void free_to_node_blocks(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& blocks);

@@ -149,13 +149,15 @@ KOKKOS_INLINE_FUNCTION void apply_boundary_at_node(const Grid& grid, int i, int 
 } // namespace
 
 void clear_grid(GridFields& fields, const P2GOptions& options) {
-  Kokkos::deep_copy(fields.mass, 0.0);
-  Kokkos::deep_copy(fields.momentum, 0.0);
-  if (options.stress_force || options.external_force) Kokkos::deep_copy(fields.force, 0.0);
-  if (options.acceleration) Kokkos::deep_copy(fields.acceleration, 0.0);
+  const auto used = std::make_pair(0, fields.nodes);
+  auto clear = [&](const auto& view) { Kokkos::deep_copy(Kokkos::subview(view, used, Kokkos::ALL), 0.0); };
+  Kokkos::deep_copy(Kokkos::subview(fields.mass, used), 0.0);
+  clear(fields.momentum);
+  if (options.stress_force || options.external_force) clear(fields.force);
+  if (options.acceleration) clear(fields.acceleration);
   if (options.prescribed) {
-    Kokkos::deep_copy(fields.prescribed_mass, 0.0);
-    Kokkos::deep_copy(fields.prescribed_momentum, 0.0);
+    Kokkos::deep_copy(Kokkos::subview(fields.prescribed_mass, used), 0.0);
+    clear(fields.prescribed_momentum);
   }
 }
 
@@ -168,12 +170,72 @@ void p2g_apic(const Grid& grid, ShapeFunction shape, const Particles& particles,
     p2g_shape<QuadraticBSpline>(grid, particles, materials, fields, options, bins);
 }
 
+namespace {
+template <class Shape> void mark_stencil_blocks(const Grid& grid, const Particles& particles) {
+  auto x = particles.x;
+  auto table = grid.block_slot;
+  const double inv_h = grid.inv_h;
+  const int last = grid.blocks_per_axis - 1;
+  Kokkos::parallel_for(
+      "ipg::mark_stencil_blocks", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
+        int lo[3], hi[3];
+        for (int d = 0; d < 3; ++d) {
+          const int base = Shape::base_node(x(p, d) * inv_h);
+          lo[d] = base < 0 ? 0 : base / Grid::kBlock;
+          hi[d] = (base + Shape::support - 1) / Grid::kBlock;
+          hi[d] = hi[d] > last ? last : hi[d];
+          lo[d] = lo[d] > hi[d] ? hi[d] : lo[d];
+        }
+        for (int bi = lo[0]; bi <= hi[0]; ++bi)
+          for (int bj = lo[1]; bj <= hi[1]; ++bj)
+            for (int bk = lo[2]; bk <= hi[2]; ++bk) {
+              int& entry = table(grid.block_id(bi, bj, bk));
+              if (entry != Grid::kMarked) Kokkos::atomic_exchange(&entry, static_cast<int>(Grid::kMarked));
+            }
+      });
+}
+} // namespace
+
+bool fit_grid_to_particles(Grid& grid, ShapeFunction shape, const Particles& particles) {
+  grid.begin_marking();
+  if (shape == ShapeFunction::CubicBSpline)
+    mark_stencil_blocks<CubicBSpline>(grid, particles);
+  else
+    mark_stencil_blocks<QuadraticBSpline>(grid, particles);
+  return grid.end_marking();
+}
+
+namespace {
+// Ranks the grid's active blocks colour by colour (ascending slot within a colour).
+void rank_blocks_by_colour(const Grid& grid, ParticleBins& bins) {
+  const int count = grid.active_blocks, nb = grid.blocks_per_axis;
+  auto blocks = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(),
+                                                    Kokkos::subview(grid.slot_block, std::make_pair(0, count)));
+  if (static_cast<int>(bins.slot_rank.extent(0)) < count)
+    bins.slot_rank = DeviceView<int*>("bins.slot_rank", grid.slot_block.extent(0));
+  auto rank = Kokkos::create_mirror_view(bins.slot_rank);
+  auto colour_of = [&](int s) {
+    const int b = blocks(s);
+    return ((b / (nb * nb)) & 1) | (((b / nb) % nb & 1) << 1) | ((b % nb & 1) << 2);
+  };
+  int next = 0;
+  for (int colour = 0; colour < 8; ++colour) {
+    bins.colour_begin[colour] = next;
+    for (int s = 0; s < count; ++s)
+      if (colour_of(s) == colour) rank(s) = next++;
+  }
+  bins.colour_begin[8] = next;
+  Kokkos::deep_copy(bins.slot_rank, rank);
+  bins.active_blocks = count;
+  bins.layout_version = grid.layout_version;
+}
+} // namespace
+
 void bin_particles(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
                    ParticleBins& bins) {
-  const int nb = (grid.n + ParticleBins::kBlock - 1) / ParticleBins::kBlock;
-  const int blocks = nb * nb * nb, keys = blocks * static_cast<int>(materials.size());
+  if (bins.layout_version != grid.layout_version) rank_blocks_by_colour(grid, bins);
+  const int blocks = grid.active_blocks, keys = blocks * static_cast<int>(materials.size());
   const int chunks = ExecSpace().concurrency(), n = particles.count;
-  bins.blocks_per_axis = nb;
   if (static_cast<int>(bins.offsets.extent(0)) != keys + 1)
     bins.offsets = DeviceView<int*>("bins.offsets", keys + 1);
   if (static_cast<int>(bins.order.extent(0)) != n) {
@@ -186,6 +248,7 @@ void bin_particles(const Grid& grid, const Particles& particles, const std::vect
   auto key = bins.key, order = bins.order, offsets = bins.offsets;
   auto position = bins.chunk_position;
   auto x = particles.x;
+  auto table = grid.block_slot, rank = bins.slot_rank;
   for (std::size_t r = 0; r < materials.size(); ++r) {
     const int first = static_cast<int>(r) * blocks, last_cell = grid.n - 1;
     const double inv_h = grid.inv_h;
@@ -195,9 +258,10 @@ void bin_particles(const Grid& grid, const Particles& particles, const std::vect
           int b[3];
           for (int d = 0; d < 3; ++d) {
             const int cell = static_cast<int>(kmath::floor(x(p, d) * inv_h));
-            b[d] = (cell < 0 ? 0 : cell > last_cell ? last_cell : cell) / ParticleBins::kBlock;
+            b[d] = (cell < 0 ? 0 : cell > last_cell ? last_cell : cell) / Grid::kBlock;
           }
-          key(p) = first + (b[0] * nb + b[1]) * nb + b[2];
+          // Node `cell` is in the particle's stencil, so its block is active.
+          key(p) = first + rank(table(grid.block_id(b[0], b[1], b[2])));
         });
   }
   // A stable counting sort: each chunk of consecutive particles counts its keys, every

@@ -19,21 +19,31 @@ struct P2GOptions {
   bool apic = true;            // false: PIC (C ignored)
 };
 
-// Particles grouped by blocks of kBlock^3 cells (per material range, so kernels stay
-// one instantiation per material), in index order within a block. A stencil reaches
-// one cell back and two ahead, so blocks two apart along every axis never write the
-// same node: P2G scatters the 8 block colours one after another without atomics, and
-// sums in the same order whatever the thread count. Rebuilt whenever particles move.
+// Activates exactly the grid blocks that the particles' stencils reach at their
+// current positions (particles must be in the grid). Returns true when the set of
+// active blocks changed: node ids then name other nodes than before.
+bool fit_grid_to_particles(Grid& grid, ShapeFunction shape, const Particles& particles);
+
+// Particles grouped by the grid block of their cell (block b holds cells 4 b .. 4 b + 3
+// along each axis), per material range so that kernels stay one instantiation per
+// material, in index order within a block. A stencil reaches one cell back and two
+// ahead, so blocks two apart along every axis never write the same node: P2G scatters
+// the 8 block colours (parities of the block coordinates) one after another without
+// atomics, and sums in the same order whatever the thread count. Rebuilt whenever
+// particles move.
 struct ParticleBins {
-  static constexpr int kBlock = 4; // >= 3 keeps same-colour blocks' stencils apart
-  int blocks_per_axis = 0;
-  // Particles of key (range * blocks + block) are order[offsets(key), offsets(key + 1)).
+  int active_blocks = 0;
+  int colour_begin[9] = {0}; // the blocks of colour c have ranks [colour_begin[c], colour_begin[c + 1])
+  long long layout_version = -1;
+  DeviceView<int*> slot_rank; // grid block slot -> rank in colour order
+  // Particles of key (range * active_blocks + rank) are order[offsets(key), offsets(key + 1)).
   DeviceView<int*> offsets, order;
   DeviceView<int*> key;             // scratch: each particle's key
   DeviceView<int**> chunk_position; // scratch: (thread chunk, key) slice cursors
 };
 
-// Bins the particles at their current positions (particles must be in the grid).
+// Bins the particles at their current positions into the blocks of a grid fitted to
+// them.
 void bin_particles(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
                    ParticleBins& bins);
 
@@ -45,20 +55,15 @@ template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter_add(double& target, d
     target += v;
 }
 
-// The blocks of one colour (parity per axis): two blocks apart, so their stencils
-// never share a node. count() of them; key(w) is the w-th one's bin key.
+// The blocks of one colour (parity per axis) of one material range: two blocks apart,
+// so their stencils never share a node. count() of them; key(w) is the w-th one's bin key.
 struct BlockColour {
-  int first, nb, c[3], n[3];
+  int first, blocks;
   BlockColour(const ParticleBins& bins, int range_index, int colour)
-      : first(range_index * bins.blocks_per_axis * bins.blocks_per_axis * bins.blocks_per_axis),
-        nb(bins.blocks_per_axis), c{colour & 1, (colour >> 1) & 1, colour >> 2}, n{(nb + 1 - c[0]) / 2,
-                                                                                   (nb + 1 - c[1]) / 2,
-                                                                                   (nb + 1 - c[2]) / 2} {}
-  int count() const { return n[0] * n[1] * n[2]; }
-  KOKKOS_INLINE_FUNCTION int key(int w) const {
-    const int bx = 2 * (w / (n[1] * n[2])) + c[0], by = 2 * ((w / n[2]) % n[1]) + c[1], bz = 2 * (w % n[2]) + c[2];
-    return first + (bx * nb + by) * nb + bz;
-  }
+      : first(range_index * bins.active_blocks + bins.colour_begin[colour]),
+        blocks(bins.colour_begin[colour + 1] - bins.colour_begin[colour]) {}
+  int count() const { return blocks; }
+  KOKKOS_INLINE_FUNCTION int key(int w) const { return first + w; }
 };
 using ColourPolicy = Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>;
 
@@ -120,7 +125,7 @@ void reduce_each_scattering(const char* label, const ParticleBins* bins, int ran
   }
 }
 
-// Zeroes the grid fields P2G accumulates into.
+// Zeroes the grid fields P2G accumulates into (their first fields.nodes entries).
 void clear_grid(GridFields& fields, const P2GOptions& options);
 
 // Scatters mass, momentum (APIC), and per options stress and external forces,

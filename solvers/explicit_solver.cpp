@@ -38,7 +38,7 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
   options.prescribed = particle_state.prescribed;
   {
     auto timer = timers_.scope("p2g");
-    const ParticleBins* bins = s.rebin();
+    const ParticleBins* bins = s.fit_grid();
     clear_grid(s.fields, options);
     p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options, bins);
     Kokkos::fence();

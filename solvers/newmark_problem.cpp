@@ -5,7 +5,6 @@ namespace ipg {
 
 NewmarkProblem::NewmarkProblem(SimulationState& state, PhaseTimers& timers)
     : state_(state), timers_(timers), settings_(state.scene.implicit) {
-  grid_.allocate(state.grid);
   particles_.allocate(state.particles.count);
   newmark_.beta = settings_.beta;
   newmark_.gamma = settings_.gamma;
@@ -26,7 +25,8 @@ bool NewmarkProblem::begin_step(double t, double dt) {
   newmark_.impulse_lever = particle_state.impulse_lever;
   {
     auto timer = timers_.scope("p2g");
-    bins_ = s.rebin(); // the positions stay put until the step is committed
+    bins_ = s.fit_grid(); // the positions stay put until the step is committed
+    grid_.fit(s.grid);
   }
   if (newmark_.carry_acceleration && !acceleration_initialised_) {
     // Start Newmark from the acceleration the initial state really has, a = f / m + g
@@ -121,10 +121,11 @@ void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string&
                      info && info->assembled && !settings_.project_spd);
   }
   if (preconditioner == "paper_diagonal")
-    compute_paper_diagonal(state_.grid, state_.scene.shape_function, state_.particles, grid_, newmark_);
+    compute_paper_diagonal(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_,
+                           grid_, newmark_);
   if (preconditioner == "block_jacobi")
-    compute_block_diagonal_inverse(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_,
-                                   newmark_);
+    compute_block_diagonal_inverse(state_.grid, state_.scene.shape_function, state_.particles, state_.materials,
+                                   bins_, grid_, particles_, newmark_);
   Kokkos::fence();
 }
 
@@ -180,8 +181,8 @@ TangentPattern NewmarkProblem::tangent_pattern(MatrixLayout layout) const {
 void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<double*>& values,
                               bool projected) const {
   const auto& tangent = projected && !settings_.project_spd ? particles_.projected_tangent : particles_.tangent;
-  assemble_hessian(state_.grid, state_.scene.shape_function, state_.particles, grid_, tangent, newmark_, pattern,
-                   values);
+  assemble_hessian(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_, grid_,
+                   tangent, newmark_, pattern, values);
   Kokkos::fence();
 }
 

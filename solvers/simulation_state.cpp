@@ -15,7 +15,6 @@ SimulationState::SimulationState(const SceneDescription& description, bool verbo
   }
   particles = set.particles;
   materials = set.materials;
-  fields.allocate(grid);
   boundaries = std::make_unique<BoundaryRuntime>(scene, particles);
   gravity = vec3(scene.gravity[0], scene.gravity[1], scene.gravity[2]);
 }
@@ -35,7 +34,12 @@ double SimulationState::cfl_dt() const {
 
 namespace ipg {
 
-const ParticleBins* SimulationState::rebin() {
+const ParticleBins* SimulationState::fit_grid() {
+  if (!scene.dense_grid)
+    fit_grid_to_particles(grid, scene.shape_function, particles);
+  else if (grid.active_blocks == 0)
+    grid.activate_all();
+  fields.fit(grid);
   if (scene.atomic_scatter) return nullptr;
   bin_particles(grid, particles, materials, bins);
   return &bins;

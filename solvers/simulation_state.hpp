@@ -16,7 +16,7 @@ struct SimulationState {
   Grid grid;
   Particles particles;
   std::vector<MaterialRange> materials;
-  GridFields fields;
+  GridFields fields; // sized for the grid's active nodes by fit_grid
   std::unique_ptr<BoundaryRuntime> boundaries;
   ParticleBins bins;                 // for the coloured P2G; rebuilt at each step's positions
   std::shared_ptr<ModelInput> model; // the 3DGS model the particles came from, if any
@@ -29,9 +29,10 @@ struct SimulationState {
   double max_wave_speed() const;
   // CFL-limited explicit step: cfl * h / (c + |v|_max).
   double cfl_dt() const;
-  // Bins the particles where they are now, for the coloured P2G; returns the bins to
-  // pass to p2g_apic (null when the scene asks for the atomic scatter).
-  const ParticleBins* rebin();
+  // Fits the sparse grid (and the grid fields) to the particles where they are now and
+  // bins them for the coloured P2G; returns the bins to pass to p2g_apic (null when the
+  // scene asks for the atomic scatter). Every step starts with it.
+  const ParticleBins* fit_grid();
 };
 
 } // namespace ipg

@@ -8,11 +8,20 @@ using namespace ipg;
 
 class Transfers : public ::testing::TestWithParam<ShapeFunction> {};
 
-TEST_P(Transfers, P2GConservesMassAndLinearMomentum) {
-  const Grid grid(16, 1.0);
-  Particles p = test_support::random_particles(500, 0.3, 0.7, 1);
+namespace {
+// Fits the grid to the particles and sizes fields for it.
+GridFields fitted_fields(Grid& grid, ShapeFunction shape, const Particles& p) {
+  fit_grid_to_particles(grid, shape, p);
   GridFields fields;
-  fields.allocate(grid);
+  fields.fit(grid);
+  return fields;
+}
+} // namespace
+
+TEST_P(Transfers, P2GConservesMassAndLinearMomentum) {
+  Grid grid(16, 1.0);
+  Particles p = test_support::random_particles(500, 0.3, 0.7, 1);
+  GridFields fields = fitted_fields(grid, GetParam(), p);
   P2GOptions options;
   options.stress_force = false;
   clear_grid(fields, options);
@@ -25,7 +34,7 @@ TEST_P(Transfers, P2GConservesMassAndLinearMomentum) {
 }
 
 TEST_P(Transfers, ApicReproducesAffineVelocityField) {
-  const Grid grid(16, 1.0);
+  Grid grid(16, 1.0);
   Particles p = test_support::random_particles(800, 0.3, 0.7, 2);
   // v(x) = A x + b on every particle, C = A.
   const double a[3][3] = {{0.3, -1.2, 0.5}, {0.7, 0.1, -0.4}, {-0.2, 0.9, 0.6}};
@@ -43,8 +52,7 @@ TEST_P(Transfers, ApicReproducesAffineVelocityField) {
     }
   Kokkos::deep_copy(p.v, v);
   Kokkos::deep_copy(p.C, c);
-  GridFields fields;
-  fields.allocate(grid);
+  GridFields fields = fitted_fields(grid, GetParam(), p);
   P2GOptions options;
   options.stress_force = false;
   clear_grid(fields, options);
@@ -72,10 +80,9 @@ TEST_P(Transfers, ApicReproducesAffineVelocityField) {
 }
 
 TEST_P(Transfers, TransfersConserveAngularMomentum) {
-  const Grid grid(16, 1.0);
+  Grid grid(16, 1.0);
   Particles p = test_support::random_particles(500, 0.3, 0.7, 3, 5.0);
-  GridFields fields;
-  fields.allocate(grid);
+  GridFields fields = fitted_fields(grid, GetParam(), p);
   P2GOptions options;
   options.stress_force = false;
   const MomentumTotals before = particle_momentum(p, GetParam(), grid.h);
@@ -101,7 +108,7 @@ TEST_P(Transfers, TransfersConserveAngularMomentum) {
 // the bins are a stable permutation: every particle once, in its own block, in index
 // order within it.
 TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
-  const Grid grid(18, 1.0);
+  Grid grid(18, 1.0);
   const int n = 3000;
   Particles p = test_support::random_particles(n, 0.1, 0.9, 7);
   {
@@ -130,35 +137,46 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
   ranges[0].end = ranges[1].begin = 1200;
   ranges[1].model = ElasticModel::NeoHookean;
 
+  GridFields atomic = fitted_fields(grid, GetParam(), p), coloured;
+  coloured.fit(grid);
   ParticleBins bins;
   bin_particles(grid, p, ranges, bins);
-  const int nb = bins.blocks_per_axis, blocks = nb * nb * nb;
+  const int blocks = grid.active_blocks, nb = grid.blocks_per_axis;
   ASSERT_EQ(nb, 5);
+  ASSERT_EQ(bins.active_blocks, blocks);
   auto offsets = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins.offsets);
   auto order = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins.order);
+  auto rank = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins.slot_rank);
+  auto slot_block = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid.slot_block);
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
+  std::vector<int> block_of_rank(blocks, -1);
+  for (int s = 0; s < blocks; ++s)
+    block_of_rank[rank(s)] = slot_block(s);
   ASSERT_EQ(offsets(2 * blocks), n);
+  ASSERT_EQ(bins.colour_begin[8], blocks);
   std::vector<int> seen(n, 0);
-  for (int key = 0; key < 2 * blocks; ++key)
+  for (int key = 0; key < 2 * blocks; ++key) {
+    const int block = block_of_rank[key % blocks];
+    const int bb[3] = {block / (nb * nb), (block / nb) % nb, block % nb};
+    const int colour = (bb[0] & 1) | ((bb[1] & 1) << 1) | ((bb[2] & 1) << 2);
+    EXPECT_GE(key % blocks, bins.colour_begin[colour]);
+    EXPECT_LT(key % blocks, bins.colour_begin[colour + 1]);
     for (int q = offsets(key); q < offsets(key + 1); ++q) {
       const int i = order(q);
       ++seen[i];
       if (q > offsets(key)) {
         EXPECT_LT(order(q - 1), i) << "not stable in block " << key;
       }
-      int b[3];
+      EXPECT_EQ(key / blocks, i < 1200 ? 0 : 1);
       for (int d = 0; d < 3; ++d)
-        b[d] = static_cast<int>(std::floor(x(i, d) * grid.inv_h)) / ParticleBins::kBlock;
-      EXPECT_EQ(key, (i < 1200 ? 0 : blocks) + (b[0] * nb + b[1]) * nb + b[2]);
+        EXPECT_EQ(bb[d], static_cast<int>(std::floor(x(i, d) * grid.inv_h)) / Grid::kBlock);
     }
+  }
   for (int i = 0; i < n; ++i)
     ASSERT_EQ(seen[i], 1) << "particle " << i;
 
   P2GOptions options;
   options.external_force = true;
-  GridFields atomic, coloured;
-  atomic.allocate(grid);
-  coloured.allocate(grid);
   clear_grid(atomic, options);
   clear_grid(coloured, options);
   p2g_apic(grid, GetParam(), p, ranges, atomic, options);
@@ -167,7 +185,7 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
     auto a = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), a_view);
     auto b = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), b_view);
     double worst = 0, scale = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) {
+    for (std::size_t i = 0; i < a.size(); ++i) { // includes unused capacity: zero in both
       worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
       scale = std::max(scale, std::abs(a.data()[i]));
     }
