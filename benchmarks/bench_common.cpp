@@ -317,7 +317,8 @@ const std::vector<std::string>& phase_column_names() {
                                                  "t_g2p",
                                                  "t_jacobian_setup",
                                                  "t_particle_ops",
-                                                 "t_layout_rebuild"};
+                                                 "t_layout_rebuild",
+                                                 "t_grid_fit"};
   return names;
 }
 

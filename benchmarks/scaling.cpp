@@ -198,6 +198,9 @@ int main(int argc, char** argv) {
     Kokkos::fence();
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     print_row(integrator->name(), seconds / steps, newton, gmres);
+    if (std::getenv("IPG_SCALING_PHASES")) // per-step phase times, to stderr
+      for (const auto& [phase, total] : integrator->timers().seconds())
+        std::fprintf(stderr, "phase %s %.3e s/step\n", phase.c_str(), total / (steps + 1));
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

@@ -46,6 +46,23 @@ struct Grid {
     const BlockLayout b = slot_layout(block_slot(block_id(i / kBlock, j / kBlock, k / kBlock)));
     return b.base + (i % kBlock) * b.stride_i + (j % kBlock) * b.stride_j + k % kBlock;
   }
+  // Nodes (i, j, k + c) of active blocks have consecutive ids (a z-line runs on into the
+  // next block of its column), so a stencil of S^3 nodes from `base` is S^2 z-lines:
+  // line[i][j] is the id of node base + (i, j, 0). Its x and y ranges touch at most two
+  // blocks each, so four block lookups at most.
+  template <int S> KOKKOS_INLINE_FUNCTION void stencil_lines(const int base[3], int line[S][S]) const {
+    const int bi = base[0] / kBlock, bj = base[1] / kBlock, bk = base[2] / kBlock, lk = base[2] % kBlock;
+    BlockLayout layout[2][2];
+    for (int a = 0; a <= (base[0] + S - 1) / kBlock - bi; ++a)
+      for (int b = 0; b <= (base[1] + S - 1) / kBlock - bj; ++b)
+        layout[a][b] = slot_layout(block_slot(block_id(bi + a, bj + b, bk)));
+    for (int i = 0; i < S; ++i)
+      for (int j = 0; j < S; ++j) {
+        const int x = base[0] + i, y = base[1] + j;
+        const BlockLayout& l = layout[x / kBlock - bi][y / kBlock - bj];
+        line[i][j] = l.base + (x % kBlock) * l.stride_i + (y % kBlock) * l.stride_j + lk;
+      }
+  }
   // node_index, or -1 when (i, j, k) is outside the grid or its block inactive.
   KOKKOS_INLINE_FUNCTION int find_node(int i, int j, int k) const {
     if (i < 0 || j < 0 || k < 0 || i > n || j > n || k > n) return -1;

@@ -39,6 +39,31 @@ KOKKOS_INLINE_FUNCTION Mat3 cofactor_differential(const Mat3& f, const Mat3& df)
   return r;
 }
 
+// The rotation R of the polar decomposition F = R S, by Higham's scaled Newton
+// iteration X <- (g X + X^-T / g) / 2, g = (|X^-1| / |X|)^(1/2): quadratic, a few
+// 3x3 inverses where the Jacobi SVD needs several sweeps of rotations. Returns false
+// (r untouched) when det F is not clearly positive: an inverted F needs the
+// inversion-aware SVD's proper rotation U V^T, not the orthogonal polar factor.
+KOKKOS_INLINE_FUNCTION bool newton_polar_rotation(const Mat3& f, Mat3& r) {
+  Mat3 x = f;
+  const double scale = ddot(f, f);
+  for (int iteration = 0; iteration < 20; ++iteration) {
+    const Mat3 cof = cofactor(x); // det(X) X^-T
+    const double det = x.m[0][0] * cof.m[0][0] + x.m[0][1] * cof.m[0][1] + x.m[0][2] * cof.m[0][2];
+    if (!(det > 1e-12 * scale * kmath::sqrt(scale))) return false;
+    const double g = kmath::sqrt(kmath::sqrt(ddot(cof, cof) / (det * det * ddot(x, x))));
+    const Mat3 next = (0.5 * g) * x + (0.5 / (g * det)) * cof;
+    const Mat3 step = next - x;
+    x = next;
+    // The error after a step is about the step squared.
+    if (ddot(step, step) < 1e-20) {
+      r = x;
+      return true;
+    }
+  }
+  return false;
+}
+
 // Fixed corotated (Stomakhin et al. 2012), PhysGaussian's jelly:
 // Psi = mu |F - R|^2 + lambda/2 (J - 1)^2,  P = 2 mu (F - R) + lambda (J - 1) cof(F).
 struct FixedCorotated {
@@ -53,10 +78,13 @@ struct FixedCorotated {
     return mu * e + 0.5 * lambda * (j - 1.0) * (j - 1.0);
   }
   KOKKOS_INLINE_FUNCTION static Mat3 first_piola(const Mat3& f, double mu, double lambda) {
-    Mat3 u, v;
-    Vec3 s;
-    svd3(f, u, s, v);
-    const Mat3 r = u * transpose(v);
+    Mat3 r;
+    if (!newton_polar_rotation(f, r)) {
+      Mat3 u, v;
+      Vec3 s;
+      svd3(f, u, s, v);
+      r = u * transpose(v);
+    }
     const double j = determinant(f);
     return 2.0 * mu * (f - r) + (lambda * (j - 1.0)) * cofactor(f);
   }

@@ -12,11 +12,12 @@ namespace {
 template <class Shape, class Body>
 KOKKOS_INLINE_FUNCTION void for_stencil(const Grid& grid, const Stencil<Shape>& st, Body&& body) {
   constexpr int S = Shape::support;
+  int line[S][S];
+  grid.stencil_lines<S>(st.base, line);
   for (int i = 0; i < S; ++i)
     for (int j = 0; j < S; ++j)
       for (int k = 0; k < S; ++k)
-        body(grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k), i, j, k, st.weight(i, j, k),
-             st.gradient(i, j, k));
+        body(line[i][j] + k, i, j, k, st.weight(i, j, k), st.gradient(i, j, k));
 }
 
 template <class Function> void dispatch_shape(ShapeFunction shape, Function&& f) {

@@ -43,10 +43,12 @@ template <class Shape, class Model> struct P2GParticle {
         stress_term = (-volume0(p)) * kirchhoff_stress<Model>(mat3_at(f_def, p), mu(p), lambda(p));
     }
     const bool is_prescribed = options.prescribed && prescribed(p) != 0;
+    int line[S][S];
+    grid.stencil_lines<S>(st.base, line);
     for (int i = 0; i < S; ++i)
-      for (int j = 0; j < S; ++j)
+      for (int j = 0; j < S; ++j) {
         for (int k = 0; k < S; ++k) {
-          const int node = grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k);
+          const int node = line[i][j] + k;
           const double w = st.weight(i, j, k);
           const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
                                (st.base[2] + k) * grid.h - xp[2]);
@@ -70,6 +72,7 @@ template <class Shape, class Model> struct P2GParticle {
               scatter_add<Atomic>(gpp(node, d), w * mp * pv(p, d));
           }
         }
+      }
   }
 };
 
@@ -345,7 +348,9 @@ void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const
 }
 
 namespace {
-template <class Shape>
+// Aliased: position_field and deformation_field are `velocity` (the explicit step),
+// read once per node.
+template <class Shape, bool Aliased>
 void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [3]>& velocity,
                const DeviceView<double* [3]>& position_field, const DeviceView<double* [3]>& deformation_field,
                const DeviceView<double* [3]>& acceleration, const G2POptions options) {
@@ -359,25 +364,30 @@ void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [
         const Stencil<Shape> st(xp, grid.inv_h);
         Vec3 vp = zero_vec3(), dxp = zero_vec3(), ap = zero_vec3();
         Mat3 b = zero_mat3(), grad = zero_mat3();
+        int line[S][S];
+        grid.stencil_lines<S>(st.base, line);
         for (int i = 0; i < S; ++i)
-          for (int j = 0; j < S; ++j)
+          for (int j = 0; j < S; ++j) {
             for (int k = 0; k < S; ++k) {
-              const int node = grid.node_index(st.base[0] + i, st.base[1] + j, st.base[2] + k);
+              const int node = line[i][j] + k;
               const double w = st.weight(i, j, k);
               const Vec3 vi = row3(velocity, node);
               const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
                                    (st.base[2] + k) * grid.h - xp[2]);
               vp = vp + w * vi;
               b = b + w * outer(vi, dx);
-              dxp = dxp + w * row3(position_field, node);
-              if (options.update_F) grad = grad + outer(row3(deformation_field, node), st.gradient(i, j, k));
+              if (!Aliased) dxp = dxp + w * row3(position_field, node);
+              if (options.update_F)
+                grad = grad + outer(Aliased ? vi : row3(deformation_field, node), st.gradient(i, j, k));
               if (options.store_acceleration) ap = ap + w * row3(acceleration, node);
             }
+          }
         if (options.acceleration_only) {
           for (int d = 0; d < 3; ++d)
             a(p, d) = ap[d];
           return;
         }
+        if (Aliased) dxp = vp;
         for (int d = 0; d < 3; ++d) {
           v(p, d) = vp[d];
           x(p, d) += options.position_scale * dxp[d];
@@ -400,11 +410,15 @@ void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [
 void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles, const DeviceView<double* [3]>& velocity,
               const DeviceView<double* [3]>& position_field, const DeviceView<double* [3]>& deformation_field,
               const DeviceView<double* [3]>& acceleration, const G2POptions& options) {
+  const bool aliased = position_field.data() == velocity.data() && deformation_field.data() == velocity.data();
+  auto run = [&](auto shape_tag, auto aliased_tag) {
+    g2p_shape<decltype(shape_tag), decltype(aliased_tag)::value>(grid, particles, velocity, position_field,
+                                                                 deformation_field, acceleration, options);
+  };
   if (shape == ShapeFunction::CubicBSpline)
-    g2p_shape<CubicBSpline>(grid, particles, velocity, position_field, deformation_field, acceleration, options);
+    aliased ? run(CubicBSpline{}, std::true_type{}) : run(CubicBSpline{}, std::false_type{});
   else
-    g2p_shape<QuadraticBSpline>(grid, particles, velocity, position_field, deformation_field, acceleration,
-                                options);
+    aliased ? run(QuadraticBSpline{}, std::true_type{}) : run(QuadraticBSpline{}, std::false_type{});
 }
 
 void grid_acceleration(const Grid& grid, GridFields& fields, const Vec3& gravity) {

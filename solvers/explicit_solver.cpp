@@ -36,9 +36,14 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
   options.stress_force = true;
   options.external_force = particle_state.impulse;
   options.prescribed = particle_state.prescribed;
+  const ParticleBins* bins;
+  {
+    auto timer = timers_.scope("grid_fit");
+    bins = s.fit_grid();
+    Kokkos::fence();
+  }
   {
     auto timer = timers_.scope("p2g");
-    const ParticleBins* bins = s.fit_grid();
     clear_grid(s.fields, options);
     p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options, bins);
     Kokkos::fence();

@@ -24,9 +24,10 @@ bool NewmarkProblem::begin_step(double t, double dt) {
   }
   newmark_.impulse_lever = particle_state.impulse_lever;
   {
-    auto timer = timers_.scope("p2g");
+    auto timer = timers_.scope("grid_fit");
     bins_ = s.fit_grid(); // the positions stay put until the step is committed
     grid_.fit(s.grid);
+    Kokkos::fence();
   }
   if (newmark_.carry_acceleration && !acceleration_initialised_) {
     // Start Newmark from the acceleration the initial state really has, a = f / m + g

@@ -1,4 +1,5 @@
 #include "kernels/constitutive.hpp"
+#include <cmath>
 #include <gtest/gtest.h>
 #include <random>
 
@@ -76,6 +77,46 @@ TEST(Constitutive, StressFreeAtRestAndUnderRotation) {
     EXPECT_LT(std::sqrt(ddot(p1, p1)), 1e-9 * mu);
     EXPECT_LT(std::sqrt(ddot(p2, p2)), 1e-9 * mu);
   }
+}
+
+// The Newton polar rotation fixed-corotated stress uses equals the SVD's U V^T, from
+// small strains to stretches of 5x and near-degenerate F, and declines inverted F.
+TEST(Constitutive, NewtonPolarRotationIsThePolarFactor) {
+  std::mt19937 rng(5);
+  int declined = 0, compared = 0;
+  for (double amplitude : {1e-6, 1e-2, 0.3, 0.9, 2.0})
+    for (int trial = 0; trial < 200; ++trial) {
+      Mat3 f = random_deformation(rng, amplitude);
+      if (trial % 10 == 0) f = f * diagonal_mat3(vec3(5.0, 1.0, 0.2)); // strongly anisotropic
+      Mat3 u, v, r;
+      Vec3 sigma;
+      svd3(f, u, sigma, v);
+      const bool done = newton_polar_rotation(f, r);
+      if (determinant(f) <= 0) {
+        EXPECT_FALSE(done);
+        ++declined;
+        continue;
+      }
+      if (!done) { // only near-singular F may fall back
+        EXPECT_LT(sigma[2], 1e-6 * sigma[0]);
+        continue;
+      }
+      // The definition: R orthogonal with det +1, S = R^T F symmetric positive definite.
+      const Mat3 rtr = transpose(r) * r - identity_mat3(), s = transpose(r) * f;
+      const Mat3 asym = s - transpose(s);
+      EXPECT_LT(std::sqrt(ddot(rtr, rtr)), 1e-13);
+      EXPECT_NEAR(determinant(r), 1.0, 1e-13);
+      EXPECT_LT(std::sqrt(ddot(asym, asym)), 1e-13 * std::sqrt(ddot(f, f))) << "amplitude " << amplitude;
+      EXPECT_GT(trace(s), 0);
+      // And the SVD's rotation where that is accurate (its error grows with cond^2).
+      const Mat3 diff = r - u * transpose(v);
+      if (sigma[0] < 100 * sigma[2]) {
+        EXPECT_LT(std::sqrt(ddot(diff, diff)), 1e-10) << "amplitude " << amplitude;
+      }
+      ++compared;
+    }
+  EXPECT_GT(compared, 700);
+  EXPECT_GT(declined, 10);
 }
 
 TEST(Constitutive, SvdReconstructsInvertedDeformation) {

@@ -106,7 +106,8 @@ template <class Shape> void check_fit(ShapeFunction shape) {
   EXPECT_FALSE(fit_grid_to_particles(grid, shape, both)); // nothing moved
   EXPECT_EQ(grid.layout_version, version);
 
-  // Ids are lexicographic in (i, j, k) and node_index inverts node_ijk.
+  // Ids are lexicographic in (i, j, k), consecutive along z, and node_index inverts
+  // node_ijk.
   long long previous = -1;
   for (int id = 0; id < grid.node_count(); ++id) {
     int i, j, k;
@@ -116,6 +117,10 @@ template <class Shape> void check_fit(ShapeFunction shape) {
     previous = dense;
     EXPECT_EQ(grid.node_index(i, j, k), id);
     EXPECT_EQ(grid.find_node(i, j, k), id);
+    const int next = grid.find_node(i, j, k + 1); // z-lines run on across blocks
+    if (next >= 0) {
+      EXPECT_EQ(next, id + 1);
+    }
   }
   EXPECT_EQ(grid.find_node(0, 15, 15), -1); // between the clusters' x ranges: inactive
   EXPECT_EQ(grid.find_node(-1, 5, 5), -1);
