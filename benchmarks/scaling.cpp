@@ -7,10 +7,11 @@
 // particle_steps_per_second particle-products per second).
 //   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic]
 //           [--n-grid N] [--grid sparse|dense] [--kernel residual|jacobian_product|assembly]
-//           [--order filled|shuffled] --kokkos-threads=T
+//           [--order sorted|filled|shuffled|shuffled_sorted] --kokkos-threads=T
 // --n-grid keeps the cell size and the body and enlarges the domain around them;
-// --order shuffled puts the particles in random order (as a 3DGS model's may be)
-// instead of the filling's spatially coherent one.
+// --order: sorted (the default: grid-block order), filled (the filling's order, not
+// sorted), shuffled (random, as a 3DGS model's may be, not sorted), shuffled_sorted
+// (random, then sorted as a run does it).
 #include "benchmarks/bench_common.hpp"
 #include "core/thread_placement.hpp"
 #include "solvers/integrator_factory.hpp"
@@ -141,11 +142,12 @@ int main(int argc, char** argv) {
       (positional++ == 0 ? target = std::atof(argv[i]) : steps = std::atoi(argv[i]));
     else
       rest.push_back(argv[i]);
-  const bench::Flags flags(static_cast<int>(rest.size()), rest.data(),
-                           {"integrator", "dt", "scatter", "n-grid", "grid", "kernel", "order"},
-                           "PARTICLES [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter "
-                           "coloured|atomic] [--n-grid N] [--grid sparse|dense] [--kernel "
-                           "residual|jacobian_product|assembly] [--order filled|shuffled] [--kokkos-threads=T]");
+  const bench::Flags flags(
+      static_cast<int>(rest.size()), rest.data(),
+      {"integrator", "dt", "scatter", "n-grid", "grid", "kernel", "order"},
+      "PARTICLES [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter "
+      "coloured|atomic] [--n-grid N] [--grid sparse|dense] [--kernel "
+      "residual|jacobian_product|assembly] [--order sorted|filled|shuffled|shuffled_sorted] [--kokkos-threads=T]");
   if (target <= 0 || steps <= 0) flags.fail("PARTICLES and STEPS must be positive");
   try {
     const double n_grid = flags.number("n-grid", 0);
@@ -166,12 +168,15 @@ int main(int argc, char** argv) {
     const std::string scatter = flags.get("scatter", "coloured");
     if (scatter != "coloured" && scatter != "atomic") flags.fail("--scatter must be coloured or atomic");
     scene.atomic_scatter = scatter == "atomic";
+    const std::string order = flags.get("order", "sorted");
+    if (order != "sorted" && order != "filled" && order != "shuffled" && order != "shuffled_sorted")
+      flags.fail("--order must be sorted, filled, shuffled or shuffled_sorted");
+    scene.sort_particles = order == "sorted";
     validate_scene(scene);
     SimulationState state(scene);
     stretch(state.particles, scene.shapes.front());
-    const std::string order = flags.get("order", "filled");
-    if (order != "filled" && order != "shuffled") flags.fail("--order must be filled or shuffled");
-    if (order == "shuffled") shuffle(state.particles);
+    if (order == "shuffled" || order == "shuffled_sorted") shuffle(state.particles);
+    if (order == "shuffled_sorted") state.sort_particles();
     std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
     const double dt = scene.substep_dt;
     integrator->step(0.0, dt); // warm-up: first touch of the grid, solver set-up

@@ -22,6 +22,10 @@ void Particles::allocate(int n, int n_colour) {
   external_force = decltype(external_force)("particles.external_force", n);
   prescribed = decltype(prescribed)("particles.prescribed", n);
   prescribed_velocity = decltype(prescribed_velocity)("particles.prescribed_velocity", n);
+  id = decltype(id)("particles.id", n);
+  auto ids = id;
+  Kokkos::parallel_for(
+      "ipg::particle_ids", Kokkos::RangePolicy<ExecSpace>(0, n), KOKKOS_LAMBDA(const int p) { ids(p) = p; });
 }
 
 namespace {
@@ -64,6 +68,7 @@ void Particles::permute(const DeviceView<int*>& order) {
   permute_view(external_force, order);
   permute_view(prescribed, order);
   permute_view(prescribed_velocity, order);
+  permute_view(id, order);
 }
 
 } // namespace ipg

@@ -25,9 +25,12 @@ struct Particles {
   // Prescribed motion (enforce_particle_translation): flag and velocity, per step.
   DeviceView<int*> prescribed;
   DeviceView<double* [3]> prescribed_velocity;
+  // The particle's index in the input (the scene's filling or the model): particles are
+  // stored in grid-block order for the kernels, outputs are written in input order.
+  DeviceView<int*> id;
 
   void allocate(int n, int n_colour = 3);
-  // Reorders every per-particle array: particle q becomes the old particle order(q).
+  // Reorders every per-particle array (id too): particle q becomes the old particle order(q).
   void permute(const DeviceView<int*>& order);
 };
 

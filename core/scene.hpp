@@ -179,6 +179,8 @@ struct SceneDescription {
   // Every grid block active (a dense grid, for comparisons) instead of the blocks the
   // particles reach.
   bool dense_grid = false;
+  // Particles stored in grid-block order at the start (outputs stay in input order).
+  bool sort_particles = true;
   // Physics
   Vec3d gravity{0, 0, 0};
   double grid_v_damping_scale = 1.1; // >= 1: no damping

@@ -5,6 +5,7 @@
 #include "core/summary_writer.hpp"
 #include "solvers/integrator_factory.hpp"
 #include "solvers/simulation_state.hpp"
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -73,18 +74,31 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
 
 } // namespace
 
+namespace {
+// A host copy of a per-particle View with particle p moved to row id(p).
+template <class View, class Ids> auto in_input_order(const View& view, const Ids& id) {
+  const auto stored = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
+  auto out = Kokkos::create_mirror(stored); // a separate allocation, same extents
+  const std::size_t row = stored.extent(0) > 0 ? stored.size() / stored.extent(0) : 0;
+  for (std::size_t q = 0; q < stored.extent(0); ++q)
+    std::copy_n(stored.data() + q * row, row, out.data() + static_cast<std::size_t>(id(q)) * row);
+  return out;
+}
+} // namespace
+
 void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
                        FrameWriter* frames, ModelFrameWriter* ply) {
   if (ply) ply->write(state, index);
   if (!frames && !state.scene.output.render_png) return;
   const Particles& p = state.particles;
-  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-  auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.v);
-  auto f = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.F);
-  auto cov0 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.cov0);
-  auto mass = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.mass);
-  auto vol0 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.volume0);
-  auto material = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.material);
+  const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
+  const auto x = in_input_order(p.x, id);
+  const auto v = in_input_order(p.v, id);
+  const auto f = in_input_order(p.F, id);
+  const auto cov0 = in_input_order(p.cov0, id);
+  const auto mass = in_input_order(p.mass, id);
+  const auto vol0 = in_input_order(p.volume0, id);
+  const auto material = in_input_order(p.material, id);
   // The Gaussian's covariance follows the deformation: cov = F cov0 F^T; the current
   // volume is J V0.
   std::vector<double> cov(9 * p.count), volume(p.count);
@@ -114,8 +128,8 @@ void write_state_frame(const SimulationState& state, const std::string& out_dir,
   frame.material = material.data();
   if (frames) frames->write(frame);
   if (state.scene.output.render_png) {
-    auto colour = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.colour);
-    auto opacity = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.opacity);
+    const auto colour = in_input_order(p.colour, id);
+    const auto opacity = in_input_order(p.opacity, id);
     SplatInput splats;
     splats.count = p.count;
     splats.x = x.data();

@@ -15,6 +15,7 @@ SimulationState::SimulationState(const SceneDescription& description, bool verbo
   }
   particles = set.particles;
   materials = set.materials;
+  if (scene.sort_particles) sort_particles();
   boundaries = std::make_unique<BoundaryRuntime>(scene, particles);
   gravity = vec3(scene.gravity[0], scene.gravity[1], scene.gravity[2]);
 }
@@ -33,6 +34,18 @@ double SimulationState::cfl_dt() const {
 } // namespace ipg
 
 namespace ipg {
+
+void SimulationState::sort_particles() {
+  fit_grid_to_particles(grid, scene.shape_function, particles);
+  bin_particles(grid, particles, materials, bins); // material ranges stay where they are
+  particles.permute(bins.order);
+  if (model) {
+    auto order = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins.order);
+    const std::vector<int> seed = model->particle_seed;
+    for (int q = 0; q < particles.count; ++q)
+      model->particle_seed[q] = seed[order(q)];
+  }
+}
 
 const ParticleBins* SimulationState::fit_grid() {
   if (!scene.dense_grid)

@@ -29,6 +29,11 @@ struct SimulationState {
   double max_wave_speed() const;
   // CFL-limited explicit step: cfl * h / (c + |v|_max).
   double cfl_dt() const;
+  // Stores the particles in the order the coloured scatter visits them (material range,
+  // then grid block, input order within a block), so that P2G reads memory in order;
+  // particles.id keeps each one's input index. The constructor does it before the
+  // boundary conditions select particles (sorting later would need those remapped).
+  void sort_particles();
   // Fits the sparse grid (and the grid fields) to the particles where they are now and
   // bins them for the coloured P2G; returns the bins to pass to p2g_apic (null when the
   // scene asks for the atomic scatter). Every step starts with it.

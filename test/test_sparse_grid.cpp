@@ -1,11 +1,14 @@
 // The sparse grid: which blocks are active, how nodes are numbered, and that leaving
 // the empty space out changes no trajectory.
+#include "core/frame_writer.hpp"
 #include "kernels/bspline.hpp"
 #include "solvers/explicit_solver.hpp"
 #include "solvers/integrator_factory.hpp"
+#include "solvers/simulation.hpp"
 #include "test/test_helpers.hpp"
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <gtest/gtest.h>
 #include <set>
 #include <tuple>
@@ -45,9 +48,15 @@ void shift_particles(Particles& p, const Vec3& by) {
   Kokkos::deep_copy(p.x, x);
 }
 
+// Positions in input order (particle ids).
 std::vector<double> positions(const Particles& p) {
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-  return std::vector<double>(x.data(), x.data() + 3 * p.count);
+  auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
+  std::vector<double> out(3 * p.count);
+  for (int q = 0; q < p.count; ++q)
+    for (int d = 0; d < 3; ++d)
+      out[3 * id(q) + d] = x(q, d);
+  return out;
 }
 
 double max_relative_difference(const std::vector<double>& a, const std::vector<double>& b) {
@@ -76,8 +85,9 @@ SceneDescription moving_cube(Integrator integrator) {
   return scene;
 }
 
-std::tuple<std::vector<double>, long long> run(SceneDescription scene, bool dense, int steps) {
+std::tuple<std::vector<double>, long long> run(SceneDescription scene, bool dense, int steps, bool sorted = true) {
   scene.dense_grid = dense;
+  scene.sort_particles = sorted;
   SimulationState state(scene);
   std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
   for (int n = 0; n < steps; ++n) {
@@ -144,27 +154,77 @@ INSTANTIATE_TEST_SUITE_P(Shapes, SparseGrid,
                          ::testing::Values(ShapeFunction::QuadraticBSpline, ShapeFunction::CubicBSpline));
 
 // Same particles, same order of every sum: the sparse run equals the dense one.
-TEST(SparseGridRun, ExplicitTrajectoryEqualsDenseGrid) {
-  const SceneDescription scene = moving_cube(Integrator::Explicit);
+// The default run (sparse grid, particles sorted into block order) against a dense
+// grid with the particles in input order, compared particle id by particle id.
+void expect_same_trajectory(Integrator integrator, const char* label) {
+  const SceneDescription scene = moving_cube(integrator);
   const auto [sparse, sparse_layouts] = run(scene, false, 100);
-  const auto [dense, dense_layouts] = run(scene, true, 100);
+  const auto [dense, dense_layouts] = run(scene, true, 100, false);
+  const auto [unsorted, unsorted_layouts] = run(scene, false, 100, false);
   const double difference = max_relative_difference(dense, sparse);
-  std::printf("explicit, 100 steps: max relative position difference %.3e, %lld sparse layouts\n", difference,
-              sparse_layouts);
+  std::printf("%s, 100 steps: max relative position difference %.3e against dense unsorted, %.3e against "
+              "sparse unsorted; %lld sparse layouts\n",
+              label, difference, max_relative_difference(unsorted, sparse), sparse_layouts);
   EXPECT_GT(sparse_layouts, 3); // the body did cross blocks
   EXPECT_EQ(dense_layouts, 1);
+  EXPECT_EQ(unsorted_layouts, sparse_layouts);
   EXPECT_LE(difference, 1e-12);
+  EXPECT_LE(max_relative_difference(unsorted, sparse), 1e-12);
 }
 
-TEST(SparseGridRun, ImplicitTrajectoryEqualsDenseGrid) {
-  const SceneDescription scene = moving_cube(Integrator::Implicit);
-  const auto [sparse, sparse_layouts] = run(scene, false, 100);
-  const auto [dense, dense_layouts] = run(scene, true, 100);
-  const double difference = max_relative_difference(dense, sparse);
-  std::printf("implicit, 100 steps: max relative position difference %.3e, %lld sparse layouts\n", difference,
-              sparse_layouts);
-  EXPECT_GT(sparse_layouts, 3);
-  EXPECT_LE(difference, 1e-12);
+TEST(SparseGridRun, ExplicitTrajectoryEqualsDenseUnsortedRun) {
+  expect_same_trajectory(Integrator::Explicit, "explicit");
+}
+
+TEST(SparseGridRun, ImplicitTrajectoryEqualsDenseUnsortedRun) {
+  expect_same_trajectory(Integrator::Implicit, "implicit");
+}
+
+// Sorting stores the particles block by block and keeps every particle's id.
+TEST(SparseGridRun, SortingIsAPermutationInBlockOrder) {
+  SceneDescription scene = moving_cube(Integrator::Explicit);
+  SimulationState sorted(scene);
+  scene.sort_particles = false;
+  const SimulationState unsorted(scene);
+  EXPECT_EQ(positions(sorted.particles), positions(unsorted.particles)); // same particles per id
+  auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), sorted.particles.id);
+  std::vector<int> ids(id.data(), id.data() + id.extent(0));
+  std::sort(ids.begin(), ids.end());
+  for (int q = 0; q < static_cast<int>(ids.size()); ++q)
+    ASSERT_EQ(ids[q], q);
+  // Stored order: the bins of the sorted particles are the identity.
+  sorted.fit_grid();
+  auto order = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), sorted.bins.order);
+  int out_of_place = 0;
+  for (int q = 0; q < sorted.particles.count; ++q)
+    out_of_place += order(q) != q;
+  EXPECT_EQ(out_of_place, 0);
+  int moved = 0;
+  for (int q = 0; q < sorted.particles.count; ++q)
+    moved += id(q) != q;
+  EXPECT_GT(moved, sorted.particles.count / 2); // the filling's order is not block order
+}
+
+// Frames are written in input order, whatever order the particles are stored in.
+TEST(SparseGridRun, FramesAreWrittenInInputOrder) {
+  SceneDescription scene = moving_cube(Integrator::Explicit);
+  scene.frame_num = 0; // frame 0 only: the initial state
+  scene.sort_particles = false;
+  const SimulationState input_order(scene);
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), input_order.particles.x);
+  scene.sort_particles = true;
+  const std::string out = (std::filesystem::temp_directory_path() / "ipg_sparse_grid_frames").string();
+  std::filesystem::remove_all(out);
+  RunOptions options;
+  options.out_dir = out;
+  options.progress = false;
+  run_simulation(scene, options);
+  const FrameRead frame = read_frame(out + "/frames/frame_000000.h5");
+  ASSERT_EQ(frame.x.size(), 3u * input_order.particles.count);
+  for (int q = 0; q < input_order.particles.count; ++q)
+    for (int d = 0; d < 3; ++d)
+      ASSERT_EQ(frame.x[3 * q + d], x(q, d)) << "particle " << q;
+  std::filesystem::remove_all(out);
 }
 
 // A fast body flying into space no particle has touched: the blocks it enters are
