@@ -38,6 +38,7 @@ struct Grid {
   Grid(int cells, double domain);
 
   KOKKOS_INLINE_FUNCTION int node_count() const { return active_blocks * kBlockNodes; }
+  int block_count() const { return blocks_per_axis * blocks_per_axis * blocks_per_axis; }
   KOKKOS_INLINE_FUNCTION int block_id(int bi, int bj, int bk) const {
     return (bi * blocks_per_axis + bj) * blocks_per_axis + bk;
   }

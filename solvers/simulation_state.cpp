@@ -50,7 +50,7 @@ void SimulationState::sort_particles() {
 const ParticleBins* SimulationState::fit_grid() {
   if (!scene.dense_grid)
     fit_grid_to_particles(grid, scene.shape_function, particles);
-  else if (grid.active_blocks == 0)
+  else if (grid.active_blocks != grid.block_count())
     grid.activate_all();
   fields.fit(grid);
   if (scene.atomic_scatter) return nullptr;

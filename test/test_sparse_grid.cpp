@@ -203,6 +203,13 @@ TEST(SparseGridRun, SortingIsAPermutationInBlockOrder) {
   for (int q = 0; q < sorted.particles.count; ++q)
     moved += id(q) != q;
   EXPECT_GT(moved, sorted.particles.count / 2); // the filling's order is not block order
+
+  // A dense run stays dense although sorting fitted the grid to the particles.
+  scene.sort_particles = true;
+  scene.dense_grid = true;
+  SimulationState dense(scene);
+  dense.fit_grid();
+  EXPECT_EQ(dense.grid.active_blocks, dense.grid.block_count());
 }
 
 // Frames are written in input order, whatever order the particles are stored in.
