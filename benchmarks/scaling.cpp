@@ -1,6 +1,7 @@
 // Wall time per step of either integrator for a falling, expanding jelly cube of about N
 // particles, with the thread count Kokkos was given; or (--kernel) the time of one
-// implicit residual, matrix-free Jacobian product or tangent assembly, per particle. Prints one CSV row:
+// implicit residual, matrix-free Jacobian product or tangent assembly, per particle.
+// Prints one CSV row:
 //   integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres,
 //   n_grid,grid,active_nodes,peak_rss_mb
 // (with --kernel: integrator is the kernel's name, steps the applications and
@@ -75,8 +76,6 @@ void stretch(Particles& particles, const ShapeSource& cube) {
   Kokkos::deep_copy(particles.C, C);
 }
 
-} // namespace
-
 void shuffle(Particles& particles) {
   std::vector<int> order(particles.count);
   std::iota(order.begin(), order.end(), 0);
@@ -96,8 +95,8 @@ double peak_rss_mb() {
 }
 
 // Seconds per application of the residual, the exact matrix-free product or the
-// assembly of the exact tangent (free-DOF layout), at the
-// state after one step (so that F and the tangents are not trivial).
+// assembly of the exact tangent (free-DOF layout), at the state after one step (so
+// that F and the tangents are not trivial).
 double time_kernel(SimulationState& state, const std::string& kernel, int applications, double dt) {
   PhaseTimers timers;
   NewmarkProblem problem(state, timers);
@@ -129,6 +128,8 @@ double time_kernel(SimulationState& state, const std::string& kernel, int applic
   Kokkos::fence();
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / applications;
 }
+
+} // namespace
 
 int main(int argc, char** argv) {
   ipg::apply_default_thread_placement(argv);
