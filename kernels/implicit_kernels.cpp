@@ -503,8 +503,7 @@ void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particl
         scatter_add<decltype(atomic)::value>(w(node), stiffness * dot(g, g));
       });
     };
-    for (std::size_t m = 0; m < materials.size(); ++m)
-      for_each_scattering("ipg::paper_diagonal", bins, static_cast<int>(m), materials[m], body);
+    for_all_scattering("ipg::paper_diagonal", bins, materials, body);
   });
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
@@ -542,8 +541,7 @@ void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const
           }
       });
     };
-    for (std::size_t m = 0; m < materials.size(); ++m)
-      for_each_scattering("ipg::block_diagonal", bins, static_cast<int>(m), materials[m], body);
+    for_all_scattering("ipg::block_diagonal", bins, materials, body);
   });
   auto mass = ig.mass;
   auto dof = ig.dof;
@@ -746,8 +744,7 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
         }
       }
     };
-    for (std::size_t m = 0; m < materials.size(); ++m)
-      for_each_scattering("ipg::assemble_hessian", bins, static_cast<int>(m), materials[m], body);
+    for_all_scattering("ipg::assemble_hessian", bins, materials, body);
   });
   // Mass term on the diagonal (node blocks: also on the decoupled fixed components).
   auto free_nodes = ig.free_nodes;

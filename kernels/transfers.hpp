@@ -91,6 +91,14 @@ void for_each_scattering(const char* label, const ParticleBins* bins, int range_
   }
 }
 
+// for_each_scattering over every material range, for bodies that need no material model.
+template <class Body>
+void for_all_scattering(const char* label, const ParticleBins* bins, const std::vector<MaterialRange>& materials,
+                        const Body& body) {
+  for (std::size_t m = 0; m < materials.size(); ++m)
+    for_each_scattering(label, bins, static_cast<int>(m), materials[m], body);
+}
+
 // for_each_scattering with a minimum and a sum reduced over the particles:
 // body(atomic, p, min, sum).
 template <class Body>
