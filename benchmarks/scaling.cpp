@@ -6,7 +6,7 @@
 //   n_grid,grid,active_nodes,peak_rss_mb
 // (with --kernel: integrator is the kernel's name, steps the applications and
 // particle_steps_per_second particle-products per second).
-//   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic]
+//   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic|scatter_view]
 //           [--n-grid N] [--grid sparse|dense] [--kernel residual|jacobian_product|assembly]
 //           [--order sorted|filled|shuffled|shuffled_sorted] --kokkos-threads=T
 // --n-grid keeps the cell size and the body and enlarges the domain around them;
@@ -147,7 +147,7 @@ int main(int argc, char** argv) {
       static_cast<int>(rest.size()), rest.data(),
       {"integrator", "dt", "scatter", "n-grid", "grid", "kernel", "order"},
       "PARTICLES [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter "
-      "coloured|atomic] [--n-grid N] [--grid sparse|dense] [--kernel "
+      "coloured|atomic|scatter_view] [--n-grid N] [--grid sparse|dense] [--kernel "
       "residual|jacobian_product|assembly] [--order sorted|filled|shuffled|shuffled_sorted] [--kokkos-threads=T]");
   if (target <= 0 || steps <= 0) flags.fail("PARTICLES and STEPS must be positive");
   try {
@@ -167,8 +167,9 @@ int main(int argc, char** argv) {
     }
     scene.substep_dt = flags.number("dt", scene.integrator == Integrator::Explicit ? 1e-4 : 1e-3);
     const std::string scatter = flags.get("scatter", "coloured");
-    if (scatter != "coloured" && scatter != "atomic") flags.fail("--scatter must be coloured or atomic");
-    scene.atomic_scatter = scatter == "atomic";
+    if (scatter != "coloured" && scatter != "atomic" && scatter != "scatter_view")
+      flags.fail("--scatter must be coloured, atomic or scatter_view");
+    scene.scatter = scatter;
     const std::string order = flags.get("order", "sorted");
     if (order != "sorted" && order != "filled" && order != "shuffled" && order != "shuffled_sorted")
       flags.fail("--order must be sorted, filled, shuffled or shuffled_sorted");

@@ -174,8 +174,10 @@ struct SceneDescription {
   int n_grid = 50;
   double grid_lim = 2.0;
   ShapeFunction shape_function = ShapeFunction::QuadraticBSpline;
-  // P2G: coloured blocks without atomics (the default: measured faster), or atomics.
-  bool atomic_scatter = false;
+  // How particle passes scatter to nodes: "coloured" (block colours without atomics; the
+  // default, measured fastest), "atomic", or "scatter_view" (P2G through Kokkos'
+  // ScatterView, the other passes atomic); the last two for comparison.
+  std::string scatter = "coloured";
   // Every grid block active (a dense grid, for comparisons) instead of the blocks the
   // particles reach.
   bool dense_grid = false;

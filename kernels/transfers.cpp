@@ -2,6 +2,7 @@
 #include "kernels/bspline.hpp"
 #include "kernels/constitutive.hpp"
 #include "kernels/view_access.hpp"
+#include <Kokkos_ScatterView.hpp>
 
 namespace ipg {
 namespace {
@@ -31,7 +32,10 @@ template <class Shape, class Model> struct P2GParticle {
         gm(fields.mass), gpm(fields.prescribed_mass), gp(fields.momentum), gf(fields.force),
         ga(fields.acceleration), gpp(fields.prescribed_momentum) {}
 
-  template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter(const int p) const {
+  template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter(const int p) const { scatter<Atomic>(p, *this); }
+
+  // Scatters into t.gm, t.gp, ... (this particle's own fields, or ScatterView accessors).
+  template <bool Atomic, class Targets> KOKKOS_INLINE_FUNCTION void scatter(const int p, const Targets& t) const {
     const Vec3 xp = row3(x, p);
     const Stencil<Shape> st(xp, grid.inv_h);
     const double mp = mass(p);
@@ -53,33 +57,75 @@ template <class Shape, class Model> struct P2GParticle {
           const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
                                (st.base[2] + k) * grid.h - xp[2]);
           const Vec3 affine = vp + cp * dx;
-          scatter_add<Atomic>(gm(node), w * mp);
+          scatter_add<Atomic>(t.gm(node), w * mp);
           for (int d = 0; d < 3; ++d)
-            scatter_add<Atomic>(gp(node, d), w * mp * affine[d]);
+            scatter_add<Atomic>(t.gp(node, d), w * mp * affine[d]);
           if (options.stress_force || options.external_force) {
             Vec3 f = zero_vec3();
             if (options.stress_force) f = stress_term * st.gradient(i, j, k);
             if (options.external_force) f = f + w * row3(fext, p);
             for (int d = 0; d < 3; ++d)
-              scatter_add<Atomic>(gf(node, d), f[d]);
+              scatter_add<Atomic>(t.gf(node, d), f[d]);
           }
           if (options.acceleration)
             for (int d = 0; d < 3; ++d)
-              scatter_add<Atomic>(ga(node, d), w * mp * a(p, d));
+              scatter_add<Atomic>(t.ga(node, d), w * mp * a(p, d));
           if (is_prescribed) {
-            scatter_add<Atomic>(gpm(node), w * mp);
+            scatter_add<Atomic>(t.gpm(node), w * mp);
             for (int d = 0; d < 3; ++d)
-              scatter_add<Atomic>(gpp(node, d), w * mp * pv(p, d));
+              scatter_add<Atomic>(t.gpp(node, d), w * mp * pv(p, d));
           }
         }
       }
   }
 };
 
+template <class M, class V> struct P2GTargets {
+  M gm, gpm;
+  V gp, gf, ga, gpp;
+};
+
+// The first `count` entries of a node field, as a View ScatterView accepts.
+template <class T> auto leading(const DeviceView<T>& view, int count) {
+  return Kokkos::View<T, Kokkos::LayoutRight, MemSpace, Kokkos::MemoryUnmanaged>(view.data(), count);
+}
+
+template <class Shape, class Model>
+void p2g_scatter_view(const P2GParticle<Shape, Model>& body, const MaterialRange& range, GridFields& fields,
+                      const P2GOptions& options) {
+  using namespace Kokkos::Experimental;
+  const int n = fields.nodes, forces = options.stress_force || options.external_force ? n : 0;
+  const int accelerations = options.acceleration ? n : 0, prescribed = options.prescribed ? n : 0;
+  auto mass = leading(fields.mass, n), pmass = leading(fields.prescribed_mass, prescribed);
+  auto momentum = leading(fields.momentum, n), force = leading(fields.force, forces);
+  auto acceleration = leading(fields.acceleration, accelerations);
+  auto pmomentum = leading(fields.prescribed_momentum, prescribed);
+  auto s_gm = create_scatter_view(mass), s_gpm = create_scatter_view(pmass);
+  auto s_gp = create_scatter_view(momentum), s_gf = create_scatter_view(force);
+  auto s_ga = create_scatter_view(acceleration), s_gpp = create_scatter_view(pmomentum);
+  Kokkos::parallel_for(
+      "ipg::p2g_apic_scatter_view", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
+      KOKKOS_LAMBDA(const int p) {
+        const P2GTargets<decltype(s_gm.access()), decltype(s_gp.access())> t{
+            s_gm.access(), s_gpm.access(), s_gp.access(), s_gf.access(), s_ga.access(), s_gpp.access()};
+        body.template scatter<false>(p, t);
+      });
+  contribute(mass, s_gm);
+  contribute(pmass, s_gpm);
+  contribute(momentum, s_gp);
+  contribute(force, s_gf);
+  contribute(acceleration, s_ga);
+  contribute(pmomentum, s_gpp);
+}
+
 template <class Shape, class Model>
 void p2g_range(const Grid grid, const Particles& particles, int range_index, const MaterialRange& range,
                GridFields& fields, const P2GOptions options, const ParticleBins* bins) {
   const P2GParticle<Shape, Model> body(grid, particles, fields, options);
+  if (!bins && options.scatter_view) {
+    p2g_scatter_view(body, range, fields, options);
+    return;
+  }
   for_each_scattering(
       "ipg::p2g_apic", bins, range_index, range,
       KOKKOS_LAMBDA(auto atomic, const int p) { body.template scatter<decltype(atomic)::value>(p); });

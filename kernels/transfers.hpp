@@ -17,6 +17,9 @@ struct P2GOptions {
   bool acceleration = false;   // implicit: m_I a_I = sum w m_p a_p
   bool prescribed = false;     // enforce_particle_translation is active
   bool apic = true;            // false: PIC (C ignored)
+  // Without bins: Kokkos' ScatterView (a private copy of the node fields per thread,
+  // summed afterwards) instead of atomics; kept for comparison.
+  bool scatter_view = false;
 };
 
 // Activates exactly the grid blocks that the particles' stencils reach at their
@@ -47,8 +50,9 @@ struct ParticleBins {
 void bin_particles(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
                    ParticleBins& bins);
 
-// Adds v into a node field entry, atomically when other threads may write it.
-template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter_add(double& target, double v) {
+// Adds v into a node field entry (or a ScatterView's proxy for it), atomically when
+// other threads may write it.
+template <bool Atomic, class Target> KOKKOS_INLINE_FUNCTION void scatter_add(Target&& target, double v) {
   if constexpr (Atomic)
     Kokkos::atomic_add(&target, v);
   else

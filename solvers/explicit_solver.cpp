@@ -36,6 +36,7 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
   options.stress_force = true;
   options.external_force = particle_state.impulse;
   options.prescribed = particle_state.prescribed;
+  options.scatter_view = s.scene.scatter == "scatter_view";
   const ParticleBins* bins;
   {
     auto timer = timers_.scope("grid_fit");

@@ -53,7 +53,7 @@ const ParticleBins* SimulationState::fit_grid() {
   else if (grid.active_blocks != grid.block_count())
     grid.activate_all();
   fields.fit(grid);
-  if (scene.atomic_scatter) return nullptr;
+  if (scene.scatter != "coloured") return nullptr;
   bin_particles(grid, particles, materials, bins);
   return &bins;
 }

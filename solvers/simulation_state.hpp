@@ -36,7 +36,7 @@ struct SimulationState {
   void sort_particles();
   // Fits the sparse grid (and the grid fields) to the particles where they are now and
   // bins them for the coloured P2G; returns the bins to pass to p2g_apic (null when the
-  // scene asks for the atomic scatter). Every step starts with it.
+  // scene asks for another scatter). Every step starts with it.
   const ParticleBins* fit_grid();
 };
 

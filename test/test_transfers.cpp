@@ -103,7 +103,7 @@ TEST_P(Transfers, TransfersConserveAngularMomentum) {
   }
 }
 
-// The coloured, atomic-free P2G scatters what the atomic one does (two material
+// The coloured, atomic-free P2G (and the ScatterView one) scatters what the atomic one does (two material
 // ranges, stresses and external forces on, a grid whose blocks do not divide it), and
 // the bins are a stable permutation: every particle once, in its own block, in index
 // order within it.
@@ -137,8 +137,9 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
   ranges[0].end = ranges[1].begin = 1200;
   ranges[1].model = ElasticModel::NeoHookean;
 
-  GridFields atomic = fitted_fields(grid, GetParam(), p), coloured;
+  GridFields atomic = fitted_fields(grid, GetParam(), p), coloured, scattered;
   coloured.fit(grid);
+  scattered.fit(grid);
   ParticleBins bins;
   bin_particles(grid, p, ranges, bins);
   const int blocks = grid.active_blocks, nb = grid.blocks_per_axis;
@@ -179,8 +180,12 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
   options.external_force = true;
   clear_grid(atomic, options);
   clear_grid(coloured, options);
+  clear_grid(scattered, options);
   p2g_apic(grid, GetParam(), p, ranges, atomic, options);
   p2g_apic(grid, GetParam(), p, ranges, coloured, options, &bins);
+  P2GOptions scatter_view = options;
+  scatter_view.scatter_view = true;
+  p2g_apic(grid, GetParam(), p, ranges, scattered, scatter_view);
   auto compare = [](auto a_view, auto b_view, const char* what) {
     auto a = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), a_view);
     auto b = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), b_view);
@@ -195,6 +200,9 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
   compare(atomic.mass, coloured.mass, "mass");
   compare(atomic.momentum, coloured.momentum, "momentum");
   compare(atomic.force, coloured.force, "force");
+  compare(atomic.mass, scattered.mass, "ScatterView mass");
+  compare(atomic.momentum, scattered.momentum, "ScatterView momentum");
+  compare(atomic.force, scattered.force, "ScatterView force");
 }
 
 INSTANTIATE_TEST_SUITE_P(Shapes, Transfers,
