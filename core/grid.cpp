@@ -11,12 +11,6 @@ template <class View> auto head(const View& view, int count) {
   return Kokkos::subview(view, std::make_pair(0, count));
 }
 
-// Capacity with headroom, so that a body growing block by block does not reallocate
-// at every step.
-int grown(int needed) {
-  return needed + needed / 4 + 8;
-}
-
 } // namespace
 
 Grid::Grid(int cells, double domain)
@@ -57,7 +51,7 @@ bool Grid::end_marking() {
       },
       count);
   if (count > capacity) {
-    slot_block = DeviceView<int*>("grid.slot_block", grown(count));
+    slot_block = DeviceView<int*>("grid.slot_block", grown_capacity(count));
     list = slot_block;
     Kokkos::parallel_for(
         "ipg::grid_list_blocks", Kokkos::RangePolicy<ExecSpace>(0, static_cast<int>(table.extent(0))),
@@ -132,7 +126,7 @@ void GridFields::fit(const Grid& grid) {
   nodes = grid.node_count();
   const int have = static_cast<int>(mass.extent(0));
   if (have >= nodes && have <= 2 * nodes + Grid::kBlockNodes) return;
-  const int n = grown(nodes);
+  const int n = grown_capacity(nodes);
   mass = decltype(mass)("grid.mass", n);
   momentum = decltype(momentum)("grid.momentum", n);
   force = decltype(force)("grid.force", n);

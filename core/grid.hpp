@@ -95,6 +95,12 @@ private:
   void rebuild_layout();
 };
 
+// Capacity for `needed` entries with headroom, so that a body growing block by block
+// does not reallocate node fields at every step.
+inline int grown_capacity(int needed) {
+  return needed + needed / 4 + Grid::kBlockNodes;
+}
+
 // Grid fields, all of length >= the grid's node_count() (`nodes` of them in use).
 struct GridFields {
   int nodes = 0;

@@ -55,7 +55,7 @@ void zero_free_entries(const ImplicitGrid& ig, const DeviceView<double* [3]>& fi
 
 void ImplicitGrid::fit(const Grid& grid) {
   if (static_cast<int>(dof.extent(0)) >= grid.node_count()) return;
-  const int n = grid.node_count() + grid.node_count() / 4 + Grid::kBlockNodes;
+  const int n = grown_capacity(grid.node_count());
   v_n = decltype(v_n)("implicit.v_n", n);
   a_n = decltype(a_n)("implicit.a_n", n);
   f_ext = decltype(f_ext)("implicit.f_ext", n);

@@ -72,9 +72,6 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   return j;
 }
 
-} // namespace
-
-namespace {
 // A host copy of a per-particle View with particle p moved to row id(p).
 template <class View, class Ids> auto in_input_order(const View& view, const Ids& id) {
   const auto stored = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
