@@ -2,6 +2,7 @@
 // Hyperelastic models: energy density Psi(F), first Piola-Kirchhoff stress
 // P = dPsi/dF and its differential dP = (dP/dF) : dF (the implicit solver's tangent).
 #include "core/math3.hpp"
+#include <type_traits>
 
 namespace ipg {
 
@@ -126,6 +127,60 @@ struct FixedCorotated {
                                                               double lambda) {
     return differential(linearise(f), df, mu, lambda);
   }
+  // The tangent from its eigensystem (Teran et al. 2005; Smith et al. 2019), each
+  // eigenvalue clamped at zero when `clamp`: the closed form of the positive-definite
+  // projection. In the frame of F = U Sigma V^T the nine eigenmatrices are U E V^T
+  // with E: three diagonal modes (eigenvectors of the 3x3 Hessian in sigma) and, per
+  // pair (i, j), the twist (E_ij - E_ji)/sqrt 2 with eigenvalue
+  // (psi_i + psi_j)/(s_i + s_j) and the shear (E_ij + E_ji)/sqrt 2 with
+  // (psi_i - psi_j)/(s_i - s_j) = 2 mu - lambda (J - 1) s_k, psi_i = dPsi/ds_i.
+  KOKKOS_INLINE_FUNCTION static void eigensystem_tangent(const Mat3& f, double mu, double lambda, bool clamp,
+                                                         double tangent[9][9]) {
+    Mat3 u, v;
+    Vec3 s;
+    svd3(f, u, s, v);
+    const double j = s[0] * s[1] * s[2];
+    const Vec3 others = vec3(s[1] * s[2], s[0] * s[2], s[0] * s[1]); // dJ/ds_i
+    Vec3 psi;
+    Mat3 hessian; // d2 Psi / ds_i ds_j
+    for (int i = 0; i < 3; ++i) {
+      psi[i] = 2.0 * mu * (s[i] - 1.0) + lambda * (j - 1.0) * others[i];
+      for (int k = 0; k < 3; ++k)
+        hessian.m[i][k] = lambda * others[i] * others[k] + (i == k ? 2.0 * mu : lambda * (j - 1.0) * s[3 - i - k]);
+    }
+    Vec3 scaling_eigenvalues;
+    Mat3 scaling_modes;
+    symmetric_eigen(hessian, scaling_eigenvalues, scaling_modes);
+    for (int a = 0; a < 9; ++a)
+      for (int b = 0; b < 9; ++b)
+        tangent[a][b] = 0;
+    // tangent += eigenvalue q q^T, q = vec(U E V^T) with E given by its entries.
+    auto add_mode = [&](double eigenvalue, const Mat3& e) {
+      if (clamp && eigenvalue < 0) eigenvalue = 0;
+      if (eigenvalue == 0) return;
+      const Mat3 q = u * e * transpose(v);
+      for (int a = 0; a < 9; ++a) {
+        const double qa = eigenvalue * q.m[a / 3][a % 3];
+        for (int b = 0; b < 9; ++b)
+          tangent[a][b] += qa * q.m[b / 3][b % 3];
+      }
+    };
+    for (int m = 0; m < 3; ++m)
+      add_mode(scaling_eigenvalues[m],
+               diagonal_mat3(vec3(scaling_modes.m[0][m], scaling_modes.m[1][m], scaling_modes.m[2][m])));
+    const double r = 1.0 / kmath::sqrt(2.0);
+    for (int i = 0; i < 3; ++i) {
+      const int k = (i + 1) % 3, l = (i + 2) % 3; // the pair (k, l), i the third index
+      double sum = s[k] + s[l];
+      if (kmath::fabs(sum) < 1e-12) sum = sum < 0 ? -1e-12 : 1e-12;
+      Mat3 twist = zero_mat3(), shear = zero_mat3();
+      twist.m[k][l] = r;
+      twist.m[l][k] = -r;
+      shear.m[k][l] = shear.m[l][k] = r;
+      add_mode((psi[k] + psi[l]) / sum, twist);
+      add_mode(2.0 * mu - lambda * (j - 1.0) * s[i], shear);
+    }
+  }
 };
 
 // Compressible neo-Hookean (the paper's table): defined for J > 0 only.
@@ -181,6 +236,21 @@ KOKKOS_INLINE_FUNCTION void stress_tangent(const Mat3& f, double mu, double lamb
       const double s = 0.5 * (tangent[a][b] + tangent[b][a]);
       tangent[a][b] = tangent[b][a] = s;
     }
+}
+
+KOKKOS_INLINE_FUNCTION void project_positive_definite(double a[9][9]);
+
+// The tangent projected onto the positive semi-definite cone: from the model's
+// closed-form eigensystem where it has one, else by Jacobi rotations of the 9x9.
+template <class Model>
+KOKKOS_INLINE_FUNCTION void projected_stress_tangent(const Mat3& f, double mu, double lambda,
+                                                     double tangent[9][9]) {
+  if constexpr (std::is_same_v<Model, FixedCorotated>) {
+    Model::eigensystem_tangent(f, mu, lambda, true, tangent);
+  } else {
+    stress_tangent<Model>(f, mu, lambda, tangent);
+    project_positive_definite(tangent);
+  }
 }
 
 // Clamp negative eigenvalues of a symmetric 9x9 matrix to zero (Teran et al. 2005's

@@ -412,13 +412,16 @@ void compute_tangents(const Particles& particles, const std::vector<MaterialRang
           "ipg::compute_tangents", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
           KOKKOS_LAMBDA(const int p) {
             double a[9][9];
-            stress_tangent<Model>(mat3_at(f_trial, p), mu(p), lambda(p), a);
-            if (project_spd) project_positive_definite(a);
+            const Mat3 f = mat3_at(f_trial, p);
+            if (project_spd)
+              projected_stress_tangent<Model>(f, mu(p), lambda(p), a);
+            else
+              stress_tangent<Model>(f, mu(p), lambda(p), a);
             for (int r = 0; r < 9; ++r)
               for (int c = 0; c < 9; ++c)
                 tangent(p, r, c) = a[r][c];
             if (!also_projected) return;
-            if (!project_spd) project_positive_definite(a);
+            if (!project_spd) projected_stress_tangent<Model>(f, mu(p), lambda(p), a);
             for (int r = 0; r < 9; ++r)
               for (int c = 0; c < 9; ++c)
                 projected(p, r, c) = a[r][c];

@@ -8,6 +8,7 @@
 #include <Tpetra_Operator.hpp>
 #include <chrono>
 #include <functional>
+#include <optional>
 #include <stdexcept>
 
 namespace ipg {
@@ -57,24 +58,48 @@ private:
   mutable TpetraVector work_;
 };
 
-// Any operator, its applications timed under one phase name.
+// Seconds per unit of work (a particle, a nonzero) of one kind of operation: a
+// measured mean once the operation has run, else a calibrated first guess.
+struct CostMeter {
+  double guess;
+  double seconds_per_unit = 0;
+  long samples = 0;
+  double estimate() const { return samples ? seconds_per_unit / samples : guess; }
+  void add(double seconds, double units) {
+    if (units <= 0) return;
+    seconds_per_unit += seconds / units;
+    ++samples;
+  }
+};
+
+// Any operator, its applications timed under one phase name (none if empty) and,
+// given a meter, recorded per unit of `units()` work.
 class TimedOperator : public TpetraOperator {
 public:
-  TimedOperator(Teuchos::RCP<TpetraOperator> inner, std::string phase, PhaseTimers& timers)
-      : inner_(std::move(inner)), phase_(std::move(phase)), timers_(timers) {}
+  TimedOperator(Teuchos::RCP<TpetraOperator> inner, std::string phase, PhaseTimers& timers,
+                CostMeter* meter = nullptr, std::function<double()> units = {})
+      : inner_(std::move(inner)), phase_(std::move(phase)), timers_(timers), meter_(meter),
+        units_(std::move(units)) {}
   Teuchos::RCP<const TpetraMap> getDomainMap() const override { return inner_->getDomainMap(); }
   Teuchos::RCP<const TpetraMap> getRangeMap() const override { return inner_->getRangeMap(); }
   void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp mode, double alpha,
              double beta) const override {
-    auto timer = timers_.scope(phase_);
+    std::optional<PhaseTimers::Scope> timer;
+    if (!phase_.empty()) timer.emplace(timers_, phase_);
+    const auto start = std::chrono::steady_clock::now();
     inner_->apply(x, y, mode, alpha, beta);
     Kokkos::fence();
+    if (meter_)
+      meter_->add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+                  units_() * static_cast<double>(x.getNumVectors()));
   }
 
 private:
   Teuchos::RCP<TpetraOperator> inner_;
   std::string phase_;
   PhaseTimers& timers_;
+  CostMeter* meter_;
+  std::function<double()> units_;
 };
 
 // The paper's diagonal or the exact 3x3 node-block diagonal, applied by kernels.
@@ -198,6 +223,10 @@ struct ImplicitLinearSolver::Impl {
   AssembledTangent product_matrix;        // exact tangent on the free DOFs, built on first use per layout
   bool use_assembled_product = false;
   double gmres_per_solve = 20; // running mean, for choose_product
+  // choose_product's cost model. First guesses measured here (2 threads, quadratic
+  // B-splines, 53k particles): a matrix-free product 0.13 us per particle, an
+  // assembled one 0.4 ns per nonzero, an assembly 2.8 us per particle (21 products).
+  CostMeter matrix_free_cost{1.3e-7}, assembled_cost{4e-10}, assembly_cost{2.8e-6};
   Teuchos::RCP<Ifpack2::Preconditioner<double>> ifpack2;
   std::unique_ptr<MultigridPreconditioner> multigrid;
   Teuchos::RCP<Belos::SolverManager<double, TpetraMultiVector, TpetraOperator>> belos;
@@ -258,7 +287,10 @@ void ImplicitLinearSolver::rebuild_layout() {
   auto timer = m.timers.scope("layout_rebuild");
   const Tpetra::global_size_t n = m.problem.free_dofs();
   m.map = Teuchos::rcp(new TpetraMap(n, 0, m.comm));
-  m.matrix_free = Teuchos::rcp(new HessianOperator(m.problem, m.map));
+  NewmarkProblem* problem = &m.problem;
+  m.matrix_free = Teuchos::rcp(
+      new TimedOperator(Teuchos::rcp(new HessianOperator(m.problem, m.map)), "", // timed inside
+                        m.timers, &m.matrix_free_cost, [problem] { return problem->particle_count(); }));
   m.product = m.matrix_free;
   m.product_matrix.clear();
   m.preconditioner = Teuchos::null;
@@ -296,17 +328,22 @@ void ImplicitLinearSolver::rebuild_layout() {
 void ImplicitLinearSolver::choose_product() {
   Impl& m = *impl_;
   const std::string& mode = m.settings.jacobian_product;
-  // Cost per Newton iteration in units of one particle's matrix-free product, as
-  // measured here (2 threads, quadratic B-splines, 16k and 53k particles): an
-  // assembled product costs 1e-3 per nonzero (about 3 x 125 x 0.75 per free DOF), an
-  // assembly 6.5 per particle (3.3 us against 0.5 us); the products per Newton
-  // iteration are the running mean of GMRES iterations.
+  // Cost of one Newton iteration's products, matrix-free (work per particle) against
+  // assembled (one assembly per particle, then work per nonzero), from the measured
+  // costs and the running mean of GMRES iterations (plus the initial residual's
+  // product). The nonzeros are the pattern's once built, else 3 x 125 x 0.75 per
+  // free DOF for quadratic B-splines.
   const double particles = m.problem.particle_count();
   const double reach = 2 * m.problem.stencil_reach() + 1;
-  const double nonzeros = m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75;
-  const double saving = m.gmres_per_solve * (particles - 1e-3 * nonzeros);
+  const double nonzeros = m.product_matrix.matrix.is_null()
+                              ? m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75
+                              : static_cast<double>(m.product_matrix.pattern.nonzeros);
+  const double products = m.gmres_per_solve + 1;
+  const double matrix_free = products * particles * m.matrix_free_cost.estimate();
+  const double assembled =
+      particles * m.assembly_cost.estimate() + products * nonzeros * m.assembled_cost.estimate();
   m.use_assembled_product =
-      m.settings.jvp == "exact" && (mode == "assembled" || (mode == "auto" && saving > 6.5 * particles));
+      m.settings.jvp == "exact" && (mode == "assembled" || (mode == "auto" && assembled < matrix_free));
   if (!m.use_assembled_product) {
     m.product = m.matrix_free;
     return;
@@ -315,7 +352,9 @@ void ImplicitLinearSolver::choose_product() {
     auto timer = m.timers.scope("layout_rebuild");
     m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.map);
   }
-  m.product = Teuchos::rcp(new TimedOperator(m.product_matrix.matrix, "jacobian_products", m.timers));
+  const double product_nonzeros = static_cast<double>(m.product_matrix.pattern.nonzeros);
+  m.product = Teuchos::rcp(new TimedOperator(m.product_matrix.matrix, "jacobian_products", m.timers,
+                                             &m.assembled_cost, [product_nonzeros] { return product_nonzeros; }));
 }
 
 bool ImplicitLinearSolver::assembled_product() const {
@@ -327,7 +366,10 @@ void ImplicitLinearSolver::update_preconditioner() {
   if (!m.info.assembled) return;
   {
     auto timer = m.timers.scope("tangent_assembly");
+    const auto start = std::chrono::steady_clock::now();
     m.preconditioner_matrix.fill(m.problem, true);
+    m.assembly_cost.add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+                        m.problem.particle_count());
   }
   auto timer = m.timers.scope("preconditioner_setup");
   if (m.multigrid)
@@ -341,7 +383,10 @@ void ImplicitLinearSolver::update_product() {
   Impl& m = *impl_;
   if (!m.use_assembled_product) return;
   auto timer = m.timers.scope("tangent_assembly");
+  const auto start = std::chrono::steady_clock::now();
   m.product_matrix.fill(m.problem, false);
+  m.assembly_cost.add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+                      m.problem.particle_count());
 }
 
 LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVector& x, double tolerance) {

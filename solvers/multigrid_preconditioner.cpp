@@ -21,10 +21,14 @@ using MueLuOperator = MueLu::TpetraOperator<Scalar, LO, GO, NO>;
 
 Teuchos::ParameterList chebyshev_smoother() {
   Teuchos::ParameterList p;
-  p.set("chebyshev: degree", 2);
+  p.set("chebyshev: degree", 4);
   p.set("chebyshev: ratio eigenvalue", 7.0);
   p.set("chebyshev: zero starting solution", true);
-  p.set("chebyshev: eigenvalue max iterations", 10);
+  // Ifpack2's default 10 power iterations sometimes underestimate lambda_max by more
+  // than its 1.1 boost: the smoother then amplifies the top modes and GMRES stalls
+  // (stiff_impulse, 27 per cell, k = 20: one step took 2597 GMRES iterations, 28 with
+  // 40 power iterations, for 0.03 s more set-up per step).
+  p.set("chebyshev: eigenvalue max iterations", 40);
   return p;
 }
 

@@ -162,3 +162,41 @@ TEST(Constitutive, TangentIsSymmetricAndProjectionMakesItPositive) {
     EXPECT_GE(q, -1e-8 * 5e5);
   }
 }
+
+// The closed-form eigensystem gives the exact tangent (eigenvalues kept) and the
+// same PD projection as Jacobi rotations of the 9x9 (eigenvalues clamped), also for
+// inverted, degenerate and repeated-singular-value deformations.
+TEST(Constitutive, FixedCorotatedEigensystemMatchesTangentAndProjection) {
+  std::mt19937 rng(23);
+  const double mu = 1e5, lambda = 4e5, scale = 2 * mu + 3 * lambda;
+  std::vector<Mat3> cases = {identity_mat3(), diagonal_mat3(vec3(1.2, 1.2, 0.7)),
+                             diagonal_mat3(vec3(0.5, 0.5, 0.5))};
+  for (int trial = 0; trial < 60; ++trial) {
+    Mat3 f = random_deformation(rng, trial < 30 ? 0.3 : 0.9);
+    if (trial % 5 == 0) f = (-1.0) * f; // inverted
+    cases.push_back(f);
+  }
+  double worst_exact = 0, worst_projected = 0;
+  int clamped_cases = 0;
+  for (const Mat3& f : cases) {
+    double exact[9][9], from_modes[9][9], projected[9][9], projected_modes[9][9];
+    stress_tangent<FixedCorotated>(f, mu, lambda, exact);
+    FixedCorotated::eigensystem_tangent(f, mu, lambda, false, from_modes);
+    for (int a = 0; a < 9; ++a)
+      for (int b = 0; b < 9; ++b)
+        projected[a][b] = exact[a][b];
+    project_positive_definite(projected);
+    projected_stress_tangent<FixedCorotated>(f, mu, lambda, projected_modes);
+    bool clamped = false;
+    for (int a = 0; a < 9; ++a)
+      for (int b = 0; b < 9; ++b) {
+        worst_exact = std::max(worst_exact, std::abs(exact[a][b] - from_modes[a][b]) / scale);
+        worst_projected = std::max(worst_projected, std::abs(projected[a][b] - projected_modes[a][b]) / scale);
+        clamped = clamped || std::abs(projected[a][b] - exact[a][b]) > 1e-6 * scale;
+      }
+    clamped_cases += clamped;
+  }
+  EXPECT_LT(worst_exact, 1e-9);
+  EXPECT_LT(worst_projected, 1e-8);
+  EXPECT_GT(clamped_cases, 10); // the projection was exercised, not only the identity
+}
