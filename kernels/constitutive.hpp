@@ -89,37 +89,47 @@ struct FixedCorotated {
     const double j = determinant(f);
     return 2.0 * mu * (f - r) + (lambda * (j - 1.0)) * cofactor(f);
   }
-  // What the differential needs of F, computed once for many directions.
+  // What the differential needs of F, computed once for many directions: R and
+  // (tr S I - S)^-1 for the polar F = R S.
   struct Linearisation {
-    Mat3 f, r, v, cof;
-    Vec3 sigma;
+    Mat3 f, r, rotation_solve, cof;
     double j;
   };
   KOKKOS_INLINE_FUNCTION static Linearisation linearise(const Mat3& f) {
     Linearisation l;
-    Mat3 u;
-    svd3(f, u, l.sigma, l.v);
     l.f = f;
-    l.r = u * transpose(l.v);
     l.cof = cofactor(f);
     l.j = determinant(f);
+    if (newton_polar_rotation(f, l.r)) {
+      const Mat3 s = transpose(l.r) * f;
+      const Mat3 sym = 0.5 * (s + transpose(s));
+      // Eigenvalues s_j + s_k > 0: S is positive definite when the polar iteration converged.
+      l.rotation_solve = inverse(trace(sym) * identity_mat3() - sym);
+      return l;
+    }
+    // Inverted or near-singular F: the inversion-aware SVD, S = V Sigma V^T with a
+    // signed sigma, and the eigenvalues s_j + s_k kept away from zero.
+    Mat3 u, v;
+    Vec3 sigma;
+    svd3(f, u, sigma, v);
+    l.r = u * transpose(v);
+    Vec3 inverse_sums;
+    for (int i = 0; i < 3; ++i) {
+      double sum = sigma[(i + 1) % 3] + sigma[(i + 2) % 3];
+      if (kmath::fabs(sum) < 1e-12) sum = sum < 0 ? -1e-12 : 1e-12;
+      inverse_sums[i] = 1.0 / sum;
+    }
+    l.rotation_solve = v * diagonal_mat3(inverse_sums) * transpose(v);
     return l;
   }
   // dP = 2 mu (dF - dR) + lambda (cof:dF) cof + lambda (J - 1) dcof, with
-  // dR = R W, W skew solving W S + S W = R^T dF - dF^T R (S = V Sigma V^T).
+  // dR = R W, W skew solving W S + S W = R^T dF - dF^T R, i.e. its axial vector
+  // w = (tr S I - S)^-1 axial(R^T dF - dF^T R).
   KOKKOS_INLINE_FUNCTION static Mat3 differential(const Linearisation& l, const Mat3& df, double mu,
                                                   double lambda) {
     const Mat3 rt_df = transpose(l.r) * df;
-    const Vec3 a = axial(rt_df - transpose(rt_df));
-    // (tr S I - S) w = a  in the frame of V: eigenvalues s_j + s_k.
-    const Vec3 a_local = transpose(l.v) * a;
-    Vec3 w_local;
-    for (int i = 0; i < 3; ++i) {
-      double denom = l.sigma[(i + 1) % 3] + l.sigma[(i + 2) % 3];
-      if (kmath::fabs(denom) < 1e-12) denom = denom < 0 ? -1e-12 : 1e-12;
-      w_local[i] = a_local[i] / denom;
-    }
-    const Mat3 dr = l.r * skew(l.v * w_local);
+    const Vec3 w = l.rotation_solve * axial(rt_df - transpose(rt_df));
+    const Mat3 dr = l.r * skew(w);
     return 2.0 * mu * (df - dr) + (lambda * ddot(l.cof, df)) * l.cof +
            (lambda * (l.j - 1.0)) * cofactor_differential(l.f, df);
   }
