@@ -65,6 +65,11 @@ KOKKOS_INLINE_FUNCTION bool newton_polar_rotation(const Mat3& f, Mat3& r) {
   return false;
 }
 
+// A sum of two signed singular values as a divisor: inverted F can make it vanish.
+KOKKOS_INLINE_FUNCTION double away_from_zero(double sum) {
+  return kmath::fabs(sum) < 1e-12 ? (sum < 0 ? -1e-12 : 1e-12) : sum;
+}
+
 // Fixed corotated (Stomakhin et al. 2012), PhysGaussian's jelly:
 // Psi = mu |F - R|^2 + lambda/2 (J - 1)^2,  P = 2 mu (F - R) + lambda (J - 1) cof(F).
 struct FixedCorotated {
@@ -114,11 +119,8 @@ struct FixedCorotated {
     svd3(f, u, sigma, v);
     l.r = u * transpose(v);
     Vec3 inverse_sums;
-    for (int i = 0; i < 3; ++i) {
-      double sum = sigma[(i + 1) % 3] + sigma[(i + 2) % 3];
-      if (kmath::fabs(sum) < 1e-12) sum = sum < 0 ? -1e-12 : 1e-12;
-      inverse_sums[i] = 1.0 / sum;
-    }
+    for (int i = 0; i < 3; ++i)
+      inverse_sums[i] = 1.0 / away_from_zero(sigma[(i + 1) % 3] + sigma[(i + 2) % 3]);
     l.rotation_solve = v * diagonal_mat3(inverse_sums) * transpose(v);
     return l;
   }
@@ -181,8 +183,7 @@ struct FixedCorotated {
     const double r = 1.0 / kmath::sqrt(2.0);
     for (int i = 0; i < 3; ++i) {
       const int k = (i + 1) % 3, l = (i + 2) % 3; // the pair (k, l), i the third index
-      double sum = s[k] + s[l];
-      if (kmath::fabs(sum) < 1e-12) sum = sum < 0 ? -1e-12 : 1e-12;
+      const double sum = away_from_zero(s[k] + s[l]);
       Mat3 twist = zero_mat3(), shear = zero_mat3();
       twist.m[k][l] = r;
       twist.m[l][k] = -r;

@@ -192,13 +192,16 @@ struct AssembledTangent {
     matrix = Teuchos::rcp(new TpetraCrsMatrix(map, map, rows, columns, values));
     matrix->fillComplete(map, map);
   }
-  void fill(const NewmarkProblem& problem, bool projected) {
+  // Returns the seconds it took (choose_product's assembly cost).
+  double fill(const NewmarkProblem& problem, bool projected) {
+    const auto start = std::chrono::steady_clock::now();
     matrix->resumeFill();
     // Assemble straight into the matrix's own value array (Tpetra may have copied
     // the one it was built from).
     DeviceView<double*> values = matrix->getLocalMatrixDevice().values;
     problem.assemble(pattern, values, projected);
     matrix->fillComplete(matrix->getDomainMap(), matrix->getRangeMap());
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   void clear() {
     matrix = Teuchos::null;
@@ -366,10 +369,8 @@ void ImplicitLinearSolver::update_preconditioner() {
   if (!m.info.assembled) return;
   {
     auto timer = m.timers.scope("tangent_assembly");
-    const auto start = std::chrono::steady_clock::now();
-    m.preconditioner_matrix.fill(m.problem, true);
-    m.assembly_cost.add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
-                        m.problem.particle_count());
+    // The node-block kernel costs what the free-DOF one does: one meter for both.
+    m.assembly_cost.add(m.preconditioner_matrix.fill(m.problem, true), m.problem.particle_count());
   }
   auto timer = m.timers.scope("preconditioner_setup");
   if (m.multigrid)
@@ -383,10 +384,7 @@ void ImplicitLinearSolver::update_product() {
   Impl& m = *impl_;
   if (!m.use_assembled_product) return;
   auto timer = m.timers.scope("tangent_assembly");
-  const auto start = std::chrono::steady_clock::now();
-  m.product_matrix.fill(m.problem, false);
-  m.assembly_cost.add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
-                      m.problem.particle_count());
+  m.assembly_cost.add(m.product_matrix.fill(m.problem, false), m.problem.particle_count());
 }
 
 LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVector& x, double tolerance) {
