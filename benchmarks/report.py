@@ -287,6 +287,21 @@ if density_rows:
     if png:
         md.append(f"\n![error vs time per density]({png})\n")
 
+spectrum = rows("spectrum", "modes.csv")
+if spectrum:
+    md.append("\n## Zero-energy modes of the tangent (`spectrum`)\n\n")
+    md.append("The stiff scene's box alone (0.32 x 0.32 x 0.24 m, h = 0.04 m), at rest under gravity: the "
+              "multigrid fine matrix A = M/(beta dt^2) + K at dt = 1e-3 and 2e-3 s gives M and K, and the "
+              "generalised eigenvalues K v = omega^2 M v count the modes only the mass term holds (a free "
+              "body has 6 rigid ones; its lowest elastic mode is near omega^2 = 1e6). Modes below the first "
+              "threshold beyond 6 are hourglass modes of the particle quadrature: A's smallest eigenvalues "
+              "there fall as 1/dt^2, and they are neither high-energy (what a point smoother reduces) nor smooth (what a 2h coarse grid represents).\n\n")
+    thresholds = [k for k in spectrum[0] if k.startswith("below_")]
+    md.append(table(["particles/cell/axis", "unknowns", "lightest node / heaviest", "max omega^2"]
+                    + [f"omega^2 < {k[6:]}" for k in thresholds],
+                    [[r["ppc"], r["unknowns"], r["min_mass_ratio"], r["max_omega2"]] + [r[k] for k in thresholds]
+                     for r in spectrum]))
+
 # --- 3DGS models --------------------------------------------------------------------------
 def jsonl(*parts):
     path = os.path.join(OUT, *parts)

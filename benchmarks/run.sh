@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The benchmark harness. One command per experiment, or all of them:
-#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|model|scaling|report]...
+#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|spectrum|model|scaling|report]...
 # Results (CSV), the markdown summary and PNG plots go to benchmarks/results (or
 # $IPG_BENCH_OUT). QUICK=1 runs every experiment at a token size (a smoke test).
 # Runs use $THREADS OpenMP threads (default 2); TIMEOUT caps each stability run [s].
@@ -103,6 +103,47 @@ density() {
   done
 }
 
+spectrum() {
+  # Zero-energy modes of the implicit tangent at 1-3 particles per cell per axis: the
+  # stiff scene's box alone, at rest under gravity, one step at dt = 1e-3 and 2e-3 s,
+  # its multigrid fine matrix exported by MueLu (benchmarks/zero_energy_modes.py).
+  log "spectrum: zero-energy modes of the tangent against particle density"
+  local dir="$OUT/spectrum" py=python3 densities=(1 2 3)
+  "$py" -c 'import numpy' 2>/dev/null || py=/usr/bin/python3
+  mkdir -p "$dir"
+  cat >"$dir/export.xml" <<'XML'
+<ParameterList>
+  <ParameterList name="MueLu">
+    <ParameterList name="export data"><Parameter name="A" type="string" value="{0}"/></ParameterList>
+  </ParameterList>
+</ParameterList>
+XML
+  for ppc in "${densities[@]}"; do
+    for dt in 0.001 0.002; do
+      local run="$dir/ppc_$ppc/dt_$dt"
+      mkdir -p "$run"
+      "$py" - "$ROOT/scenes/stiff_impulse.json" "$run/scene.json" "$ppc" "$dt" "$dir/export.xml" <<'PY'
+import json, sys
+source, target, ppc, dt, export = sys.argv[1:]
+s = json.load(open(source))
+s["particles"] = [{"shape": "box", "center": [1.0, 1.0, 1.0], "half_size": [0.16, 0.16, 0.12],
+                   "particles_per_cell": int(ppc)}]
+s["boundary_conditions"] = [{"type": "bounding_box"}]
+s["additional_material_params"] = []
+s["g"] = [0, 0, -9.8]
+s["substep_dt"] = s["frame_dt"] = float(dt)
+s["frame_num"] = 1
+s["implicit"] = {"preconditioner": "gmg", "jacobian_product": "matrix_free", "parameter_file": export}
+json.dump(s, open(target, "w"), indent=1)
+PY
+      (cd "$run" && "$BUILD/drivers/ipg-sim" scene.json --out out "${K[@]}" >log.txt 2>&1)
+      rm -rf "$run/out"
+    done
+  done
+  "$py" "$ROOT/benchmarks/zero_energy_modes.py" "$dir" "${densities[@]}"
+  rm -f "$dir"/ppc_*/dt_*/*.m # large; modes.csv keeps the result
+}
+
 scaling() {
   log "scaling: particles x threads, both integrators, implicit kernels, sparse grid (median of $REPEATS)"
   local sizes=(1e4 1e5 1e6) repeats="$REPEATS" grids=(0 128 512)
@@ -184,9 +225,9 @@ report() {
 [[ $# -eq 0 ]] && set -- all
 for experiment in "$@"; do
   case "$experiment" in
-  all) reference && stability && pareto && stiffness && multigrid && density && model && scaling && report ;;
-  reference | stability | pareto | stiffness | multigrid | density | model | scaling | report) "$experiment" ;;
-  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density model scaling report)" >&2
+  all) reference && stability && pareto && stiffness && multigrid && density && spectrum && model && scaling && report ;;
+  reference | stability | pareto | stiffness | multigrid | density | spectrum | model | scaling | report) "$experiment" ;;
+  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density spectrum model scaling report)" >&2
     exit 2 ;;
   esac
 done

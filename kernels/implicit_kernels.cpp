@@ -122,11 +122,11 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
   auto pmomentum = fields.prescribed_momentum;
   auto v_n = ig.v_n, f_ext = ig.f_ext, v_hist = ig.v_hist, du = ig.du;
   auto dof = ig.dof;
-  const double dt = nm.dt, s = nm.velocity_scale();
+  const double dt = nm.dt, s = nm.velocity_scale(), mass_floor = nm.mass_floor;
   Kokkos::parallel_for(
       "ipg::classify_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int node) {
         const double m = mass(node);
-        if (m <= 0) {
+        if (m <= mass_floor) {
           for (int d = 0; d < 3; ++d)
             dof(node, d) = kInactiveDof;
           return;

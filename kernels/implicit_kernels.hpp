@@ -28,6 +28,11 @@ struct NewmarkParameters {
   // velocity jump at the impulse's centroid, impulse_lever * dt before the step's
   // end: exact for free motion however short the impulse is against the step.
   double impulse_lever = 1.0;
+  // Nodes below this mass are inactive: a particle's quadratic B-spline weight on a
+  // node 1.5 cells away is zero up to round-off (1e-30 relative at one particle per
+  // cell, at cell centres), and such a node would be a free DOF with neither mass nor
+  // stiffness. Set from the lightest particle.
+  double mass_floor = 0;
   // d F_trial / d(grad du): 1 (newmark kinematics) or gamma / beta (velocity).
   double deformation_scale() const { return velocity_kinematics ? gamma / beta : 1.0; }
   double mass_scale() const { return 1.0 / (beta * dt * dt); }  // m / (beta dt^2)

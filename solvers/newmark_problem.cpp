@@ -12,6 +12,12 @@ NewmarkProblem::NewmarkProblem(SimulationState& state, PhaseTimers& timers)
   newmark_.recompute_acceleration = settings_.acceleration == "recompute";
   newmark_.carry_acceleration = settings_.acceleration == "carried";
   newmark_.predictor_acceleration = settings_.predictor == "acceleration";
+  auto mass = state.particles.mass;
+  double lightest = 0;
+  Kokkos::parallel_reduce(
+      "ipg::lightest_particle", Kokkos::RangePolicy<ExecSpace>(0, state.particles.count),
+      KOKKOS_LAMBDA(const int p, double& m) { m = kmath::fmin(m, mass(p)); }, Kokkos::Min<double>(lightest));
+  newmark_.mass_floor = state.particles.count > 0 ? 1e-12 * lightest : 0.0;
 }
 
 bool NewmarkProblem::begin_step(double t, double dt) {

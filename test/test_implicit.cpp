@@ -643,3 +643,23 @@ TEST(Implicit, PrescribedParticleTranslationInBothIntegrators) {
     EXPECT_LT(far / n_far, 0.8 * pulled / n_pulled);
   }
 }
+
+// At one particle per cell the particles sit at cell centres, where a quadratic
+// B-spline's weight on the node 1.5 cells away is zero up to round-off: those nodes
+// must not become free DOFs (no mass, no stiffness). The box spans 8 x 8 x 6 cells,
+// so exactly its 9 x 9 x 7 cell corners are free, 3 components each.
+TEST(Implicit, RoundOffWeightsMakeNoFreeNodes) {
+  SceneDescription scene = test_support::cube_scene(2e6, 1e-3);
+  scene.integrator = Integrator::Implicit;
+  scene.n_grid = 50; // h = 0.04
+  scene.gravity = {0, 0, -9.8};
+  scene.shapes[0].center = {1.0, 1.0, 1.0};
+  scene.shapes[0].half_size = {0.16, 0.16, 0.12};
+  scene.shapes[0].particles_per_cell = 1;
+  SimulationState state(scene);
+  ASSERT_EQ(state.particles.count, 8 * 8 * 6);
+  auto solver = make_implicit_solver(state);
+  const StepOutcome out = solver->step(0, 1e-3);
+  ASSERT_TRUE(out.converged) << out.failure;
+  EXPECT_EQ(out.unknowns, 3 * 9 * 9 * 7);
+}

@@ -247,7 +247,7 @@ TEST(AssembledProduct, SameStepAsMatrixFree) {
 }
 
 // The point of multigrid: on a stiff problem at a large step (E = 1e7, dt = 1e-2, a
-// clamped bar 38 cells long) block Jacobi needs over 100 GMRES iterations per Newton
+// clamped bar 38 cells long) block Jacobi needs over 90 GMRES iterations per Newton
 // iteration, both multigrid preconditioners at most 15 (the bound).
 TEST(Multigrid, IterationsStayLowOnStiffProblem) {
   const int steps = 2;
@@ -264,10 +264,11 @@ TEST(Multigrid, IterationsStayLowOnStiffProblem) {
                 counts[kind].newton, counts[kind].gmres, counts[kind].per_newton());
     EXPECT_EQ(counts[kind].steps, steps) << kind;
   }
-  // Measured: block Jacobi 102 per Newton, amg 10.3, gmg 9.0, 6 Newton iterations
+  // Measured: block Jacobi 94.5 per Newton, amg 9.8, gmg 8.0, 6 Newton iterations
   // each (with Ifpack2's default 10 power iterations for the Chebyshev smoothers'
-  // lambda_max and degree 2: amg 19, gmg 16.6).
-  EXPECT_GT(counts["block_jacobi"].per_newton(), 100.0);
+  // lambda_max and degree 2: amg 19, gmg 16.6; block Jacobi needed 102 while nodes
+  // with round-off mass were free DOFs, see NewmarkParameters::mass_floor).
+  EXPECT_GT(counts["block_jacobi"].per_newton(), 90.0);
   for (const char* kind : {"amg", "gmg"}) {
     EXPECT_LE(counts[kind].per_newton(), 15.0) << kind;
     EXPECT_GT(counts["block_jacobi"].per_newton(), 5.0 * counts[kind].per_newton()) << kind;
