@@ -95,8 +95,8 @@ struct ImplicitSettings {
   std::string preconditioner = "block_jacobi";
   // The Hessian product inside GMRES: the matrix-free particle pass, the assembled
   // tangent (work per node instead of per particle, but one assembly per Newton
-  // iteration), or auto: per step, whichever the operation-count estimate of
-  // ImplicitLinearSolver::choose_product says is cheaper.
+  // iteration), or auto: per step, whichever ImplicitLinearSolver::choose_product
+  // finds cheaper from this run's measured costs and its running GMRES count.
   std::string jacobian_product = "auto";
   int ilu_level = 0;
   std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
