@@ -186,12 +186,19 @@ ParticleSet make_particle_set(const SceneDescription& scene, const std::vector<P
     MaterialRange range;
     range.material = material(begin);
     range.model = scene.materials[range.material].elastic_model;
+    range.plasticity = plasticity_of(scene.materials[range.material]);
+    range.plastic = plastic_parameters(scene.materials[range.material]);
     range.begin = begin;
     range.end = end;
     range.max_wave_speed = c_max;
     set.materials.push_back(range);
     begin = end;
   }
+  for (const MaterialRange& range : set.materials)
+    if (range.plasticity != Plasticity::None) {
+      particles.allocate_plastic_state();
+      break;
+    }
   return set;
 }
 

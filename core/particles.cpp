@@ -10,7 +10,7 @@ void Particles::allocate(int n, int n_colour) {
   a = decltype(a)("particles.a", n);
   C = decltype(C)("particles.C", n);
   F = decltype(F)("particles.F", n);
-  plastic = decltype(plastic)("particles.plastic", n);
+  plastic = decltype(plastic)();
   volume0 = decltype(volume0)("particles.volume0", n);
   mass = decltype(mass)("particles.mass", n);
   mu = decltype(mu)("particles.mu", n);
@@ -28,8 +28,13 @@ void Particles::allocate(int n, int n_colour) {
       "ipg::particle_ids", Kokkos::RangePolicy<ExecSpace>(0, n), KOKKOS_LAMBDA(const int p) { ids(p) = p; });
 }
 
+void Particles::allocate_plastic_state() {
+  plastic = decltype(plastic)("particles.plastic", count);
+}
+
 namespace {
 template <class View> void permute_view(View& view, const DeviceView<int*>& order) {
+  if (view.extent(0) == 0) return; // not allocated (plastic state of an elastic scene)
   View out(view.label(), view.layout());
   auto in = view;
   Kokkos::parallel_for(

@@ -1,5 +1,6 @@
 #pragma once
 // Particles (one per Gaussian) as a structure of Kokkos Views.
+#include "core/plasticity_parameters.hpp"
 #include "core/types.hpp"
 #include <string>
 #include <vector>
@@ -14,7 +15,8 @@ struct Particles {
   DeviceView<double*[3]> x, v, a; // position, velocity, acceleration (Newmark)
   DeviceView<double* [3][3]> C;   // APIC affine velocity matrix
   DeviceView<double* [3][3]> F;   // elastic deformation gradient
-  DeviceView<double*> plastic;    // plastic state slot (per model; unused by elastic)
+  // Plastic state (kernels/plasticity.hpp); allocated only when a material has a return map.
+  DeviceView<double*> plastic;
   DeviceView<double*> volume0, mass;
   DeviceView<double*> mu, lambda; // Lame parameters (regions may override per particle)
   DeviceView<int*> material;
@@ -30,6 +32,7 @@ struct Particles {
   DeviceView<int*> id;
 
   void allocate(int n, int n_colour = 3);
+  void allocate_plastic_state(); // zeroed
   // Reorders every per-particle array (id too): particle q becomes the old particle order(q).
   void permute(const DeviceView<int*>& order);
 };
@@ -39,6 +42,8 @@ struct Particles {
 struct MaterialRange {
   int material = 0;
   ElasticModel model;
+  Plasticity plasticity = Plasticity::None;
+  PlasticParameters plastic;
   int begin = 0, end = 0;
   double max_wave_speed = 0; // sqrt((lambda + 2 mu) / rho), for the CFL estimate
 };

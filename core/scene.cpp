@@ -92,16 +92,34 @@ std::string material_key(std::size_t index, const std::string& field) {
   return "materials[" + std::to_string(index - 1) + "]." + field;
 }
 
+void require_nonnegative(double value, const std::string& key) {
+  require_finite(value, key);
+  require(value >= 0, key, "must be >= 0 (got " + std::to_string(value) + ")");
+}
+
 void validate_material(const MaterialParams& material, std::size_t index) {
   const std::string& name = material.name;
-  if (name != "jelly") {
-    const bool known = name == "metal" || name == "sand" || name == "foam" || name == "snow" ||
-                       name == "plasticine" || name == "fluid";
-    if (known)
-      throw SceneError(material_key(index, "material"),
-                       "material '" + name + "' is not implemented yet; only jelly (elastic) is supported");
+  const bool known = name == "jelly" || name == "metal" || name == "sand" || name == "foam" || name == "snow" ||
+                     name == "plasticine" || name == "fluid";
+  if (!known)
     throw SceneError(material_key(index, "material"),
                      "unknown material '" + name + "'; valid: jelly, metal, sand, foam, snow, plasticine, fluid");
+  if (name == "metal" || name == "plasticine")
+    require(material.yield_stress > 0, material_key(index, "yield_stress"),
+            name + " needs a yield_stress > 0 (got " + std::to_string(material.yield_stress) + ")");
+  require_nonnegative(material.yield_stress, material_key(index, "yield_stress"));
+  require_nonnegative(material.plastic_viscosity, material_key(index, "plastic_viscosity"));
+  require_nonnegative(material.softening, material_key(index, "softening"));
+  require_nonnegative(material.xi, material_key(index, "xi"));
+  require_nonnegative(material.cohesion, material_key(index, "cohesion"));
+  if (name == "sand")
+    require(material.friction_angle > 0 && material.friction_angle < 90, material_key(index, "friction_angle"),
+            "must be in (0, 90) degrees (got " + std::to_string(material.friction_angle) + ")");
+  if (name == "snow") {
+    require(material.critical_compression > 0 && material.critical_compression < 1,
+            material_key(index, "critical_compression"),
+            "must be in (0, 1) (got " + std::to_string(material.critical_compression) + ")");
+    require_nonnegative(material.critical_stretch, material_key(index, "critical_stretch"));
   }
   require_positive(material.E, material_key(index, "E"));
   require_poisson_ratio(material.nu, material_key(index, "nu"));
@@ -113,6 +131,37 @@ void validate_material(const MaterialParams& material, std::size_t index) {
   require_finite(material.plastic_viscosity, material_key(index, "plastic_viscosity"));
   require_finite(material.softening, material_key(index, "softening"));
 }
+
+} // namespace
+
+Plasticity plasticity_of(const MaterialParams& material) {
+  const std::string& name = material.name;
+  if (name == "metal" || name == "foam" || name == "plasticine") return Plasticity::VonMises;
+  if (name == "sand") return Plasticity::DruckerPrager;
+  if (name == "snow") return Plasticity::Snow;
+  if (name == "fluid") return Plasticity::Fluid;
+  return Plasticity::None;
+}
+
+PlasticParameters plastic_parameters(const MaterialParams& material) {
+  PlasticParameters q;
+  q.yield_stress = material.yield_stress;
+  // PhysGaussian's hardening is a switch and xi its coefficient.
+  q.hardening_xi = material.hardening != 0 ? material.xi : 0.0;
+  q.softening = material.name == "plasticine" ? material.softening : 0.0;
+  q.viscosity = material.name == "foam" ? material.plastic_viscosity : 0.0;
+  q.damage = material.name == "plasticine";
+  const double sin_phi = std::sin(material.friction_angle * M_PI / 180.0);
+  q.friction_alpha = std::sqrt(2.0 / 3.0) * 2.0 * sin_phi / (3.0 - sin_phi);
+  q.cohesion = material.cohesion;
+  q.volume_correction = material.volume_correction;
+  q.critical_compression = material.critical_compression;
+  q.critical_stretch = material.critical_stretch;
+  q.snow_hardening = material.xi;
+  return q;
+}
+
+namespace {
 
 void validate_region(const MaterialRegion& region, const std::string& prefix) {
   require_finite(region.center, prefix + "point");
@@ -294,6 +343,11 @@ void validate_scene(const SceneDescription& scene) {
   require(!scene.materials.empty(), "material", "the scene needs at least one material");
   for (std::size_t i = 0; i < scene.materials.size(); ++i)
     validate_material(scene.materials[i], i);
+  if (scene.integrator == Integrator::Implicit && scene.implicit.merit == "energy")
+    for (std::size_t i = 0; i < scene.materials.size(); ++i)
+      require(plasticity_of(scene.materials[i]) == Plasticity::None, "implicit.merit",
+              "the energy merit needs hyperelastic materials; '" + scene.materials[i].name +
+                  "' flows plastically (use residual or auto)");
   for (std::size_t i = 0; i < scene.material_regions.size(); ++i)
     validate_region(scene.material_regions[i], "additional_material_params[" + std::to_string(i) + "].");
   for (std::size_t i = 0; i < scene.shapes.size(); ++i)

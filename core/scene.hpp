@@ -1,6 +1,7 @@
 #pragma once
 // The scene description: everything a run needs, in plain C++ (no Kokkos), filled
 // from a JSON scene file (scene_json.cpp) or composed in C++ by a driver.
+#include "core/plasticity_parameters.hpp"
 #include <array>
 #include <optional>
 #include <stdexcept>
@@ -15,17 +16,22 @@ enum class ElasticModel { FixedCorotated, NeoHookean };
 enum class ShapeFunction { QuadraticBSpline, CubicBSpline };
 enum class Integrator { Explicit, Implicit };
 
-// One material: PhysGaussian's parameters. Only elastic "jelly" is simulated so far;
-// the other names parse and are rejected with a clear message before anything runs.
+// One material: PhysGaussian's parameters (METHOD.md section 4): jelly (elastic),
+// metal, foam, plasticine (von Mises), sand (Drucker-Prager), snow (Stomakhin), fluid.
 struct MaterialParams {
   std::string name = "jelly";
   ElasticModel elastic_model = ElasticModel::FixedCorotated;
   double E = 2e6;         // Young's modulus [Pa]
   double nu = 0.4;        // Poisson ratio
   double density = 200.0; // [kg/m^3]
-  // Plastic parameters, kept for the plastic models.
+  // Plastic parameters (PlasticParameters says what each means for which material).
   double yield_stress = 0.0, hardening = 0.0, xi = 0.0, friction_angle = 25.0;
   double plastic_viscosity = 0.0, softening = 0.0;
+  // Our own: sand's cohesion [Pa] and volume correction; snow's critical
+  // compression and stretch (Stomakhin et al. 2013: 2.5e-2, 7.5e-3; xi is its hardening).
+  double cohesion = 0.0;
+  bool volume_correction = true;
+  double critical_compression = 2.5e-2, critical_stretch = 7.5e-3;
 
   double mu() const { return E / (2.0 * (1.0 + nu)); }
   double lambda() const { return E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)); }
@@ -206,6 +212,10 @@ struct SceneDescription {
   double h() const { return grid_lim / n_grid; }
   int steps_per_frame() const;
 };
+
+// The return map a material name selects, and its parameters for the kernels.
+Plasticity plasticity_of(const MaterialParams& material);
+PlasticParameters plastic_parameters(const MaterialParams& material);
 
 // Raised for an invalid scene; `key` names the offending JSON key path.
 struct SceneError : std::runtime_error {

@@ -33,6 +33,8 @@
 //   "cfl_number"      number in (0, 1]
 //   "shape_function"  "quadratic" | "cubic" (B-spline)
 //   "elastic_model"   "fixed_corotated" | "neo_hookean" (of the top-level material)
+//   material keys     "cohesion" (sand, Pa), "volume_correction" (sand, default true),
+//                     "critical_compression", "critical_stretch" (snow)
 //   "particles"       [{"shape": "box" | "sphere" | "cylinder", "center",
 //                       "half_size" (box), "radius" (sphere, cylinder),
 //                       "half_height", "axis" 0|1|2 (cylinder), "particles_per_cell",
@@ -382,6 +384,10 @@ void read_material(ObjectReader& reader, MaterialParams& material) {
   reader.read("friction_angle", material.friction_angle);
   reader.read("plastic_viscosity", material.plastic_viscosity);
   reader.read("softening", material.softening);
+  reader.read("cohesion", material.cohesion);
+  reader.read("volume_correction", material.volume_correction);
+  reader.read("critical_compression", material.critical_compression);
+  reader.read("critical_stretch", material.critical_stretch);
 }
 
 MaterialRegion read_material_region(const json& value, const std::string& path, const UnknownKeyPolicy& policy,

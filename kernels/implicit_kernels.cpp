@@ -1,6 +1,6 @@
 #include "kernels/implicit_kernels.hpp"
 #include "kernels/bspline.hpp"
-#include "kernels/constitutive.hpp"
+#include "kernels/material_point.hpp"
 #include "kernels/view_access.hpp"
 #include <cmath>
 #include <cstddef>
@@ -25,13 +25,6 @@ template <class Function> void dispatch_shape(ShapeFunction shape, Function&& f)
     f(CubicBSpline{});
   else
     f(QuadraticBSpline{});
-}
-
-template <class Function> void dispatch_model(ElasticModel model, Function&& f) {
-  if (model == ElasticModel::NeoHookean)
-    f(NeoHookean{});
-  else
-    f(FixedCorotated{});
 }
 
 void scatter_free_to_nodes(const ImplicitGrid& ig, const ConstFreeVector& x,
@@ -298,14 +291,14 @@ void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particle
 
 namespace {
 
-// One particle pass of the gradient for particles [begin, end) of one model.
-template <class Shape, class Model>
+// One particle pass of the gradient for particles [begin, end) of one material.
+template <class Shape, class Point>
 double internal_force_pass(const Grid grid, const Particles& particles, const ParticleBins* bins, int range_index,
-                           const MaterialRange& range, ImplicitGrid& ig, ImplicitParticles& ip,
+                           const MaterialRange& range, const Point point, ImplicitGrid& ig, ImplicitParticles& ip,
                            const NewmarkParameters& nm, bool want_energy, double& energy) {
   auto x = particles.x;
   auto f_n = particles.F, f_trial = ip.F_trial, base = ip.base_gradient;
-  auto volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
+  auto volume0 = particles.volume0;
   auto du = ig.du, force = ig.force;
   const double c = nm.velocity_kinematics ? nm.deformation_scale() : 1.0;
   const bool with_base = nm.velocity_kinematics;
@@ -326,9 +319,9 @@ double internal_force_pass(const Grid grid, const Particles& particles, const Pa
         store_mat3(f_trial, p, ft);
         const double j = determinant(ft);
         if (j < local_min) local_min = j;
-        if (want_energy) local_energy += volume0(p) * Model::energy(ft, mu(p), lambda(p));
+        if (want_energy) local_energy += volume0(p) * point.energy(p, ft);
         // -f_int_I = V0 P F^T_n grad w_I
-        const Mat3 pft = volume0(p) * (Model::first_piola(ft, mu(p), lambda(p)) * transpose(fn));
+        const Mat3 pft = volume0(p) * (point.trial_first_piola(p, ft) * transpose(fn));
         for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
           const Vec3 f = pft * grad;
           for (int d = 0; d < 3; ++d)
@@ -353,11 +346,10 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
   for (std::size_t r = 0; r < materials.size(); ++r) {
     const MaterialRange& range = materials[r];
     dispatch_shape(shape, [&](auto shape_tag) {
-      dispatch_model(range.model, [&](auto model_tag) {
+      with_material_point(particles, range, nm.dt, [&](const auto& point) {
         using Shape = decltype(shape_tag);
-        using Model = decltype(model_tag);
-        const double min_j = internal_force_pass<Shape, Model>(grid, particles, bins, static_cast<int>(r), range,
-                                                               ig, ip, nm, want_energy, result.elastic_energy);
+        const double min_j = internal_force_pass<Shape>(grid, particles, bins, static_cast<int>(r), range, point,
+                                                        ig, ip, nm, want_energy, result.elastic_energy);
         result.min_J = std::min(result.min_J, min_j);
       });
     });
@@ -399,29 +391,24 @@ double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& nm
 }
 
 void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials,
-                      ImplicitParticles& ip, bool project_spd, bool also_projected) {
+                      ImplicitParticles& ip, double dt, bool project_spd, bool also_projected) {
   if (also_projected && ip.projected_tangent.extent(0) != ip.tangent.extent(0))
     ip.projected_tangent = decltype(ip.projected_tangent)("implicit.projected_tangent", ip.tangent.extent(0));
   auto f_trial = ip.F_trial;
   auto tangent = ip.tangent, projected = ip.projected_tangent;
-  auto mu = particles.mu, lambda = particles.lambda;
   for (const MaterialRange& range : materials)
-    dispatch_model(range.model, [&](auto model_tag) {
-      using Model = decltype(model_tag);
+    with_material_point(particles, range, dt, [&](const auto& point) {
       Kokkos::parallel_for(
           "ipg::compute_tangents", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
           KOKKOS_LAMBDA(const int p) {
             double a[9][9];
             const Mat3 f = mat3_at(f_trial, p);
-            if (project_spd)
-              projected_stress_tangent<Model>(f, mu(p), lambda(p), a);
-            else
-              stress_tangent<Model>(f, mu(p), lambda(p), a);
+            point.trial_tangent(p, f, project_spd, a);
             for (int r = 0; r < 9; ++r)
               for (int c = 0; c < 9; ++c)
                 tangent(p, r, c) = a[r][c];
             if (!also_projected) return;
-            if (!project_spd) projected_stress_tangent<Model>(f, mu(p), lambda(p), a);
+            if (!project_spd) point.trial_tangent(p, f, true, a);
             for (int r = 0; r < 9; ++r)
               for (int c = 0; c < 9; ++c)
                 projected(p, r, c) = a[r][c];
@@ -792,9 +779,9 @@ void node_blocks_to_free(const ImplicitGrid& ig, const ConstFreeVector& blocks, 
       });
 }
 
-void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles, ImplicitGrid& ig,
-                     const ImplicitParticles& ip, const NewmarkParameters& nm, double damping,
-                     const ConstFreeVector& du_free) {
+void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles,
+                     const std::vector<MaterialRange>& materials, ImplicitGrid& ig, const ImplicitParticles& ip,
+                     const NewmarkParameters& nm, double damping, const ConstFreeVector& du_free) {
   scatter_free_to_nodes(ig, du_free, ig.du);
   // v^{n+1} into `direction`, a^{n+1} into `force` (both free to reuse now).
   auto mass = ig.mass;
@@ -829,6 +816,7 @@ void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles
     g2p_apic(grid, shape, particles, v1, du, du, a1, options);
   }
   Kokkos::deep_copy(particles.F, ip.F_trial);
+  apply_return_map(particles, materials, dt);
   if (!nm.carry_acceleration) Kokkos::deep_copy(particles.a, 0.0);
 }
 

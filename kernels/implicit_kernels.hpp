@@ -119,10 +119,11 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
 double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& newmark, const ConstFreeVector& du,
                              double elastic_energy);
 
-// dP/dF at each particle's F_trial (optionally projected to positive definite),
-// and with `also_projected` its projection into ip.projected_tangent.
+// dP/dF at each particle's F_trial, through the return map of plastic materials
+// (optionally projected to positive definite), and with `also_projected` its
+// projection into ip.projected_tangent. dt: the step, for rate-dependent laws.
 void compute_tangents(const Particles& particles, const std::vector<MaterialRange>& materials,
-                      ImplicitParticles& ip, bool project_spd, bool also_projected);
+                      ImplicitParticles& ip, double dt, bool project_spd, bool also_projected);
 
 // y = H p using the stored tangents (one particle pass; `bins` as for p2g_apic).
 void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
@@ -179,9 +180,10 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
 void free_to_node_blocks(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& blocks);
 void node_blocks_to_free(const ImplicitGrid& ig, const ConstFreeVector& blocks, const FreeVector& x);
 
-// Commits the converged step: grid v^{n+1}, a^{n+1}; G2P (v, C, a, x, F = F_trial).
-void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles, ImplicitGrid& ig,
-                     const ImplicitParticles& ip, const NewmarkParameters& newmark, double damping,
-                     const ConstFreeVector& du);
+// Commits the converged step: grid v^{n+1}, a^{n+1}; G2P (v, C, a, x, F = F_trial,
+// then the return map of plastic materials, which advances their plastic state).
+void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles,
+                     const std::vector<MaterialRange>& materials, ImplicitGrid& ig, const ImplicitParticles& ip,
+                     const NewmarkParameters& newmark, double damping, const ConstFreeVector& du);
 
 } // namespace ipg

@@ -1,36 +1,36 @@
 #include "kernels/transfers.hpp"
 #include "kernels/bspline.hpp"
-#include "kernels/constitutive.hpp"
+#include "kernels/material_point.hpp"
 #include "kernels/view_access.hpp"
 #include <Kokkos_ScatterView.hpp>
 
 namespace ipg {
 namespace {
 
-// Kirchhoff stress tau = P F^T; no-op model for grids without stress.
+// The material point of grids without stress.
 struct NoStress {};
-template <class Model> KOKKOS_INLINE_FUNCTION Mat3 kirchhoff_stress(const Mat3& f, double mu, double lambda) {
-  return Model::first_piola(f, mu, lambda) * transpose(f);
-}
 
-// One particle's P2G contributions (mass, APIC momentum, forces, ...).
-template <class Shape, class Model> struct P2GParticle {
+// One particle's P2G contributions (mass, APIC momentum, forces, ...); Point: the
+// material's kernels/material_point.hpp object, or NoStress.
+template <class Shape, class Point> struct P2GParticle {
   static constexpr int S = Shape::support;
   Grid grid;
   P2GOptions options;
+  Point point;
   DeviceView<double*[3]> x, v, a, pv, fext;
   DeviceView<double*[3][3]> c_apic, f_def;
-  DeviceView<double*> mass, volume0, mu, lambda;
+  DeviceView<double*> mass, volume0;
   DeviceView<int*> prescribed;
   DeviceView<double*> gm, gpm;
   DeviceView<double*[3]> gp, gf, ga, gpp;
 
-  P2GParticle(const Grid& g, const Particles& particles, const GridFields& fields, const P2GOptions& o)
-      : grid(g), options(o), x(particles.x), v(particles.v), a(particles.a), pv(particles.prescribed_velocity),
-        fext(particles.external_force), c_apic(particles.C), f_def(particles.F), mass(particles.mass),
-        volume0(particles.volume0), mu(particles.mu), lambda(particles.lambda), prescribed(particles.prescribed),
-        gm(fields.mass), gpm(fields.prescribed_mass), gp(fields.momentum), gf(fields.force),
-        ga(fields.acceleration), gpp(fields.prescribed_momentum) {}
+  P2GParticle(const Grid& g, const Particles& particles, const GridFields& fields, const P2GOptions& o,
+              const Point& material)
+      : grid(g), options(o), point(material), x(particles.x), v(particles.v), a(particles.a),
+        pv(particles.prescribed_velocity), fext(particles.external_force), c_apic(particles.C), f_def(particles.F),
+        mass(particles.mass), volume0(particles.volume0), prescribed(particles.prescribed), gm(fields.mass),
+        gpm(fields.prescribed_mass), gp(fields.momentum), gf(fields.force), ga(fields.acceleration),
+        gpp(fields.prescribed_momentum) {}
 
   template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter(const int p) const { scatter<Atomic>(p, *this); }
 
@@ -42,9 +42,8 @@ template <class Shape, class Model> struct P2GParticle {
     const Vec3 vp = row3(v, p);
     const Mat3 cp = options.apic ? mat3_at(c_apic, p) : zero_mat3();
     Mat3 stress_term = zero_mat3(); // -V0 tau
-    if constexpr (!std::is_same<Model, NoStress>::value) {
-      if (options.stress_force)
-        stress_term = (-volume0(p)) * kirchhoff_stress<Model>(mat3_at(f_def, p), mu(p), lambda(p));
+    if constexpr (!std::is_same<Point, NoStress>::value) {
+      if (options.stress_force) stress_term = (-volume0(p)) * point.kirchhoff(p, mat3_at(f_def, p));
     }
     const bool is_prescribed = options.prescribed && prescribed(p) != 0;
     int line[S][S];
@@ -90,8 +89,8 @@ template <class T> auto leading(const DeviceView<T>& view, int count) {
   return Kokkos::View<T, Kokkos::LayoutRight, MemSpace, Kokkos::MemoryUnmanaged>(view.data(), count);
 }
 
-template <class Shape, class Model>
-void p2g_scatter_view(const P2GParticle<Shape, Model>& body, const MaterialRange& range, GridFields& fields,
+template <class Shape, class Point>
+void p2g_scatter_view(const P2GParticle<Shape, Point>& body, const MaterialRange& range, GridFields& fields,
                       const P2GOptions& options) {
   using namespace Kokkos::Experimental;
   const int n = fields.nodes, forces = options.stress_force || options.external_force ? n : 0;
@@ -118,10 +117,10 @@ void p2g_scatter_view(const P2GParticle<Shape, Model>& body, const MaterialRange
   contribute(pmomentum, s_gpp);
 }
 
-template <class Shape, class Model>
+template <class Shape, class Point>
 void p2g_range(const Grid grid, const Particles& particles, int range_index, const MaterialRange& range,
-               GridFields& fields, const P2GOptions options, const ParticleBins* bins) {
-  const P2GParticle<Shape, Model> body(grid, particles, fields, options);
+               GridFields& fields, const P2GOptions options, const ParticleBins* bins, const Point& point) {
+  const P2GParticle<Shape, Point> body(grid, particles, fields, options, point);
   if (!bins && options.scatter_view) {
     p2g_scatter_view(body, range, fields, options);
     return;
@@ -137,12 +136,14 @@ void p2g_shape(const Grid& grid, const Particles& particles, const std::vector<M
   for (std::size_t r = 0; r < materials.size(); ++r) {
     const MaterialRange& range = materials[r];
     const int index = static_cast<int>(r);
-    if (!options.stress_force)
-      p2g_range<Shape, NoStress>(grid, particles, index, range, fields, options, bins);
-    else if (range.model == ElasticModel::NeoHookean)
-      p2g_range<Shape, NeoHookean>(grid, particles, index, range, fields, options, bins);
-    else
-      p2g_range<Shape, FixedCorotated>(grid, particles, index, range, fields, options, bins);
+    if (!options.stress_force) {
+      p2g_range<Shape>(grid, particles, index, range, fields, options, bins, NoStress{});
+      continue;
+    }
+    // The stress of a committed F needs no step length.
+    with_material_point(particles, range, 0.0, [&](const auto& point) {
+      p2g_range<Shape>(grid, particles, index, range, fields, options, bins, point);
+    });
   }
 }
 
@@ -609,26 +610,35 @@ namespace ipg {
 
 double elastic_energy(const Particles& particles, const std::vector<MaterialRange>& materials) {
   auto f = particles.F;
-  auto volume0 = particles.volume0, mu = particles.mu, lambda = particles.lambda;
+  auto volume0 = particles.volume0;
   double total = 0;
   for (const MaterialRange& range : materials) {
     double part = 0;
-    auto body = [&](auto model_tag) {
-      using Model = decltype(model_tag);
+    with_material_point(particles, range, 0.0, [&](const auto& point) {
       Kokkos::parallel_reduce(
           "ipg::elastic_energy", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
-          KOKKOS_LAMBDA(const int p, double& sum) {
-            sum += volume0(p) * Model::energy(mat3_at(f, p), mu(p), lambda(p));
-          },
-          part);
-    };
-    if (range.model == ElasticModel::NeoHookean)
-      body(NeoHookean{});
-    else
-      body(FixedCorotated{});
+          KOKKOS_LAMBDA(const int p, double& sum) { sum += volume0(p) * point.energy(p, mat3_at(f, p)); }, part);
+    });
     total += part;
   }
   return total;
+}
+
+void apply_return_map(Particles& particles, const std::vector<MaterialRange>& materials, double dt) {
+  auto f = particles.F;
+  for (const MaterialRange& range : materials)
+    with_material_point(particles, range, dt, [&](const auto& point) {
+      if constexpr (std::decay_t<decltype(point)>::plastic)
+        Kokkos::parallel_for(
+            "ipg::apply_return_map", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
+            KOKKOS_LAMBDA(const int p) { store_mat3(f, p, point.commit(p, mat3_at(f, p))); });
+    });
+}
+
+bool has_plastic_material(const std::vector<MaterialRange>& materials) {
+  for (const MaterialRange& range : materials)
+    if (range.plasticity != Plasticity::None) return true;
+  return false;
 }
 
 double kinetic_energy(const Particles& particles, ShapeFunction shape, double h) {

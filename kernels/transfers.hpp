@@ -209,6 +209,12 @@ double max_particle_speed(const Particles& particles);
 } // namespace ipg
 
 namespace ipg {
+// The plastic return map of every plastic material's particles: F becomes F_E and
+// the plastic state advances (after the explicit G2P, or when an implicit step is
+// committed). Elastic materials are skipped.
+void apply_return_map(Particles& particles, const std::vector<MaterialRange>& materials, double dt);
+bool has_plastic_material(const std::vector<MaterialRange>& materials);
+
 // Total elastic energy sum V0 Psi(F) and kinetic energy (translational plus APIC's
 // affine part 1/2 m tr(C D C^T)).
 double elastic_energy(const Particles& particles, const std::vector<MaterialRange>& materials);

@@ -65,6 +65,7 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     g2p.deformation_scale = dt;
     g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum, s.fields.momentum,
              s.fields.acceleration, g2p);
+    apply_return_map(s.particles, s.materials, dt);
     outcome.clamped_mass = clamp_particles_to_grid(s.grid, s.particles);
     Kokkos::fence();
   }

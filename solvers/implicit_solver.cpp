@@ -396,8 +396,10 @@ public:
     context.problem = &problem_;
     context.linear = linear_.get();
     context.settings = &settings_;
+    // Plastic flow has no potential: the residual merit then.
     context.energy_merit =
-        settings_.merit == "energy" || (settings_.merit == "auto" && settings_.kinematics == "newmark");
+        settings_.merit == "energy" || (settings_.merit == "auto" && settings_.kinematics == "newmark" &&
+                                        !has_plastic_material(state_.materials));
     context.preconditioner_ready = false;
     auto group = Teuchos::rcp(new NewmarkGroup(context, x0));
     group->computeF();

@@ -124,7 +124,7 @@ void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string&
     // F_trial may belong to another point (a line-search trial, an FD product).
     if (!trial_state_is(x)) gradient(x, scratch_, false);
     const PreconditionerInfo* info = find_preconditioner(preconditioner);
-    compute_tangents(state_.particles, state_.materials, particles_, settings_.project_spd,
+    compute_tangents(state_.particles, state_.materials, particles_, newmark_.dt, settings_.project_spd,
                      info && info->assembled && !settings_.project_spd);
   }
   if (preconditioner == "paper_diagonal")
@@ -232,8 +232,8 @@ bool NewmarkProblem::trial_state_is(const ConstFreeVector& x) const {
 void NewmarkProblem::commit(const ConstFreeVector& x) {
   if (!trial_state_is(x)) gradient(x, scratch_, false);
   auto timer = timers_.scope("g2p");
-  implicit_commit(state_.grid, state_.scene.shape_function, state_.particles, grid_, particles_, newmark_,
-                  state_.scene.grid_v_damping_scale, x);
+  implicit_commit(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, grid_, particles_,
+                  newmark_, state_.scene.grid_v_damping_scale, x);
   Kokkos::fence();
 }
 

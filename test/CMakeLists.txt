@@ -10,6 +10,7 @@ endfunction()
 
 ipg_gtest(test_bspline)
 ipg_gtest(test_constitutive)
+ipg_gtest(test_plasticity)
 ipg_gtest(test_transfers)
 ipg_gtest(test_sparse_grid)
 ipg_gtest(test_explicit)

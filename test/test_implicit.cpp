@@ -53,22 +53,17 @@ double norm2(const FreeVector& v) {
 
 class JacobianCheck : public ::testing::TestWithParam<std::tuple<ElasticModel, std::string>> {};
 
-} // namespace
-
-// The exact Jacobian product against central differences of the gradient G = -R.
-TEST_P(JacobianCheck, ExactProductMatchesCentralDifferences) {
-  SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
-  scene.materials[0].elastic_model = std::get<0>(GetParam());
-  scene.implicit.kinematics = std::get<1>(GetParam());
-  scene.gravity = {0, 0, -9.8};
-  scene.shapes[0].half_size = {0.12, 0.12, 0.12};
+// The exact Jacobian product against central differences of the gradient G = -R,
+// at a randomly deformed state of the scene's cube.
+double jacobian_product_error(const SceneDescription& scene) {
   SimulationState state(scene);
   randomise_state(state.particles, 3);
   PhaseTimers timers;
   NewmarkProblem problem(state, timers);
   problem.begin_step(0.0, scene.substep_dt);
   const int n = problem.free_dofs();
-  ASSERT_GT(n, 100);
+  EXPECT_GT(n, 100);
+  if (n <= 100) return 1.0;
   FreeVector x("x", n), p("p", n), jp("jp", n), g_plus("g+", n), g_minus("g-", n), xp("xp", n), xm("xm", n);
   problem.predictor(x);
   std::mt19937 rng(9);
@@ -96,7 +91,82 @@ TEST_P(JacobianCheck, ExactProductMatchesCentralDifferences) {
     diff(i) = (g_plus(i) - g_minus(i)) / (2 * eps) - jp(i);
   const double relative = norm2(diff) / norm2(jp);
   std::printf("relative error of the exact Jacobian product: %.3e\n", relative);
-  EXPECT_LT(relative, 1e-6);
+  return relative;
+}
+
+SceneDescription jacobian_scene() {
+  SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
+  scene.gravity = {0, 0, -9.8};
+  scene.shapes[0].half_size = {0.12, 0.12, 0.12};
+  return scene;
+}
+
+class PlasticJacobianCheck : public ::testing::TestWithParam<std::string> {};
+
+} // namespace
+
+TEST_P(JacobianCheck, ExactProductMatchesCentralDifferences) {
+  SceneDescription scene = jacobian_scene();
+  scene.materials[0].elastic_model = std::get<0>(GetParam());
+  scene.implicit.kinematics = std::get<1>(GetParam());
+  EXPECT_LT(jacobian_product_error(scene), 1e-6);
+}
+
+// Through the return map: the yield stresses are low enough that most particles of
+// the randomly deformed cube flow plastically at the trial state.
+TEST_P(PlasticJacobianCheck, ConsistentProductMatchesCentralDifferences) {
+  SceneDescription scene = jacobian_scene();
+  MaterialParams& m = scene.materials[0];
+  m.name = GetParam();
+  m.yield_stress = 300;
+  m.plastic_viscosity = 0.5;
+  m.softening = 1e3;
+  m.hardening = 1;
+  m.xi = 0.05;
+  m.friction_angle = 30;
+  EXPECT_LT(jacobian_product_error(scene), 1e-5);
+}
+
+INSTANTIATE_TEST_SUITE_P(Plastic, PlasticJacobianCheck,
+                         ::testing::Values("metal", "sand", "foam", "plasticine", "snow", "fluid"));
+
+// A step that fails leaves the plastic state (and F) as it was: it is committed only
+// when a step is accepted.
+TEST(Implicit, RejectedStepLeavesPlasticStateUntouched) {
+  SceneDescription scene = test_support::cube_scene(1e5, 2e-2);
+  scene.integrator = Integrator::Implicit;
+  scene.materials[0].name = "metal";
+  scene.materials[0].yield_stress = 200;
+  scene.implicit.max_newton = 1;
+  scene.implicit.rtol = 1e-12;
+  scene.shapes[0].velocity = {0, 0, -2.0};
+  SimulationState state(scene);
+  randomise_state(state.particles, 7);
+  auto plastic_before = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.plastic);
+  auto f_before = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.F);
+  auto solver = make_implicit_solver(state);
+  const StepOutcome failed = solver->step(0.0, scene.substep_dt);
+  ASSERT_FALSE(failed.converged);
+  auto plastic_after = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.plastic);
+  auto f_after = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.F);
+  for (int p = 0; p < state.particles.count; ++p) {
+    ASSERT_EQ(plastic_after(p), plastic_before(p));
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b)
+        ASSERT_EQ(f_after(p, a, b), f_before(p, a, b));
+  }
+  // The same step converged does flow plastically.
+  scene.implicit.max_newton = 30;
+  scene.implicit.rtol = 1e-6;
+  SimulationState fresh(scene);
+  randomise_state(fresh.particles, 7);
+  auto accepted = make_implicit_solver(fresh);
+  ASSERT_TRUE(accepted->step(0.0, scene.substep_dt).converged);
+  auto plastic_accepted = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), fresh.particles.plastic);
+  double total = 0;
+  for (int p = 0; p < fresh.particles.count; ++p)
+    total += plastic_accepted(p);
+  EXPECT_GT(total, 0);
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, JacobianCheck,

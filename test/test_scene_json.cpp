@@ -337,17 +337,70 @@ TEST(SceneJson, UnknownMaterial) {
   EXPECT_TRUE(contains(error.what(), "jelly, metal, sand")) << error.what();
 }
 
-TEST(SceneJson, UnsupportedMaterial) {
+TEST(SceneJson, EveryPhysGaussianMaterialParsesWithItsParameters) {
   for (const char* name : {"metal", "sand", "foam", "snow", "plasticine", "fluid"}) {
     json scene = jelly_drop();
     scene["material"] = name;
-    const SceneError error = error_of(scene);
-    EXPECT_EQ(error.key, "material");
-    EXPECT_TRUE(contains(error.what(), "not implemented yet")) << error.what();
+    scene["yield_stress"] = 1e4;
+    const SceneDescription parsed = parse_scene_json(scene.dump());
+    EXPECT_NE(plasticity_of(parsed.materials[0]), Plasticity::None) << name;
   }
+  json sand = jelly_drop();
+  sand["material"] = "sand";
+  sand["friction_angle"] = 30;
+  sand["cohesion"] = 50;
+  sand["volume_correction"] = false;
+  const PlasticParameters q = plastic_parameters(parse_scene_json(sand.dump()).materials[0]);
+  EXPECT_NEAR(q.friction_alpha, std::sqrt(2.0 / 3.0) * 2 * 0.5 / 2.5, 1e-12);
+  EXPECT_DOUBLE_EQ(q.cohesion, 50);
+  EXPECT_FALSE(q.volume_correction);
+  json snow = jelly_drop();
+  snow["material"] = "snow";
+  snow["critical_compression"] = 0.03;
+  snow["critical_stretch"] = 0.01;
+  snow["xi"] = 8;
+  const PlasticParameters s = plastic_parameters(parse_scene_json(snow.dump()).materials[0]);
+  EXPECT_DOUBLE_EQ(s.critical_compression, 0.03);
+  EXPECT_DOUBLE_EQ(s.critical_stretch, 0.01);
+  EXPECT_DOUBLE_EQ(s.snow_hardening, 8);
+  // PhysGaussian's hardening switch gates xi for metal.
+  json metal = jelly_drop();
+  metal["material"] = "metal";
+  metal["yield_stress"] = 1e4;
+  metal["xi"] = 0.1;
+  EXPECT_DOUBLE_EQ(plastic_parameters(parse_scene_json(metal.dump()).materials[0]).hardening_xi, 0.0);
+  metal["hardening"] = 1;
+  EXPECT_DOUBLE_EQ(plastic_parameters(parse_scene_json(metal.dump()).materials[0]).hardening_xi, 0.1);
+}
+
+TEST(SceneJson, BadPlasticParametersAreRefused) {
+  auto key_of = [](json scene) { return error_of(scene).key; };
+  json metal = jelly_drop();
+  metal["material"] = "metal"; // no yield_stress
+  EXPECT_EQ(key_of(metal), "yield_stress");
+  json sand = jelly_drop();
+  sand["material"] = "sand";
+  sand["friction_angle"] = 95;
+  EXPECT_EQ(key_of(sand), "friction_angle");
+  json snow = jelly_drop();
+  snow["material"] = "snow";
+  snow["critical_compression"] = 1.5;
+  EXPECT_EQ(key_of(snow), "critical_compression");
+  json foam = jelly_drop();
+  foam["material"] = "foam";
+  foam["plastic_viscosity"] = -1;
+  EXPECT_EQ(key_of(foam), "plastic_viscosity");
+  json unknown = jelly_drop();
+  unknown["material"] = "rubber";
+  EXPECT_TRUE(contains(error_of(unknown).what(), "unknown material 'rubber'"));
   json extra = jelly_drop();
-  extra["materials"] = {{{"material", "snow"}}};
-  EXPECT_EQ(error_of(extra).key, "materials[0].material");
+  extra["materials"] = {{{"material", "plasma"}}};
+  EXPECT_EQ(key_of(extra), "materials[0].material");
+  json energy = jelly_drop();
+  energy["material"] = "sand";
+  energy["integrator"] = "implicit";
+  energy["implicit"] = {{"merit", "energy"}};
+  EXPECT_EQ(key_of(energy), "implicit.merit");
 }
 
 TEST(SceneJson, ExtraMaterialsInheritTheTopLevelOne) {
