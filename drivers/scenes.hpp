@@ -8,6 +8,10 @@
 //                  2000) falling under g = -5 onto a fixed slab.
 //   bread_tear:    bread: a soft block (E = 2e3, nu = 0.3, density 200) whose ends
 //                  are pulled apart at +-0.2 m/s.
+//   metal_bend:    a metal cantilever (E = 1e7, yield stress 1.5e5 Pa) clamped at one
+//                  end, bending plastically under gravity (PhysGaussian's bent plane).
+//   sand_collapse: a sand column (friction angle 30 degrees) collapsing onto a sticky
+//                  floor (PhysGaussian's collapsing wolf).
 #include "core/scene.hpp"
 #include <string>
 #include <vector>

@@ -45,6 +45,12 @@ KOKKOS_INLINE_FUNCTION double hencky_energy(const Vec3& s, double mu, double lam
   return mu * dot(e, e) + 0.5 * lambda * tr * tr;
 }
 
+// Which branch of its return map a law took (elastic, flow, apex, ...), for
+// derivatives that must not straddle a kink; `regime` may be null.
+KOKKOS_INLINE_FUNCTION void set_regime(int* regime, int value) {
+  if (regime) *regime = value;
+}
+
 // What a law sees of a particle: its Lame parameters and committed plastic state.
 struct PlasticPointState {
   double mu, lambda, state;
@@ -66,8 +72,10 @@ struct VonMisesHencky {
     return q.damage && q.yield_stress > 0 && yield_stress(q, mu, state) <= 0;
   }
   KOKKOS_INLINE_FUNCTION static Vec3 return_map(const Vec3& s, const PlasticParameters& q,
-                                                const PlasticPointState& m, double dt, double& state_out) {
+                                                const PlasticPointState& m, double dt, double& state_out,
+                                                int* regime = nullptr) {
     state_out = m.state;
+    set_regime(regime, 0);
     if (damaged(q, m.mu, m.state)) return s;
     const Vec3 e = hencky_strain(s);
     const double mean = (e[0] + e[1] + e[2]) / 3.0;
@@ -80,6 +88,7 @@ struct VonMisesHencky {
     // viscosity eta exceeds it by eta times the plastic strain rate.
     const double denominator = 2.0 * m.mu + kmath::sqrt(2.0 / 3.0) * slope(q, m.mu) + q.viscosity / dt;
     double gamma = denominator > 0 ? overstress / denominator : norm;
+    set_regime(regime, gamma < norm ? 1 : 2);
     gamma = gamma < norm ? gamma : norm;
     state_out = m.state + gamma;
     const double keep = 1.0 - gamma / norm;
@@ -101,7 +110,8 @@ struct VonMisesHencky {
 // at constant volume (non-associative flow).
 struct DruckerPragerHencky {
   KOKKOS_INLINE_FUNCTION static Vec3 return_map(const Vec3& s, const PlasticParameters& q,
-                                                const PlasticPointState& m, double, double& state_out) {
+                                                const PlasticPointState& m, double, double& state_out,
+                                                int* regime = nullptr) {
     Vec3 e = hencky_strain(s);
     const double trial_trace = e[0] + e[1] + e[2];
     if (q.volume_correction)
@@ -114,11 +124,14 @@ struct DruckerPragerHencky {
     const Vec3 dev = vec3(e[0] - mean, e[1] - mean, e[2] - mean);
     const double norm = kmath::sqrt(dot(dev, dev));
     Vec3 returned = e;
+    set_regime(regime, 0);
     if (trace > apex_trace) {
+      set_regime(regime, 2);
       returned = vec3(apex_trace / 3.0, apex_trace / 3.0, apex_trace / 3.0);
     } else {
       const double gamma = norm + bulk3 / (2.0 * m.mu) * q.friction_alpha * (trace - apex_trace);
       if (gamma > 0) {
+        set_regime(regime, 1);
         const double keep = 1.0 - gamma / norm; // norm >= gamma > 0 here
         returned = vec3(mean + keep * dev[0], mean + keep * dev[1], mean + keep * dev[2]);
       }
@@ -147,15 +160,19 @@ struct SnowStomakhin {
     return kmath::exp(exponent);
   }
   KOKKOS_INLINE_FUNCTION static Vec3 return_map(const Vec3& s, const PlasticParameters& q,
-                                                const PlasticPointState& m, double, double& state_out) {
+                                                const PlasticPointState& m, double, double& state_out,
+                                                int* regime = nullptr) {
     const double lo = 1.0 - q.critical_compression, hi = 1.0 + q.critical_stretch;
     Vec3 r;
     double log_ratio = 0;
+    int clamped = 0;
     for (int i = 0; i < 3; ++i) {
       r[i] = s[i] < lo ? lo : (s[i] > hi ? hi : s[i]);
+      clamped = 3 * clamped + (s[i] < lo ? 1 : (s[i] > hi ? 2 : 0));
       const double trial = s[i] > kMinPlasticStretch ? s[i] : kMinPlasticStretch;
       log_ratio += kmath::log(trial) - kmath::log(r[i]);
     }
+    set_regime(regime, clamped);
     state_out = m.state + log_ratio; // J_P picks up what F_E gave away
     return r;
   }
@@ -183,8 +200,10 @@ struct SnowStomakhin {
 // J-based with the bulk modulus K = lambda + 2 mu / 3: tau = K (J - 1) J 1.
 struct WeaklyCompressibleFluid {
   KOKKOS_INLINE_FUNCTION static Vec3 return_map(const Vec3& s, const PlasticParameters&,
-                                                const PlasticPointState& m, double, double& state_out) {
+                                                const PlasticPointState& m, double, double& state_out,
+                                                int* regime = nullptr) {
     state_out = m.state;
+    set_regime(regime, 0);
     double j = s[0] * s[1] * s[2];
     j = j > 1e-6 ? j : 1e-6; // an inverted particle is a crushed one
     const double c = kmath::cbrt(j);
@@ -207,9 +226,9 @@ struct WeaklyCompressibleFluid {
 // below as the strain is).
 template <class Law>
 KOKKOS_INLINE_FUNCTION Vec3 trial_principal_stress(const Vec3& s, const PlasticParameters& q,
-                                                   const PlasticPointState& m, double dt) {
+                                                   const PlasticPointState& m, double dt, int* regime = nullptr) {
   PlasticPointState returned = m;
-  const Vec3 s_e = Law::return_map(s, q, m, dt, returned.state);
+  const Vec3 s_e = Law::return_map(s, q, m, dt, returned.state, regime);
   const Vec3 tau = Law::kirchhoff(s_e, q, returned);
   Vec3 p;
   for (int i = 0; i < 3; ++i)
@@ -238,8 +257,8 @@ KOKKOS_INLINE_FUNCTION Mat3 plastic_return(const Mat3& f, const PlasticParameter
 
 // dP/dF of plastic_first_piola (the consistent tangent), optionally projected onto
 // the positive semi-definite cone (the principal block symmetrised first: the
-// Drucker-Prager flow is non-associative). The principal block dp/ds is a central
-// difference in the three singular values (a cheap scalar function); the twist and
+// Drucker-Prager flow is non-associative). The principal block dp/ds is a difference
+// in the three singular values (a cheap scalar function); the twist and
 // shear eigenvalues are the closed forms (p_k + p_l)/(s_k + s_l) and
 // (p_k - p_l)/(s_k - s_l), the latter's limit dp_k/ds_k - dp_k/ds_l for equal values.
 template <class Law>
@@ -248,16 +267,25 @@ KOKKOS_INLINE_FUNCTION void plastic_tangent(const Mat3& f, const PlasticParamete
   Mat3 u, v;
   Vec3 s;
   svd3(f, u, s, v);
-  const Vec3 p = trial_principal_stress<Law>(s, q, m, dt);
+  int regime = 0;
+  const Vec3 p = trial_principal_stress<Law>(s, q, m, dt, &regime);
+  // Central differences, or one-sided ones on the side that stays on the centre's
+  // branch when the centre sits within h of a kink (a free surface of sand is at
+  // the apex's edge): the derivative of the branch Newton is on.
   Mat3 dpds;
   for (int j = 0; j < 3; ++j) {
-    const double h = 1e-6 * (kmath::fabs(s[j]) > 1.0 ? kmath::fabs(s[j]) : 1.0);
+    const double h = 1e-7 * (kmath::fabs(s[j]) > 1.0 ? kmath::fabs(s[j]) : 1.0);
     Vec3 plus = s, minus = s;
     plus[j] += h;
     minus[j] -= h;
-    const Vec3 pp = trial_principal_stress<Law>(plus, q, m, dt), pm = trial_principal_stress<Law>(minus, q, m, dt);
+    int regime_plus = 0, regime_minus = 0;
+    const Vec3 pp = trial_principal_stress<Law>(plus, q, m, dt, &regime_plus);
+    const Vec3 pm = trial_principal_stress<Law>(minus, q, m, dt, &regime_minus);
+    const bool use_plus = regime_plus == regime, use_minus = regime_minus == regime;
     for (int i = 0; i < 3; ++i)
-      dpds.m[i][j] = (pp[i] - pm[i]) / (2.0 * h);
+      dpds.m[i][j] = use_plus == use_minus ? (pp[i] - pm[i]) / (2.0 * h)
+                     : use_plus            ? (pp[i] - p[i]) / h
+                                           : (p[i] - pm[i]) / h;
   }
   for (int a = 0; a < 9; ++a)
     for (int b = 0; b < 9; ++b)
