@@ -11,7 +11,7 @@ import subprocess
 import sys
 
 OUT = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(__file__), "results")
-SCENES = ["stiff_impulse", "pillow_drop", "bread_tear"]
+SCENES = ["stiff_impulse", "pillow_drop", "bread_tear", "metal_bend", "sand_collapse"]
 
 
 def rows(*parts):

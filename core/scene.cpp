@@ -265,6 +265,26 @@ void validate_boundary(const SceneDescription& scene, const BoundaryCondition& b
     if (bc.has_box) require_positive(bc.size, prefix + "size");
     require(bc.num_dt >= 1, prefix + "num_dt", "must be >= 1, got " + std::to_string(bc.num_dt));
     break;
+  case BoundaryKind::EnforceParticleVelocityRotation:
+    require_positive(bc.half_height, prefix + "half_height_and_radius[0]");
+    require_positive(bc.radius, prefix + "half_height_and_radius[1]");
+    require_finite(bc.rotation_scale, prefix + "rotation_scale");
+    require_finite(bc.translation_scale, prefix + "translation_scale");
+    break;
+  case BoundaryKind::ReleaseParticlesSequentially: {
+    int axes = 0;
+    for (double n : bc.normal)
+      axes += n != 0.0;
+    require(axes == 1, prefix + "normal", "must be a coordinate axis (the layers are axis-aligned slabs)");
+    require_finite(bc.start_position, prefix + "start_position");
+    require_finite(bc.end_position, prefix + "end_position");
+    require(bc.start_position != bc.end_position, prefix + "end_position", "must differ from start_position");
+    require(bc.num_layers >= 1 && bc.num_layers <= 100000, prefix + "num_layers",
+            "must be in [1, 100000], got " + std::to_string(bc.num_layers));
+    require(bc.end_time > bc.start_time && bc.end_time < 1e29, prefix + "end_time",
+            "must be a finite time after start_time");
+    break;
+  }
   }
 }
 
@@ -337,6 +357,7 @@ void validate_scene(const SceneDescription& scene) {
   require_finite(scene.gravity, "g");
   require_positive(scene.grid_v_damping_scale, "grid_v_damping_scale");
   require_finite(scene.rpic_damping, "rpic_damping");
+  require(scene.rpic_damping <= 1.0, "rpic_damping", "must be <= 1 (1: rigid APIC; negative: PIC)");
   require_positive(scene.cfl_number, "cfl_number");
   require(scene.cfl_number <= 1.0, "cfl_number", "must be <= 1, got " + format_number(scene.cfl_number));
 

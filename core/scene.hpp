@@ -65,6 +65,8 @@ enum class BoundaryKind {
   Cuboid,
   ParticleImpulse,
   EnforceParticleTranslation,
+  EnforceParticleVelocityRotation,
+  ReleaseParticlesSequentially,
 };
 
 enum class SurfaceType { Sticky, Slip, Separate };
@@ -79,8 +81,17 @@ struct BoundaryCondition {
   double start_time = 0.0, end_time = 1e30;
   int num_dt = 1;      // particle_impulse: acts over num_dt base steps, or
   double duration = 0; // particle_impulse: ... this many seconds once the step was rescaled
-  bool reset = false;  // cuboid
+  bool reset = false;  // cuboid: hold its nodes at rest for 15 base steps after end_time
   int layer_cells = 3; // bounding_box: width of the wall layer in cells
+  // enforce_particle_velocity_rotation: the particles initially in the cylinder about
+  // `normal` through `point` (half_height, radius) rotate at rotation_scale rad/s about
+  // that axis and translate along it at translation_scale m/s.
+  double half_height = 0, radius = 0, rotation_scale = 0, translation_scale = 0;
+  // release_particles_sequentially: along the axis `normal`, particles are held at
+  // rest and released in num_layers layers, the layer farthest from end_position
+  // (at start_position) first, the last at end_time.
+  double start_position = 0, end_position = 0;
+  int num_layers = 50;
 };
 
 struct ImplicitSettings {

@@ -8,9 +8,11 @@
 //              rpic_damping, grid_v_damping_scale,
 //              additional_material_params [{point, size, E, nu, density?}]
 //   boundary_conditions [{type, ...}] with type bounding_box, surface_collider, cuboid,
-//              particle_impulse, enforce_particle_translation. The types
-//              enforce_particle_velocity_rotation and release_particles_sequentially
-//              are recognised and rejected as not supported yet.
+//              particle_impulse, enforce_particle_translation,
+//              enforce_particle_velocity_rotation {point, normal,
+//              half_height_and_radius, rotation_scale, translation_scale},
+//              release_particles_sequentially {normal (an axis), start_position,
+//              end_position, num_layers, start_time, end_time}.
 //   3DGS-model preprocessing (used when the particles come from a model, --model):
 //              opacity_threshold, rotation_degree, rotation_axis, sim_area, scale,
 //              particle_filling {n_grid, density_threshold, search_threshold,
@@ -444,17 +446,17 @@ BoundaryCondition read_boundary(const json& value, const std::string& path, cons
   std::string type;
   reader.read_required("type", type);
   const std::string type_path = reader.path("type");
-  if (type == "enforce_particle_velocity_rotation" || type == "release_particles_sequentially")
-    throw SceneError(type_path, "boundary condition type '" + type + "' is not supported yet");
-
   BoundaryCondition bc;
-  bc.kind = lookup<BoundaryKind>(type,
-                                 {{"bounding_box", BoundaryKind::BoundingBox},
-                                  {"surface_collider", BoundaryKind::SurfaceCollider},
-                                  {"cuboid", BoundaryKind::Cuboid},
-                                  {"particle_impulse", BoundaryKind::ParticleImpulse},
-                                  {"enforce_particle_translation", BoundaryKind::EnforceParticleTranslation}},
-                                 type_path, "boundary condition type");
+  bc.kind =
+      lookup<BoundaryKind>(type,
+                           {{"bounding_box", BoundaryKind::BoundingBox},
+                            {"surface_collider", BoundaryKind::SurfaceCollider},
+                            {"cuboid", BoundaryKind::Cuboid},
+                            {"particle_impulse", BoundaryKind::ParticleImpulse},
+                            {"enforce_particle_translation", BoundaryKind::EnforceParticleTranslation},
+                            {"enforce_particle_velocity_rotation", BoundaryKind::EnforceParticleVelocityRotation},
+                            {"release_particles_sequentially", BoundaryKind::ReleaseParticlesSequentially}},
+                           type_path, "boundary condition type");
   switch (bc.kind) {
   case BoundaryKind::BoundingBox:
     reader.read("layer_cells", bc.layer_cells);
@@ -504,10 +506,37 @@ BoundaryCondition read_boundary(const json& value, const std::string& path, cons
     reader.read("start_time", bc.start_time);
     reader.read("end_time", bc.end_time);
     break;
+  case BoundaryKind::EnforceParticleVelocityRotation: {
+    reader.read_required("point", bc.point);
+    reader.read_required("normal", bc.normal);
+    bc.normal = normalized(bc.normal, reader.path("normal"));
+    const std::string extent_path = reader.path("half_height_and_radius");
+    const json* extent = reader.find("half_height_and_radius");
+    if (!extent) throw SceneError(extent_path, "required key missing");
+    if (!extent->is_array() || extent->size() != 2 || !(*extent)[0].is_number() || !(*extent)[1].is_number())
+      throw SceneError(extent_path, "expected [half_height, radius]");
+    bc.half_height = (*extent)[0].get<double>();
+    bc.radius = (*extent)[1].get<double>();
+    reader.read("rotation_scale", bc.rotation_scale);
+    reader.read("translation_scale", bc.translation_scale);
+    reader.read("start_time", bc.start_time);
+    reader.read("end_time", bc.end_time);
+    break;
+  }
+  case BoundaryKind::ReleaseParticlesSequentially:
+    reader.read_required("normal", bc.normal);
+    bc.normal = normalized(bc.normal, reader.path("normal"));
+    reader.read_required("start_position", bc.start_position);
+    reader.read_required("end_position", bc.end_position);
+    reader.read("num_layers", bc.num_layers);
+    reader.read("start_time", bc.start_time);
+    reader.read_required("end_time", bc.end_time);
+    break;
   }
   reader.finish("boundary condition type '" + type + "'",
                 {"point", "size", "normal", "velocity", "force", "surface", "friction", "start_time", "end_time",
-                 "num_dt", "reset", "layer_cells"});
+                 "num_dt", "reset", "layer_cells", "half_height_and_radius", "rotation_scale", "translation_scale",
+                 "start_position", "end_position", "num_layers"});
   return bc;
 }
 

@@ -1,4 +1,5 @@
 #include "kernels/implicit_kernels.hpp"
+#include "kernels/boundary_rules.hpp"
 #include "kernels/bspline.hpp"
 #include "kernels/material_point.hpp"
 #include "kernels/view_access.hpp"
@@ -44,6 +45,23 @@ void zero_free_entries(const ImplicitGrid& ig, const DeviceView<double* [3]>& fi
       KOKKOS_LAMBDA(const int i) { field(node(i), comp(i)) = 0.0; });
 }
 
+// field <- P field at the oblique slip nodes (P = I - n n^T).
+void project_oblique_nodes(const ImplicitGrid& ig, const DeviceView<double* [3]>& field) {
+  if (ig.oblique_count == 0) return;
+  auto list = ig.oblique_nodes;
+  auto normal = ig.slip_normal;
+  Kokkos::parallel_for(
+      "ipg::project_oblique_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.oblique_count),
+      KOKKOS_LAMBDA(const int o) {
+        const int node = list(o);
+        double along = 0;
+        for (int d = 0; d < 3; ++d)
+          along += field(node, d) * normal(node, d);
+        for (int d = 0; d < 3; ++d)
+          field(node, d) -= along * normal(node, d);
+      });
+}
+
 } // namespace
 
 void ImplicitGrid::fit(const Grid& grid) {
@@ -62,6 +80,12 @@ void ImplicitGrid::fit(const Grid& grid) {
   previous_dof = decltype(previous_dof)("implicit.previous_dof", n);
   free_node_index = decltype(free_node_index)("implicit.free_node_index", n);
   block_inverse = decltype(block_inverse)("implicit.block_inverse", n);
+  slip_normal = decltype(slip_normal)("implicit.slip_normal", n);
+  contact_normal = decltype(contact_normal)("implicit.contact_normal", n);
+  friction_force = decltype(friction_force)("implicit.friction_force", n);
+  contact_kind = decltype(contact_kind)("implicit.contact_kind", n);
+  contact_state = decltype(contact_state)("implicit.contact_state", n);
+  contact_friction = decltype(contact_friction)("implicit.contact_friction", n);
   paper_diagonal = decltype(paper_diagonal)("implicit.paper_diagonal", n);
 }
 
@@ -115,76 +139,95 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
   auto pmomentum = fields.prescribed_momentum;
   auto v_n = ig.v_n, f_ext = ig.f_ext, v_hist = ig.v_hist, du = ig.du;
   auto dof = ig.dof;
+  auto slip = ig.slip_normal;
+  auto contact_kind = ig.contact_kind, contact_state = ig.contact_state;
+  auto contact_normal = ig.contact_normal;
+  auto contact_friction = ig.contact_friction;
   const double dt = nm.dt, s = nm.velocity_scale(), mass_floor = nm.mass_floor;
   Kokkos::parallel_for(
       "ipg::classify_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int node) {
         const double m = mass(node);
         if (m <= mass_floor) {
-          for (int d = 0; d < 3; ++d)
+          for (int d = 0; d < 3; ++d) {
             dof(node, d) = kInactiveDof;
+            slip(node, d) = 0;
+          }
+          contact_kind(node) = 0;
           return;
         }
         int i, j, k;
         grid.node_ijk(node, i, j, k);
-        const int idx[3] = {i, j, k};
-        const double xn[3] = {i * grid.h, j * grid.h, k * grid.h};
         bool fixed[3] = {false, false, false};
         double target[3] = {0, 0, 0};
         double predicted[3];
         for (int d = 0; d < 3; ++d)
           predicted[d] = v_n(node, d) + dt * f_ext(node, d) / m;
+        double oblique[3] = {0, 0, 0};
         for (int b = 0; b < boundary_count; ++b) {
-          const GridBoundary& bc = boundaries(b);
-          switch (static_cast<BoundaryKind>(bc.kind)) {
-          case BoundaryKind::BoundingBox:
+          const NodeConstraint c = node_constraint(grid, i, j, k, boundaries(b), predicted);
+          if (c.kind == NodeConstraint::kVelocity) {
             for (int d = 0; d < 3; ++d) {
-              if ((idx[d] < bc.layer_cells && predicted[d] <= 0) ||
-                  (idx[d] > grid.n - bc.layer_cells && predicted[d] >= 0)) {
-                fixed[d] = true;
-                target[d] = 0;
-              }
+              fixed[d] = true;
+              target[d] = c.target[d];
             }
-            break;
-          case BoundaryKind::SurfaceCollider: {
-            double dist = 0, vn = 0;
-            for (int d = 0; d < 3; ++d) {
-              dist += (xn[d] - bc.point[d]) * bc.normal[d];
-              vn += predicted[d] * bc.normal[d];
-            }
-            if (dist >= 0) break;
-            const auto surface = static_cast<SurfaceType>(bc.surface);
-            if (surface == SurfaceType::Sticky) {
-              for (int d = 0; d < 3; ++d) {
-                fixed[d] = true;
-                target[d] = 0;
-              }
-              break;
-            }
-            if (surface == SurfaceType::Separate && vn >= 0) break;
-            // Slip: only the normal component is constrained (axis-aligned normals;
-            // checked when the solver is set up).
-            int axis = 0;
-            for (int d = 1; d < 3; ++d)
-              if (kmath::fabs(bc.normal[d]) > kmath::fabs(bc.normal[axis])) axis = d;
-            fixed[axis] = true;
-            target[axis] = 0;
-            break;
-          }
-          case BoundaryKind::Cuboid: {
-            bool inside = true;
+          } else if (c.kind == NodeConstraint::kAxes) {
             for (int d = 0; d < 3; ++d)
-              inside = inside && kmath::fabs(xn[d] - bc.point[d]) <= bc.size[d];
-            if (inside)
-              for (int d = 0; d < 3; ++d) {
+              if (c.axes & (1 << d)) {
                 fixed[d] = true;
-                target[d] = bc.velocity[d];
+                target[d] = 0;
               }
-            break;
-          }
-          default:
-            break;
+          } else if (c.kind == NodeConstraint::kNormal) {
+            const int axis = normal_axis(c.normal);
+            if (axis >= 0) {
+              fixed[axis] = true;
+              target[axis] = 0;
+            } else {
+              for (int d = 0; d < 3; ++d)
+                oblique[d] = c.normal[d];
+            }
           }
         }
+        // Contact with slip / separate colliders: what the active set decided last.
+        int kind = 0;
+        double contact_n[3] = {0, 0, 0}, mu = 0;
+        for (int b = 0; b < boundary_count; ++b) {
+          const GridBoundary& bc = boundaries(b);
+          if (static_cast<BoundaryKind>(bc.kind) != BoundaryKind::SurfaceCollider) continue;
+          const auto surface = static_cast<SurfaceType>(bc.surface);
+          if (surface == SurfaceType::Sticky) continue;
+          const double dist = (i * grid.h - bc.point[0]) * bc.normal[0] +
+                              (j * grid.h - bc.point[1]) * bc.normal[1] +
+                              (k * grid.h - bc.point[2]) * bc.normal[2];
+          if (dist >= 0) continue;
+          kind = surface == SurfaceType::Separate ? 2 : 1;
+          mu = bc.friction;
+          for (int d = 0; d < 3; ++d)
+            contact_n[d] = bc.normal[d];
+        }
+        const int state = kind ? contact_state(node) : static_cast<int>(kContactRule);
+        if (state != kContactRule) {
+          const int axis = normal_axis(contact_n);
+          if (state == kContactStuck) {
+            for (int d = 0; d < 3; ++d) {
+              fixed[d] = true;
+              target[d] = 0;
+            }
+          } else if (axis >= 0) {
+            fixed[axis] = state == kContactHeld;
+            target[axis] = 0;
+          } else {
+            for (int d = 0; d < 3; ++d)
+              oblique[d] = state == kContactHeld ? contact_n[d] : 0.0;
+          }
+        }
+        contact_kind(node) = kind;
+        contact_friction(node) = mu;
+        for (int d = 0; d < 3; ++d)
+          contact_normal(node, d) = contact_n[d];
+        // An oblique plane needs all three components free (else it is moot).
+        const bool any_fixed = fixed[0] || fixed[1] || fixed[2];
+        for (int d = 0; d < 3; ++d)
+          slip(node, d) = any_fixed ? 0.0 : oblique[d];
         if (prescribed && pmass(node) >= 0.5 * m)
           for (int d = 0; d < 3; ++d) {
             fixed[d] = true;
@@ -256,6 +299,26 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
       "ipg::list_free_nodes", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int node) {
         if (free_node_index(node) >= 0) list(free_node_index(node)) = node;
       });
+  int oblique = 0;
+  Kokkos::parallel_reduce(
+      "ipg::count_oblique_nodes", Kokkos::RangePolicy<ExecSpace>(0, nodes),
+      KOKKOS_LAMBDA(const int node, int& n) {
+        n += slip(node, 0) != 0 || slip(node, 1) != 0 || slip(node, 2) != 0;
+      },
+      oblique);
+  ig.oblique_count = oblique;
+  if (static_cast<int>(ig.oblique_nodes.extent(0)) < oblique)
+    ig.oblique_nodes = DeviceView<int*>("implicit.oblique_nodes", oblique);
+  if (oblique > 0) {
+    auto oblique_list = ig.oblique_nodes;
+    Kokkos::parallel_scan(
+        "ipg::list_oblique_nodes", Kokkos::RangePolicy<ExecSpace>(0, nodes),
+        KOKKOS_LAMBDA(const int node, int& offset, const bool final) {
+          const bool is_oblique = slip(node, 0) != 0 || slip(node, 1) != 0 || slip(node, 2) != 0;
+          if (final && is_oblique) oblique_list(offset) = node;
+          if (is_oblique) ++offset;
+        });
+  }
   return layout_changed;
 }
 
@@ -267,6 +330,124 @@ void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& nm, con
   Kokkos::parallel_for(
       "ipg::implicit_predictor", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
       KOKKOS_LAMBDA(const int i) { x(i) = du_star(node(i), comp(i)) + w * a_n(node(i), comp(i)); });
+  constrain_oblique(ig, nm, x, true);
+}
+
+void reset_contacts(ImplicitGrid& ig) {
+  Kokkos::deep_copy(ig.contact_state, static_cast<int>(kContactRule));
+  Kokkos::deep_copy(ig.friction_force, 0.0);
+}
+
+int update_contacts(const ImplicitGrid& ig, const NewmarkParameters& nm, const ConstFreeVector& du_free,
+                    double tolerance) {
+  scatter_free_to_nodes(ig, du_free, ig.du);
+  auto kind = ig.contact_kind, state = ig.contact_state;
+  auto normal = ig.contact_normal, friction = ig.friction_force, slip = ig.slip_normal;
+  auto mu = ig.contact_friction;
+  auto mass = ig.mass;
+  auto du = ig.du, du_star = ig.du_star, force = ig.force, f_ext = ig.f_ext, v_hist = ig.v_hist;
+  auto dof = ig.dof;
+  const double ms = nm.mass_scale(), s = nm.velocity_scale(), response = nm.gamma * nm.dt;
+  const double mass_floor = nm.mass_floor;
+  int changed = 0;
+  Kokkos::parallel_reduce(
+      "ipg::update_contacts", Kokkos::RangePolicy<ExecSpace>(0, static_cast<int>(kind.extent(0))),
+      KOKKOS_LAMBDA(const int node, int& count) {
+        if (kind(node) == 0 || !(mass(node) > mass_floor)) return;
+        const double m = mass(node);
+        Vec3 n, w, v, old_friction;
+        double n_array[3];
+        for (int d = 0; d < 3; ++d) {
+          n_array[d] = n[d] = normal(node, d);
+          old_friction[d] = friction(node, d);
+          // The wall's force: what the node's momentum balance lacks.
+          w[d] = m * ms * (du(node, d) - du_star(node, d)) + force(node, d) - f_ext(node, d) - old_friction[d];
+          v[d] = v_hist(node, d) + s * du(node, d);
+        }
+        const double wn = dot(w, n), vn = dot(v, n);
+        const int axis = normal_axis(n_array);
+        const int old_state = state(node);
+        const bool constrained = old_state == kContactStuck ||
+                                 (axis >= 0 ? dof(node, axis) == kFixedDof : dot(row3(slip, node), n) != 0);
+        int next = old_state;
+        Vec3 next_friction = zero_vec3();
+        const double scale = kmath::fabs(wn) + m * kmath::fabs(vn) / response + 1e-300;
+        if (kind(node) == 2) {
+          if (constrained && wn < -1e-9 * scale) next = kContactReleased; // the wall would pull
+          if (!constrained && vn < -1e-12) next = kContactHeld;           // moved into the wall
+        }
+        const double limit = mu(node) * wn;
+        if (mu(node) > 0 && constrained && next != kContactReleased && wn > 0) {
+          if (old_state == kContactStuck) {
+            const Vec3 wt = w - wn * n;
+            const double wt_norm = kmath::sqrt(dot(wt, wt));
+            if (wt_norm > limit) {
+              next = kContactHeld;
+              next_friction = (limit / wt_norm) * wt;
+            }
+          } else {
+            // The tangential force that would stop the node: the friction it has plus
+            // m dv / (gamma dt) for dv = -v_t.
+            const Vec3 vt = v - vn * n;
+            const Vec3 need = (old_friction - dot(old_friction, n) * n) - (m / response) * vt;
+            const double need_norm = kmath::sqrt(dot(need, need));
+            if (need_norm <= limit)
+              next = kContactStuck;
+            else
+              next_friction = (limit / need_norm) * need;
+          }
+        }
+        const Vec3 jump = next_friction - old_friction;
+        if (next != old_state || kmath::sqrt(dot(jump, jump)) > tolerance * (limit > 0 ? limit : 0.0) + 1e-300)
+          ++count;
+        state(node) = next;
+        for (int d = 0; d < 3; ++d)
+          friction(node, d) = next_friction[d];
+      },
+      changed);
+  return changed;
+}
+
+void constrain_oblique(const ImplicitGrid& ig, const NewmarkParameters& nm, const FreeVector& x,
+                       bool displacement) {
+  if (ig.oblique_count == 0) return;
+  auto list = ig.oblique_nodes;
+  auto normal = ig.slip_normal, v_hist = ig.v_hist;
+  auto dof = ig.dof;
+  const double s = nm.velocity_scale();
+  Kokkos::parallel_for(
+      "ipg::constrain_oblique", Kokkos::RangePolicy<ExecSpace>(0, ig.oblique_count), KOKKOS_LAMBDA(const int o) {
+        const int node = list(o);
+        double xn = 0, target = 0;
+        for (int d = 0; d < 3; ++d) {
+          xn += x(dof(node, d)) * normal(node, d);
+          target -= v_hist(node, d) * normal(node, d) / s; // (v_hist + S du) . n = 0
+        }
+        for (int d = 0; d < 3; ++d)
+          x(dof(node, d)) += ((displacement ? target : 0.0) - xn) * normal(node, d);
+      });
+}
+
+void constrain_oblique_product(const ImplicitGrid& ig, const NewmarkParameters& nm, const ConstFreeVector& p,
+                               const FreeVector& y) {
+  if (ig.oblique_count == 0) return;
+  auto list = ig.oblique_nodes;
+  auto normal = ig.slip_normal;
+  auto dof = ig.dof;
+  auto mass = ig.mass;
+  const double ms = nm.mass_scale();
+  Kokkos::parallel_for(
+      "ipg::constrain_oblique_product", Kokkos::RangePolicy<ExecSpace>(0, ig.oblique_count),
+      KOKKOS_LAMBDA(const int o) {
+        const int node = list(o);
+        double yn = 0, pn = 0;
+        for (int d = 0; d < 3; ++d) {
+          yn += y(dof(node, d)) * normal(node, d);
+          pn += p(dof(node, d)) * normal(node, d);
+        }
+        for (int d = 0; d < 3; ++d)
+          y(dof(node, d)) += (mass(node) * ms * pn - yn) * normal(node, d);
+      });
 }
 
 void compute_base_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
@@ -337,10 +518,13 @@ double internal_force_pass(const Grid grid, const Particles& particles, const Pa
 InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
                                       const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                                       ImplicitGrid& ig, ImplicitParticles& ip, const NewmarkParameters& nm,
-                                      const ConstFreeVector& du_free, const FreeVector& gradient,
-                                      bool want_energy) {
+                                      const ConstFreeVector& du_free, const FreeVector& gradient, bool want_energy,
+                                      bool all_nodes) {
   scatter_free_to_nodes(ig, du_free, ig.du);
-  zero_free_entries(ig, ig.force);
+  if (all_nodes)
+    Kokkos::deep_copy(ig.force, 0.0);
+  else
+    zero_free_entries(ig, ig.force);
   InternalForceResult result;
   result.min_J = 1e300;
   for (std::size_t r = 0; r < materials.size(); ++r) {
@@ -355,7 +539,7 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
     });
   }
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
-  auto du = ig.du, du_star = ig.du_star, force = ig.force, f_ext = ig.f_ext;
+  auto du = ig.du, du_star = ig.du_star, force = ig.force, f_ext = ig.f_ext, friction = ig.friction_force;
   auto m_field = ig.mass;
   const double ms = nm.mass_scale();
   int nonfinite = 0;
@@ -363,11 +547,31 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
       "ipg::implicit_gradient_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
       KOKKOS_LAMBDA(const int i, int& bad) {
         const int n = node(i), d = comp(i);
-        const double g = m_field(n) * ms * (du(n, d) - du_star(n, d)) + force(n, d) - f_ext(n, d);
+        const double g = m_field(n) * ms * (du(n, d) - du_star(n, d)) + force(n, d) - f_ext(n, d) - friction(n, d);
         gradient(i) = g;
         if (!(g - g == 0.0)) ++bad;
       },
       nonfinite);
+  if (ig.oblique_count > 0) {
+    // G <- P G + m / (beta dt^2) (n . du - target) n: tangential balance, normal
+    // displacement held at the zero-normal-velocity target.
+    auto list = ig.oblique_nodes;
+    auto normal = ig.slip_normal, v_hist = ig.v_hist;
+    auto dof = ig.dof;
+    const double s = nm.velocity_scale();
+    Kokkos::parallel_for(
+        "ipg::implicit_gradient_oblique", Kokkos::RangePolicy<ExecSpace>(0, ig.oblique_count),
+        KOKKOS_LAMBDA(const int o) {
+          const int n = list(o);
+          double gn = 0, offset = 0;
+          for (int d = 0; d < 3; ++d) {
+            gn += gradient(dof(n, d)) * normal(n, d);
+            offset += (du(n, d) + v_hist(n, d) / s) * normal(n, d);
+          }
+          for (int d = 0; d < 3; ++d)
+            gradient(dof(n, d)) += (m_field(n) * ms * offset - gn) * normal(n, d);
+        });
+  }
   result.finite = nonfinite == 0 && std::isfinite(result.min_J) && std::isfinite(result.elastic_energy);
   return result;
 }
@@ -435,6 +639,7 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
                    const ImplicitParticles& ip, const NewmarkParameters& nm, const ConstFreeVector& p_free,
                    const FreeVector& y) {
   scatter_free_to_nodes(ig, p_free, ig.direction); // zero elsewhere (classify_dofs)
+  project_oblique_nodes(ig, ig.direction);
   zero_free_entries(ig, ig.force);
   auto x = particles.x;
   auto f_n = particles.F;
@@ -471,6 +676,7 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
   Kokkos::parallel_for(
       "ipg::apply_hessian_nodes", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
       KOKKOS_LAMBDA(const int i) { y(i) = mass(node(i)) * ms * p_free(i) + force(node(i), comp(i)); });
+  constrain_oblique_product(ig, nm, p_free, y);
 }
 
 void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particles& particles,
@@ -536,6 +742,7 @@ void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const
   auto mass = ig.mass;
   auto dof = ig.dof;
   auto free_nodes = ig.free_nodes;
+  auto slip = ig.slip_normal;
   const double ms = nm.mass_scale();
   Kokkos::parallel_for(
       "ipg::block_diagonal_invert", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
@@ -544,6 +751,11 @@ void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const
         Mat3 b = mat3_at(block, node);
         for (int a = 0; a < 3; ++a)
           b(a, a) += mass(node) * ms;
+        const Vec3 n = row3(slip, node);
+        if (dot(n, n) > 0) { // oblique slip: the projected block, P B P + m / (beta dt^2) n n^T
+          const Mat3 projector = identity_mat3() - outer(n, n);
+          b = projector * b * projector + (mass(node) * ms) * outer(n, n);
+        }
         // Fixed components decouple: identity rows and columns.
         for (int a = 0; a < 3; ++a)
           if (dof(node, a) < 0)

@@ -39,6 +39,11 @@ struct NewmarkParameters {
   double velocity_scale() const { return gamma / (beta * dt); } // S
 };
 
+// A contact node's state in the active set: as the rule says (kContactRule), let go
+// (the wall pulled), stuck (friction holds it: all components at rest) or held in
+// contact (a separate wall the node moved into).
+enum ContactState { kContactRule = 0, kContactReleased = 1, kContactStuck = 2, kContactHeld = 3 };
+
 // Degree-of-freedom states per node component.
 constexpr int kInactiveDof = -2;
 constexpr int kFixedDof = -1;
@@ -59,7 +64,21 @@ struct ImplicitGrid {
   DeviceView<int*> free_dof_node, free_dof_component; // free DOF -> (node, component)
   DeviceView<int*> free_nodes;                        // nodes with at least one free DOF
   DeviceView<double* [3][3]> block_inverse;           // per free node (preconditioner)
-  DeviceView<double*> paper_diagonal;                 // per node (preconditioner)
+  // Slip constraints whose normal is not a coordinate axis: all three components stay
+  // free, and the residual and Jacobian are projected (P = I - n n^T) with the normal
+  // component held at its target by a mass-scaled row (oblique_nodes lists them).
+  DeviceView<double* [3]> slip_normal; // per node: the unit normal, or 0
+  DeviceView<int*> oblique_nodes;
+  int oblique_count = 0;
+  // Contact with slip / separate colliders, as an active set re-checked after each
+  // solve (update_contacts): per node the collider's normal (0: none), kind (1 slip,
+  // 2 separate), Coulomb coefficient, state (ContactState) and the lagged friction
+  // force on it.
+  DeviceView<double*[3]> contact_normal, friction_force;
+  DeviceView<int*> contact_kind, contact_state;
+  DeviceView<double*> contact_friction;
+  bool contact_rules = false;         // the scene has a separate or frictional collider
+  DeviceView<double*> paper_diagonal; // per node (preconditioner)
   int free_dofs = 0, free_node_count = 0;
   long long grid_layout_version = -1; // the grid layout `previous_dof` refers to
 
@@ -87,13 +106,36 @@ void implicit_prepare_grid(const Grid& grid, const GridFields& fields, ImplicitG
 // du set so that v^{n+1} equals the target), or free; then numbers the free DOFs
 // node by node. Returns true when the free-DOF layout differs from the previous
 // call's (the map, matrix graph and preconditioner structure must be rebuilt).
-// Which node a condition governs: cuboid / sticky collider: nodes inside; slip
-// collider and bounding_box: the normal component, and for bounding_box and
-// separate colliders only when the node's predicted velocity v^n + dt f^ext / m
-// points into the wall; enforce_particle_translation: nodes where the prescribed
+// What a condition does at a node is kernels/boundary_rules.hpp's node_constraint
+// (the explicit solver's rule too), probed with the predicted velocity
+// v^n + dt f^ext / m: prescribed velocities fix all components, bounding-box walls and
+// axis-aligned slip planes the normal one, oblique slip planes become projected
+// constraints (slip_normal); enforce_particle_translation: nodes where the prescribed
 // particles carry at least half the mass (the explicit solver uses the same rule).
 bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig, const NewmarkParameters& newmark,
                    const GridBoundaryList& boundaries, int boundary_count, bool prescribed);
+
+// Starts a step's active set: every contact node as its rule says, no friction.
+void reset_contacts(ImplicitGrid& ig);
+
+// The active-set update after a converged solve at du (F_trial and the internal
+// forces at every node must be those of du: call implicit_gradient with
+// `all_nodes`). From the wall force w = G at each contact node and the end-of-step
+// velocity: a separate wall that pulls (w.n < 0) lets go, a free node behind it
+// that moves in is held; with friction mu, a node sticks when the tangential force
+// that stops it is at most mu w.n, else it slides under the friction force
+// mu w.n against its motion. Returns the number of nodes whose state changed or
+// whose friction force moved by more than `tolerance` of mu w.n.
+int update_contacts(const ImplicitGrid& ig, const NewmarkParameters& newmark, const ConstFreeVector& du,
+                    double tolerance);
+
+// Oblique slip constraints on a free-DOF vector: x <- P x + target n (target: the
+// normal displacement giving zero normal velocity, or 0 for directions), and on a
+// product: y <- P y + m / (beta dt^2) (n . p) n.
+void constrain_oblique(const ImplicitGrid& ig, const NewmarkParameters& newmark, const FreeVector& x,
+                       bool displacement);
+void constrain_oblique_product(const ImplicitGrid& ig, const NewmarkParameters& newmark, const ConstFreeVector& p,
+                               const FreeVector& y);
 
 // x_free = du^(0) = dt v^n (+ dt^2 / 2 a^n with predictor_acceleration) on free DOFs.
 void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& newmark, const FreeVector& x);
@@ -110,10 +152,13 @@ struct InternalForceResult {
 
 // G(du) = m (du - du*) / (beta dt^2) - f_int(du) - f_ext on the free DOFs, and
 // F_trial on the particles. `bins` (or null: atomics) as for p2g_apic.
+// With `all_nodes` the internal forces are left valid at every node, fixed ones too
+// (for update_contacts), at the cost of clearing the whole force field.
 InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, const Particles& particles,
                                       const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                                       ImplicitGrid& ig, ImplicitParticles& ip, const NewmarkParameters& newmark,
-                                      const ConstFreeVector& du, const FreeVector& gradient, bool want_energy);
+                                      const ConstFreeVector& du, const FreeVector& gradient, bool want_energy,
+                                      bool all_nodes = false);
 
 // The incremental potential E(du) given the elastic energy from implicit_gradient.
 double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& newmark, const ConstFreeVector& du,

@@ -1,4 +1,5 @@
 #include "kernels/transfers.hpp"
+#include "kernels/boundary_rules.hpp"
 #include "kernels/bspline.hpp"
 #include "kernels/material_point.hpp"
 #include "kernels/view_access.hpp"
@@ -40,7 +41,9 @@ template <class Shape, class Point> struct P2GParticle {
     const Stencil<Shape> st(xp, grid.inv_h);
     const double mp = mass(p);
     const Vec3 vp = row3(v, p);
-    const Mat3 cp = options.apic ? mat3_at(c_apic, p) : zero_mat3();
+    Mat3 cp = options.apic ? mat3_at(c_apic, p) : zero_mat3();
+    if (options.rpic_damping > 0 && options.apic)
+      cp = (1.0 - options.rpic_damping) * cp + (0.5 * options.rpic_damping) * (cp - transpose(cp));
     Mat3 stress_term = zero_mat3(); // -V0 tau
     if constexpr (!std::is_same<Point, NoStress>::value) {
       if (options.stress_force) stress_term = (-volume0(p)) * point.kirchhoff(p, mat3_at(f_def, p));
@@ -72,7 +75,7 @@ template <class Shape, class Point> struct P2GParticle {
           if (is_prescribed) {
             scatter_add<Atomic>(t.gpm(node), w * mp);
             for (int d = 0; d < 3; ++d)
-              scatter_add<Atomic>(t.gpp(node, d), w * mp * pv(p, d));
+              scatter_add<Atomic>(t.gpp(node, d), w * mp * (pv(p, d) + (affine[d] - vp[d])));
           }
         }
       }
@@ -147,53 +150,11 @@ void p2g_shape(const Grid& grid, const Particles& particles, const std::vector<M
   }
 }
 
-// One boundary condition at one node; v is the node's velocity.
-KOKKOS_INLINE_FUNCTION void apply_boundary_at_node(const Grid& grid, int i, int j, int k, const GridBoundary& b,
-                                                   double v[3]) {
-  const int idx[3] = {i, j, k};
-  const double xn[3] = {i * grid.h, j * grid.h, k * grid.h};
-  switch (static_cast<BoundaryKind>(b.kind)) {
-  case BoundaryKind::BoundingBox:
-    for (int d = 0; d < 3; ++d) {
-      if (idx[d] < b.layer_cells && v[d] < 0) v[d] = 0;
-      if (idx[d] > grid.n - b.layer_cells && v[d] > 0) v[d] = 0;
-    }
-    break;
-  case BoundaryKind::SurfaceCollider: {
-    double dist = 0, vn = 0;
-    for (int d = 0; d < 3; ++d) {
-      dist += (xn[d] - b.point[d]) * b.normal[d];
-      vn += v[d] * b.normal[d];
-    }
-    if (dist >= 0) break;
-    const auto surface = static_cast<SurfaceType>(b.surface);
-    if (surface == SurfaceType::Sticky) {
-      v[0] = v[1] = v[2] = 0;
-      break;
-    }
-    if (surface == SurfaceType::Separate && vn >= 0) break; // moving away: free
-    for (int d = 0; d < 3; ++d)
-      v[d] -= vn * b.normal[d];
-    if (b.friction > 0 && vn < 0) { // Coulomb: tangential speed drops by mu |vn|
-      const double vt = kmath::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-      const double scale = vt > 0 ? kmath::fmax(0.0, 1.0 - b.friction * (-vn) / vt) : 0.0;
-      for (int d = 0; d < 3; ++d)
-        v[d] *= scale;
-    }
-    break;
-  }
-  case BoundaryKind::Cuboid: {
-    bool inside = true;
-    for (int d = 0; d < 3; ++d)
-      inside = inside && kmath::fabs(xn[d] - b.point[d]) <= b.size[d];
-    if (inside)
-      for (int d = 0; d < 3; ++d)
-        v[d] = b.velocity[d];
-    break;
-  }
-  default:
-    break;
-  }
+// The boundary conditions at one node, in order; v is the node's velocity.
+KOKKOS_INLINE_FUNCTION void apply_boundaries_at_node(const Grid& grid, int i, int j, int k,
+                                                     const GridBoundaryList& boundaries, int count, double v[3]) {
+  for (int b = 0; b < count; ++b)
+    constrain_velocity(node_constraint(grid, i, j, k, boundaries(b), v), v);
 }
 
 } // namespace
@@ -356,8 +317,7 @@ void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,
         int i, j, k;
         grid.node_ijk(node, i, j, k);
         double vel[3] = {velocity(node, 0), velocity(node, 1), velocity(node, 2)};
-        for (int b = 0; b < boundary_count; ++b)
-          apply_boundary_at_node(grid, i, j, k, boundaries(b), vel);
+        apply_boundaries_at_node(grid, i, j, k, boundaries, boundary_count, vel);
         for (int d = 0; d < 3; ++d)
           velocity(node, d) = vel[d];
       });
@@ -387,8 +347,7 @@ void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const
             vel[d] = gpp(node, d) / gpm(node);
         int i, j, k;
         grid.node_ijk(node, i, j, k);
-        for (int b = 0; b < boundary_count; ++b)
-          apply_boundary_at_node(grid, i, j, k, boundaries(b), vel);
+        apply_boundaries_at_node(grid, i, j, k, boundaries, boundary_count, vel);
         for (int d = 0; d < 3; ++d)
           gp(node, d) = vel[d];
       });

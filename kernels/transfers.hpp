@@ -17,6 +17,13 @@ struct P2GOptions {
   bool acceleration = false;   // implicit: m_I a_I = sum w m_p a_p
   bool prescribed = false;     // enforce_particle_translation is active
   bool apic = true;            // false: PIC (C ignored)
+  // PhysGaussian's rpic_damping r: P2G uses (1 - r) C + r/2 (C - C^T), damping C's
+  // non-rigid part toward the rigid rotation (RPIC); r < -0.001 means PIC.
+  double rpic_damping = 0.0;
+  void set_transfer(double rpic) {
+    rpic_damping = rpic;
+    apic = rpic >= -0.001;
+  }
   // Without bins: Kokkos' ScatterView (a private copy of the node fields per thread,
   // summed afterwards) instead of atomics; kept for comparison.
   bool scatter_view = false;

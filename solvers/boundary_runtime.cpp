@@ -1,4 +1,5 @@
 #include "solvers/boundary_runtime.hpp"
+#include "core/math3.hpp"
 #include <algorithm>
 #include <cmath>
 
@@ -22,6 +23,33 @@ DeviceView<int*> select_in_box(const Particles& particles, const BoundaryConditi
   return list;
 }
 
+DeviceView<int*> to_device(const std::vector<int>& values, const std::string& label) {
+  DeviceView<int*> list(label, values.size());
+  auto host = Kokkos::create_mirror_view(list);
+  for (std::size_t i = 0; i < values.size(); ++i)
+    host(i) = values[i];
+  Kokkos::deep_copy(list, host);
+  return list;
+}
+
+// The particles initially inside the cylinder of an enforce_particle_velocity_rotation.
+DeviceView<int*> select_in_cylinder(const Particles& particles, const BoundaryCondition& bc) {
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
+  std::vector<int> chosen;
+  for (int p = 0; p < particles.count; ++p) {
+    double r[3], along = 0;
+    for (int d = 0; d < 3; ++d) {
+      r[d] = x(p, d) - bc.point[d];
+      along += r[d] * bc.normal[d];
+    }
+    double radial2 = 0;
+    for (int d = 0; d < 3; ++d)
+      radial2 += (r[d] - along * bc.normal[d]) * (r[d] - along * bc.normal[d]);
+    if (std::abs(along) <= bc.half_height && radial2 <= bc.radius * bc.radius) chosen.push_back(p);
+  }
+  return to_device(chosen, "boundary.cylinder");
+}
+
 bool in_window(const BoundaryCondition& bc, double t) {
   return t >= bc.start_time - 1e-12 && t <= bc.end_time;
 }
@@ -38,6 +66,37 @@ BoundaryRuntime::BoundaryRuntime(const SceneDescription& scene, const Particles&
     case BoundaryKind::EnforceParticleTranslation:
       translations_.push_back({bc, select_in_box(particles, bc, false)});
       break;
+    case BoundaryKind::EnforceParticleVelocityRotation:
+      rotations_.push_back({bc, select_in_cylinder(particles, bc)});
+      break;
+    case BoundaryKind::ReleaseParticlesSequentially: {
+      // Layer i (0 = the one at start_position) spans distances from end_position
+      // along the axis in (L - i - 1, L - i] layer widths and is released at
+      // start + (end - start) (i + 1) / L; particles beyond the span are free.
+      int axis = 0;
+      for (int d = 0; d < 3; ++d)
+        if (bc.normal[d] != 0) axis = d;
+      const double span = std::abs(bc.start_position - bc.end_position), width = span / bc.num_layers;
+      auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
+      std::vector<int> held;
+      std::vector<double> times;
+      for (int p = 0; p < particles.count; ++p) {
+        const double distance = std::abs(x(p, axis) - bc.end_position);
+        if (distance > span) continue;
+        const int layer =
+            std::min(bc.num_layers - 1, std::max(0, bc.num_layers - 1 - static_cast<int>(distance / width)));
+        held.push_back(p);
+        times.push_back(bc.start_time + (bc.end_time - bc.start_time) * (layer + 1) / bc.num_layers);
+      }
+      Release release{bc, to_device(held, "boundary.release"),
+                      DeviceView<double*>("boundary.release_time", times.size())};
+      auto host = Kokkos::create_mirror_view(release.release_time);
+      for (std::size_t i = 0; i < times.size(); ++i)
+        host(i) = times[i];
+      Kokkos::deep_copy(release.release_time, host);
+      releases_.push_back(release);
+      break;
+    }
     default:
       grid_conditions_.push_back(bc);
     }
@@ -88,6 +147,10 @@ BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& par
 
   for (const Selection& s : translations_)
     if (in_window(s.condition, t)) state.prescribed = true;
+  for (const Selection& s : rotations_)
+    if (in_window(s.condition, t)) state.prescribed = true;
+  for (const Release& r : releases_)
+    if (t >= r.condition.start_time - 1e-12 && t < r.condition.end_time) state.prescribed = true;
   if (state.prescribed || prescribed_was_active_) Kokkos::deep_copy(particles.prescribed, 0);
   if (state.prescribed) {
     auto flag = particles.prescribed;
@@ -112,27 +175,90 @@ BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& par
           });
     }
   }
+  if (state.prescribed) {
+    auto flag = particles.prescribed;
+    auto pv = particles.prescribed_velocity;
+    auto v = particles.v, x = particles.x;
+    auto c_apic = particles.C;
+    // Rigid rotation about the axis plus translation along it: v = w n x (x - point) + s n,
+    // with the rotation's velocity gradient w [n]x as the APIC matrix.
+    for (const Selection& s : rotations_) {
+      if (!in_window(s.condition, t)) continue;
+      const BoundaryCondition& bc = s.condition;
+      const Vec3 n = vec3(bc.normal[0], bc.normal[1], bc.normal[2]),
+                 centre = vec3(bc.point[0], bc.point[1], bc.point[2]);
+      const double omega = bc.rotation_scale, along = bc.translation_scale;
+      const Mat3 spin = omega * skew(n);
+      auto list = s.particles;
+      Kokkos::parallel_for(
+          "ipg::enforce_particle_velocity_rotation", Kokkos::RangePolicy<ExecSpace>(0, list.extent(0)),
+          KOKKOS_LAMBDA(const int i) {
+            const int p = list(i);
+            const Vec3 r = vec3(x(p, 0), x(p, 1), x(p, 2)) - centre;
+            const Vec3 vel = spin * r + along * n;
+            flag(p) = 1;
+            for (int d = 0; d < 3; ++d) {
+              pv(p, d) = v(p, d) = vel[d];
+              for (int e = 0; e < 3; ++e)
+                c_apic(p, d, e) = spin(d, e);
+            }
+          });
+    }
+    // Particles of layers not yet released stay at rest.
+    for (const Release& r : releases_) {
+      auto list = r.particles;
+      auto release_time = r.release_time;
+      Kokkos::parallel_for(
+          "ipg::release_particles_sequentially", Kokkos::RangePolicy<ExecSpace>(0, list.extent(0)),
+          KOKKOS_LAMBDA(const int i) {
+            if (t >= release_time(i)) return;
+            const int p = list(i);
+            flag(p) = 1;
+            for (int d = 0; d < 3; ++d) {
+              pv(p, d) = v(p, d) = 0;
+              for (int e = 0; e < 3; ++e)
+                c_apic(p, d, e) = 0.0;
+            }
+          });
+    }
+  }
   prescribed_was_active_ = state.prescribed;
   return state;
 }
 
 const GridBoundaryList& BoundaryRuntime::grid_boundaries(double t, int& count) {
+  // A cuboid moves with its velocity inside its window (PhysGaussian's moving
+  // Dirichlet box); with `reset` its nodes are then held at rest, where it stopped,
+  // for 15 base steps.
+  const double reset_span = 15.0 * base_dt_;
+  auto resetting = [&](const BoundaryCondition& bc) {
+    return bc.kind == BoundaryKind::Cuboid && bc.reset && t > bc.end_time && t <= bc.end_time + reset_span;
+  };
+  auto moving = [&](const BoundaryCondition& bc) {
+    return bc.kind == BoundaryKind::Cuboid && (bc.velocity[0] != 0 || bc.velocity[1] != 0 || bc.velocity[2] != 0);
+  };
   std::vector<bool> mask(grid_conditions_.size());
-  for (std::size_t i = 0; i < grid_conditions_.size(); ++i)
-    mask[i] = in_window(grid_conditions_[i], t);
-  if (mask != active_mask_ || t == 0.0) {
+  bool changes_in_time = false;
+  for (std::size_t i = 0; i < grid_conditions_.size(); ++i) {
+    const BoundaryCondition& bc = grid_conditions_[i];
+    mask[i] = in_window(bc, t) || resetting(bc);
+    changes_in_time = changes_in_time || (mask[i] && moving(bc));
+  }
+  if (mask != active_mask_ || t == 0.0 || changes_in_time) {
     auto host = Kokkos::create_mirror_view(active_list_);
     int n = 0;
     for (std::size_t i = 0; i < grid_conditions_.size(); ++i) {
       if (!mask[i]) continue;
       const BoundaryCondition& bc = grid_conditions_[i];
+      const bool at_rest = resetting(bc);
+      const double travel = (at_rest ? bc.end_time : std::max(t, bc.start_time)) - bc.start_time;
       GridBoundary g;
       g.kind = static_cast<int>(bc.kind);
       for (int d = 0; d < 3; ++d) {
-        g.point[d] = bc.point[d];
+        g.point[d] = bc.point[d] + (moving(bc) ? travel * bc.velocity[d] : 0.0);
         g.size[d] = bc.size[d];
         g.normal[d] = bc.normal[d];
-        g.velocity[d] = bc.velocity[d];
+        g.velocity[d] = at_rest ? 0.0 : bc.velocity[d];
       }
       const double norm =
           std::sqrt(g.normal[0] * g.normal[0] + g.normal[1] * g.normal[1] + g.normal[2] * g.normal[2]);

@@ -1,7 +1,8 @@
 #pragma once
 // The scene's boundary conditions at run time: which are active at time t, the
 // particles each particle-level condition selected (once, from the initial
-// positions), and the per-step particle operations (impulses, prescribed motion).
+// positions), and the per-step particle operations (impulses, prescribed motion:
+// translation, rotation about an axis, layers held until their release).
 #include "core/grid.hpp"
 #include "core/particles.hpp"
 #include "core/scene.hpp"
@@ -37,7 +38,14 @@ private:
     DeviceView<int*> particles; // indices of the selected particles
   };
   std::vector<BoundaryCondition> grid_conditions_;
-  std::vector<Selection> impulses_, translations_;
+  // release_particles_sequentially: the particles it holds and each one's release time.
+  struct Release {
+    BoundaryCondition condition;
+    DeviceView<int*> particles;
+    DeviceView<double*> release_time;
+  };
+  std::vector<Selection> impulses_, translations_, rotations_;
+  std::vector<Release> releases_;
   double base_dt_;
   bool impulse_was_active_ = false, prescribed_was_active_ = false;
   GridBoundaryList active_list_;

@@ -37,6 +37,7 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
   options.external_force = particle_state.impulse;
   options.prescribed = particle_state.prescribed;
   options.scatter_view = s.scene.scatter == "scatter_view";
+  options.set_transfer(s.scene.rpic_damping);
   const ParticleBins* bins;
   {
     auto timer = timers_.scope("grid_fit");

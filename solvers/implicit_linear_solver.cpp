@@ -345,8 +345,8 @@ void ImplicitLinearSolver::choose_product() {
   const double matrix_free = products * particles * m.matrix_free_cost.estimate();
   const double assembled =
       particles * m.assembly_cost.estimate() + products * nonzeros * m.assembled_cost.estimate();
-  m.use_assembled_product =
-      m.settings.jvp == "exact" && (mode == "assembled" || (mode == "auto" && assembled < matrix_free));
+  m.use_assembled_product = m.settings.jvp == "exact" && m.problem.oblique_constraints() == 0 &&
+                            (mode == "assembled" || (mode == "auto" && assembled < matrix_free));
   if (!m.use_assembled_product) {
     m.product = m.matrix_free;
     return;

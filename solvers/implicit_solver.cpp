@@ -365,15 +365,6 @@ public:
   explicit ImplicitSolver(SimulationState& state)
       : state_(state), settings_(state.scene.implicit), problem_(state, timers_),
         overrides_(read_parameter_file(settings_.parameter_file)) {
-    for (const BoundaryCondition& bc : state.scene.boundary_conditions)
-      if (bc.kind == BoundaryKind::SurfaceCollider && bc.surface != SurfaceType::Sticky) {
-        int axes = 0;
-        for (double n : bc.normal)
-          axes += std::abs(n) > 1e-12;
-        if (axes != 1)
-          throw SceneError("boundary_conditions", "the implicit solver supports slip/separate colliders with "
-                                                  "axis-aligned normals only");
-      }
     comm_ = Tpetra::getDefaultComm();
     if (comm_->getSize() > 1)
       throw std::runtime_error("implicit solver: runs on one MPI rank only for now (got " +
@@ -386,20 +377,56 @@ public:
 
   StepOutcome step(double t, double dt) override {
     StepOutcome outcome;
-    const bool changed = problem_.begin_step(t, dt);
-    if (changed || linear_->map().is_null()) linear_->rebuild_layout();
-    linear_->choose_product();
-    TpetraVector x0(linear_->map());
-    problem_.predictor(local_view(x0));
+    bool changed = problem_.begin_step(t, dt);
+    // Contact with separate or frictional colliders: solve, re-check the active set
+    // at the solution, re-solve (from that solution when the layout stays) until it
+    // holds, at most kContactPasses solves; the last solution is committed.
+    constexpr int kContactPasses = 6;
+    const bool contacts = problem_.has_contact_rules();
+    Teuchos::RCP<TpetraVector> warm_start, solution;
+    for (int pass = 0;; ++pass) {
+      if (changed || linear_->map().is_null()) {
+        linear_->rebuild_layout();
+        warm_start = Teuchos::null;
+      }
+      linear_->choose_product();
+      TpetraVector x0(linear_->map());
+      if (warm_start.is_null())
+        problem_.predictor(local_view(x0));
+      else
+        Tpetra::deep_copy(x0, *warm_start);
+      solution = solve(x0, outcome);
+      if (!outcome.converged) return outcome; // particles untouched: the caller retries
+      if (!contacts || pass + 1 >= kContactPasses) break;
+      if (problem_.update_contact_set(local_view(*solution)) == 0) break;
+      warm_start = solution;
+      changed = problem_.classify();
+    }
+    // The converged state must not invert any particle.
+    TpetraVector g(linear_->map());
+    const InternalForceResult r = problem_.gradient(local_view(*solution), local_view(g), false);
+    if (!(r.min_J > 0)) {
+      outcome.converged = false;
+      outcome.failure = "inverted particle (min det F = " + std::to_string(r.min_J) + ")";
+      return outcome;
+    }
+    problem_.commit(local_view(*solution));
+    outcome.clamped_mass = clamp_particles_to_grid(state_.grid, state_.particles);
+    return outcome;
+  }
 
+  // One Newton solve from x0 on the current DOF layout: its solution (a copy: the
+  // solver's group dies with it); adds its counts to `outcome` (converged = false with
+  // the reason when it fails).
+  Teuchos::RCP<TpetraVector> solve(const TpetraVector& x0, StepOutcome& outcome) {
     SolveContext context;
     context.problem = &problem_;
     context.linear = linear_.get();
     context.settings = &settings_;
-    // Plastic flow has no potential: the residual merit then.
+    // Plastic flow and friction have no potential: the residual merit then.
     context.energy_merit =
         settings_.merit == "energy" || (settings_.merit == "auto" && settings_.kinematics == "newmark" &&
-                                        !has_plastic_material(state_.materials));
+                                        !has_plastic_material(state_.materials) && !problem_.has_friction());
     context.preconditioner_ready = false;
     auto group = Teuchos::rcp(new NewmarkGroup(context, x0));
     group->computeF();
@@ -427,19 +454,19 @@ public:
           Teuchos::rcp_dynamic_cast<const NewmarkGroup>(Teuchos::rcpFromRef(solver->getSolutionGroup()), true);
       const auto& ls = params->sublist("Line Search").sublist("Output");
       if (ls.isParameter("Total Number of Line Search Inner Iterations"))
-        outcome.line_search_backtracks = ls.get<int>("Total Number of Line Search Inner Iterations");
+        outcome.line_search_backtracks += ls.get<int>("Total Number of Line Search Inner Iterations");
     } catch (const std::exception& e) {
       outcome.converged = false;
       outcome.failure = std::string("nonlinear solver error: ") + e.what();
     }
-    outcome.newton_iterations = newton_iterations;
-    outcome.linear_iterations = context.linear_iterations;
+    outcome.newton_iterations += newton_iterations;
+    outcome.linear_iterations += context.linear_iterations;
     outcome.unknowns = problem_.free_dofs();
     outcome.residual_norm = solution->getNormF();
     outcome.residual_ratio = initial_norm > 0 ? outcome.residual_norm / initial_norm : 0.0;
     outcome.residual_history = context.residual_history;
     outcome.residual_history.push_back(outcome.residual_norm);
-    outcome.steepest_descent_fallbacks = context.steepest_descent_fallbacks;
+    outcome.steepest_descent_fallbacks += context.steepest_descent_fallbacks;
     if (outcome.failure.empty() && status != NOX::StatusTest::Converged) {
       outcome.converged = false;
       outcome.failure = !std::isfinite(outcome.residual_norm)
@@ -447,19 +474,7 @@ public:
                             : "Newton did not converge in " + std::to_string(newton_iterations) +
                                   " iterations (|R|/|R0| = " + std::to_string(outcome.residual_ratio) + ")";
     }
-    if (outcome.converged) {
-      // The converged state must not invert any particle.
-      TpetraVector g(linear_->map());
-      const InternalForceResult r = problem_.gradient(local_view(solution->x()), local_view(g), false);
-      if (!(r.min_J > 0)) {
-        outcome.converged = false;
-        outcome.failure = "inverted particle (min det F = " + std::to_string(r.min_J) + ")";
-      }
-    }
-    if (!outcome.converged) return outcome; // particles untouched: the caller retries
-    problem_.commit(local_view(solution->x()));
-    outcome.clamped_mass = clamp_particles_to_grid(state_.grid, state_.particles);
-    return outcome;
+    return Teuchos::rcp(new TpetraVector(solution->x(), Teuchos::Copy));
   }
 
 private:

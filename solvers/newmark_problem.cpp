@@ -66,6 +66,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
   options.external_force = particle_state.impulse;
   options.acceleration = newmark_.carry_acceleration;
   options.prescribed = particle_state.prescribed;
+  options.set_transfer(s.scene.rpic_damping);
   {
     auto timer = timers_.scope("p2g");
     clear_grid(s.fields, options);
@@ -74,25 +75,60 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     implicit_prepare_grid(s.grid, s.fields, grid_, newmark_, s.gravity);
     Kokkos::fence();
   }
-  bool changed;
-  {
+  step_time_ = t;
+  prescribed_ = particle_state.prescribed;
+  reset_contacts(grid_);
+  const bool changed = classify();
+  if (newmark_.velocity_kinematics) {
     auto timer = timers_.scope("dof_setup");
-    int boundary_count = 0;
-    const GridBoundaryList& boundaries = s.boundaries->grid_boundaries(t, boundary_count);
-    changed =
-        classify_dofs(s.grid, s.fields, grid_, newmark_, boundaries, boundary_count, particle_state.prescribed);
-    if (newmark_.velocity_kinematics)
-      compute_base_gradient(s.grid, s.scene.shape_function, s.particles, grid_, particles_, dt);
-    if (static_cast<int>(scratch_.extent(0)) != grid_.free_dofs) {
-      fd_base_ = FreeVector("implicit.fd_base", grid_.free_dofs);
-      fd_plus_ = FreeVector("implicit.fd_plus", grid_.free_dofs);
-      fd_minus_ = FreeVector("implicit.fd_minus", grid_.free_dofs);
-      scratch_ = FreeVector("implicit.scratch", grid_.free_dofs);
-      trial_x_ = FreeVector("implicit.trial_x", grid_.free_dofs);
-    }
-    Kokkos::fence();
+    compute_base_gradient(s.grid, s.scene.shape_function, s.particles, grid_, particles_, dt);
   }
+  return changed;
+}
+
+bool NewmarkProblem::classify() {
+  SimulationState& s = state_;
+  auto timer = timers_.scope("dof_setup");
+  int boundary_count = 0;
+  const GridBoundaryList& boundaries = s.boundaries->grid_boundaries(step_time_, boundary_count);
+  const bool changed = classify_dofs(s.grid, s.fields, grid_, newmark_, boundaries, boundary_count, prescribed_);
+  if (static_cast<int>(scratch_.extent(0)) != grid_.free_dofs) {
+    fd_base_ = FreeVector("implicit.fd_base", grid_.free_dofs);
+    fd_plus_ = FreeVector("implicit.fd_plus", grid_.free_dofs);
+    fd_minus_ = FreeVector("implicit.fd_minus", grid_.free_dofs);
+    scratch_ = FreeVector("implicit.scratch", grid_.free_dofs);
+    trial_x_ = FreeVector("implicit.trial_x", grid_.free_dofs);
+  }
+  Kokkos::fence();
   trial_valid_ = false;
+  return changed;
+}
+
+bool NewmarkProblem::has_contact_rules() const {
+  for (const BoundaryCondition& bc : state_.scene.boundary_conditions)
+    if (bc.kind == BoundaryKind::SurfaceCollider &&
+        (bc.surface == SurfaceType::Separate || (bc.surface == SurfaceType::Slip && bc.friction > 0)))
+      return true;
+  return false;
+}
+
+bool NewmarkProblem::has_friction() const {
+  for (const BoundaryCondition& bc : state_.scene.boundary_conditions)
+    if (bc.kind == BoundaryKind::SurfaceCollider && bc.friction > 0) return true;
+  return false;
+}
+
+int NewmarkProblem::update_contact_set(const ConstFreeVector& x) {
+  {
+    auto timer = timers_.scope("residual");
+    implicit_gradient(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_, grid_,
+                      particles_, newmark_, x, scratch_, false, true);
+    Kokkos::deep_copy(trial_x_, x);
+    trial_valid_ = true;
+  }
+  auto timer = timers_.scope("dof_setup");
+  const int changed = update_contacts(grid_, newmark_, x, 1e-3);
+  Kokkos::fence();
   return changed;
 }
 

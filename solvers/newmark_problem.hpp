@@ -17,7 +17,16 @@ public:
   // P2G at t_n, Newmark predictors, DOF classification. Returns true when the
   // free-DOF layout changed since the previous step.
   bool begin_step(double t, double dt);
+  // Contact with separate or frictional colliders is an active set: after a converged
+  // solve, update_contact_set(x) re-checks it at x (returns how many nodes changed),
+  // classify() re-numbers the DOFs for it (true when the layout changed).
+  bool has_contact_rules() const;
+  bool has_friction() const;
+  int update_contact_set(const ConstFreeVector& x);
+  bool classify();
   int free_dofs() const { return grid_.free_dofs; }
+  // Free nodes on an oblique slip plane (the assembled product does not carry their projection).
+  int oblique_constraints() const { return grid_.oblique_count; }
 
   void predictor(const FreeVector& x) const;
   // g = G(x); also leaves F_trial at x on the particles' trial state.
@@ -56,6 +65,8 @@ private:
   FreeVector fd_base_, fd_plus_, fd_minus_, scratch_;
   FreeVector trial_x_; // the x that the particles' F_trial belongs to
   bool trial_valid_ = false;
+  double step_time_ = 0;
+  bool prescribed_ = false;
   bool trial_state_is(const ConstFreeVector& x) const;
   bool acceleration_initialised_ = false;
   const ParticleBins* bins_ = nullptr; // this step's, for the coloured scatters (null: atomics)

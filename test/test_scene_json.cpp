@@ -499,13 +499,43 @@ TEST(SceneJson, BoundaryConditionTypes) {
   EXPECT_EQ(error.key, "boundary_conditions[0].type");
   EXPECT_TRUE(contains(error.what(), "bounding_box")) << error.what();
 
-  for (const char* type : {"enforce_particle_velocity_rotation", "release_particles_sequentially"}) {
-    json unsupported = jelly_drop();
-    unsupported["boundary_conditions"][0] = {{"type", type}};
-    const SceneError not_yet = error_of(unsupported);
-    EXPECT_EQ(not_yet.key, "boundary_conditions[0].type");
-    EXPECT_TRUE(contains(not_yet.what(), "not supported yet")) << not_yet.what();
-  }
+  // PhysGaussian's particle conditions parse with their keys ...
+  json rotation = jelly_drop();
+  rotation["boundary_conditions"][0] = {{"type", "enforce_particle_velocity_rotation"},
+                                        {"point", {1, 1, 0.5}},
+                                        {"normal", {0, 0, 2}},
+                                        {"half_height_and_radius", {0.1, 0.2}},
+                                        {"rotation_scale", 3.0},
+                                        {"translation_scale", 0.5},
+                                        {"start_time", 0},
+                                        {"end_time", 1}};
+  const BoundaryCondition spin = parse_scene_json(rotation.dump()).boundary_conditions[0];
+  EXPECT_EQ(spin.kind, BoundaryKind::EnforceParticleVelocityRotation);
+  EXPECT_DOUBLE_EQ(spin.normal[2], 1.0);
+  EXPECT_DOUBLE_EQ(spin.half_height, 0.1);
+  EXPECT_DOUBLE_EQ(spin.radius, 0.2);
+  EXPECT_DOUBLE_EQ(spin.rotation_scale, 3.0);
+  EXPECT_DOUBLE_EQ(spin.translation_scale, 0.5);
+  json release = jelly_drop();
+  release["boundary_conditions"][0] = {{"type", "release_particles_sequentially"},
+                                       {"normal", {1, 0, 0}},
+                                       {"start_position", 1.5},
+                                       {"end_position", 0.5},
+                                       {"num_layers", 10},
+                                       {"start_time", 0},
+                                       {"end_time", 1.5}};
+  const BoundaryCondition layers = parse_scene_json(release.dump()).boundary_conditions[0];
+  EXPECT_EQ(layers.kind, BoundaryKind::ReleaseParticlesSequentially);
+  EXPECT_EQ(layers.num_layers, 10);
+  EXPECT_DOUBLE_EQ(layers.start_position, 1.5);
+  // ... and refuse what they cannot mean.
+  release["boundary_conditions"][0]["normal"] = {1, 1, 0};
+  EXPECT_EQ(error_of(release).key, "boundary_conditions[0].normal");
+  release["boundary_conditions"][0]["normal"] = {1, 0, 0};
+  release["boundary_conditions"][0]["num_layers"] = 0;
+  EXPECT_EQ(error_of(release).key, "boundary_conditions[0].num_layers");
+  rotation["boundary_conditions"][0]["half_height_and_radius"] = {0.1};
+  EXPECT_EQ(error_of(rotation).key, "boundary_conditions[0].half_height_and_radius");
 
   json missing = jelly_drop();
   missing["boundary_conditions"][0] = {{"point", {1, 1, 1}}};

@@ -1,0 +1,108 @@
+#pragma once
+// What one grid boundary condition does at one node: the single statement of each
+// condition's meaning, applied by both integrators (the explicit one to its updated
+// grid velocity, the implicit one as Dirichlet DOFs or normal constraints).
+#include "core/grid.hpp"
+#include "core/scene.hpp"
+#include "kernels/transfers.hpp"
+
+namespace ipg {
+
+struct NodeConstraint {
+  enum Kind { kFree = 0, kVelocity = 1, kAxes = 2, kNormal = 3 };
+  int kind = kFree;
+  double target[3] = {0, 0, 0}; // kVelocity: the node's velocity
+  int axes = 0;                 // kAxes: bit d set: velocity component d is zero
+  double normal[3] = {0, 0, 1}; // kNormal: the velocity along this unit normal is zero
+  double friction = 0;          // kNormal: Coulomb coefficient of the tangential motion
+};
+
+// `probe` is the velocity that decides one-sided conditions (moving into a wall):
+// the explicit step's updated grid velocity, the implicit step's predicted one
+// (v^n + dt f_ext / m). A node resting on a wall (probe normal velocity 0) counts as
+// moving into it, so that it stays put in both.
+KOKKOS_INLINE_FUNCTION NodeConstraint node_constraint(const Grid& grid, int i, int j, int k, const GridBoundary& b,
+                                                      const double probe[3]) {
+  NodeConstraint c;
+  const int idx[3] = {i, j, k};
+  const double xn[3] = {i * grid.h, j * grid.h, k * grid.h};
+  switch (static_cast<BoundaryKind>(b.kind)) {
+  case BoundaryKind::BoundingBox:
+    for (int d = 0; d < 3; ++d)
+      if ((idx[d] < b.layer_cells && probe[d] <= 0) || (idx[d] > grid.n - b.layer_cells && probe[d] >= 0))
+        c.axes |= 1 << d;
+    if (c.axes) c.kind = NodeConstraint::kAxes;
+    break;
+  case BoundaryKind::SurfaceCollider: {
+    double dist = 0, vn = 0;
+    for (int d = 0; d < 3; ++d) {
+      dist += (xn[d] - b.point[d]) * b.normal[d];
+      vn += probe[d] * b.normal[d];
+    }
+    if (dist >= 0) break;
+    const auto surface = static_cast<SurfaceType>(b.surface);
+    if (surface == SurfaceType::Sticky) {
+      c.kind = NodeConstraint::kVelocity;
+      break;
+    }
+    if (surface == SurfaceType::Separate && vn > 0) break; // moving away: free
+    c.kind = NodeConstraint::kNormal;
+    for (int d = 0; d < 3; ++d)
+      c.normal[d] = b.normal[d];
+    c.friction = b.friction;
+    break;
+  }
+  case BoundaryKind::Cuboid: {
+    bool inside = true;
+    for (int d = 0; d < 3; ++d)
+      inside = inside && kmath::fabs(xn[d] - b.point[d]) <= b.size[d];
+    if (!inside) break;
+    c.kind = NodeConstraint::kVelocity;
+    for (int d = 0; d < 3; ++d)
+      c.target[d] = b.velocity[d];
+    break;
+  }
+  default:
+    break;
+  }
+  return c;
+}
+
+// The explicit integrator's reading: v projected onto the constraint, with Coulomb
+// friction on a normal constraint (the tangential speed drops by mu times the
+// normal speed removed).
+KOKKOS_INLINE_FUNCTION void constrain_velocity(const NodeConstraint& c, double v[3]) {
+  switch (c.kind) {
+  case NodeConstraint::kVelocity:
+    for (int d = 0; d < 3; ++d)
+      v[d] = c.target[d];
+    break;
+  case NodeConstraint::kAxes:
+    for (int d = 0; d < 3; ++d)
+      if (c.axes & (1 << d)) v[d] = 0;
+    break;
+  case NodeConstraint::kNormal: {
+    const double vn = v[0] * c.normal[0] + v[1] * c.normal[1] + v[2] * c.normal[2];
+    for (int d = 0; d < 3; ++d)
+      v[d] -= vn * c.normal[d];
+    if (c.friction > 0 && vn < 0) {
+      const double vt = kmath::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+      const double scale = vt > 0 ? kmath::fmax(0.0, 1.0 - c.friction * (-vn) / vt) : 0.0;
+      for (int d = 0; d < 3; ++d)
+        v[d] *= scale;
+    }
+    break;
+  }
+  default:
+    break;
+  }
+}
+
+// The axis of a normal that is a coordinate direction, or -1.
+KOKKOS_INLINE_FUNCTION int normal_axis(const double normal[3]) {
+  for (int d = 0; d < 3; ++d)
+    if (kmath::fabs(normal[d]) > 1.0 - 1e-12) return d;
+  return -1;
+}
+
+} // namespace ipg
