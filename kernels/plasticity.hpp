@@ -52,8 +52,15 @@ KOKKOS_INLINE_FUNCTION void set_regime(int* regime, int value) {
 }
 
 // What a law sees of a particle: its Lame parameters and committed plastic state.
+// `committed`: the state at the step's start when `state` is a trial's returned one
+// (kSameState: the same as `state`); plasticine's damage is decided on it, so that a trial
+// residual stays continuous (the step that drives the yield stress to zero commits
+// the damage for the next).
+constexpr double kSameState = -1e300;
 struct PlasticPointState {
   double mu, lambda, state;
+  double committed = kSameState;
+  KOKKOS_INLINE_FUNCTION double committed_state() const { return committed != kSameState ? committed : state; }
 };
 
 // von Mises (J2) flow on Hencky strain: metal (with hardening), foam (viscous),
@@ -96,12 +103,12 @@ struct VonMisesHencky {
   }
   KOKKOS_INLINE_FUNCTION static Vec3 kirchhoff(const Vec3& s_e, const PlasticParameters& q,
                                                const PlasticPointState& m) {
-    if (damaged(q, m.mu, m.state)) return zero_vec3();
+    if (damaged(q, m.mu, m.committed_state())) return zero_vec3();
     return hencky_kirchhoff(s_e, m.mu, m.lambda);
   }
   KOKKOS_INLINE_FUNCTION static double energy(const Vec3& s_e, const PlasticParameters& q,
                                               const PlasticPointState& m) {
-    return damaged(q, m.mu, m.state) ? 0.0 : hencky_energy(s_e, m.mu, m.lambda);
+    return damaged(q, m.mu, m.committed_state()) ? 0.0 : hencky_energy(s_e, m.mu, m.lambda);
   }
 };
 
@@ -228,6 +235,7 @@ template <class Law>
 KOKKOS_INLINE_FUNCTION Vec3 trial_principal_stress(const Vec3& s, const PlasticParameters& q,
                                                    const PlasticPointState& m, double dt, int* regime = nullptr) {
   PlasticPointState returned = m;
+  returned.committed = m.committed_state();
   const Vec3 s_e = Law::return_map(s, q, m, dt, returned.state, regime);
   const Vec3 tau = Law::kirchhoff(s_e, q, returned);
   Vec3 p;

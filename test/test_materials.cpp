@@ -109,6 +109,7 @@ TEST_P(BothIntegrators, EveryMaterialRuns) {
       const StepOutcome o = solver->step(t, scene.substep_dt);
       ok = o.converged;
       newton += o.newton_iterations;
+      if (!ok) std::printf("%s: step at t = %.3f failed: %s\n", name, t, o.failure.c_str());
     }
     EXPECT_TRUE(ok) << name;
     auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
