@@ -25,6 +25,8 @@ struct PlasticParameters {
   // [1 - critical_compression, 1 + critical_stretch]; moduli scaled by
   // exp(xi (1 - J_P)).
   double critical_compression = 2.5e-2, critical_stretch = 7.5e-3, snow_hardening = 10;
+  // Fluid: Newtonian viscosity [Pa s] on top of the pressure.
+  double fluid_viscosity = 0;
 };
 
 } // namespace ipg

@@ -112,6 +112,7 @@ void validate_material(const MaterialParams& material, std::size_t index) {
   require_nonnegative(material.softening, material_key(index, "softening"));
   require_nonnegative(material.xi, material_key(index, "xi"));
   require_nonnegative(material.cohesion, material_key(index, "cohesion"));
+  require_nonnegative(material.viscosity, material_key(index, "viscosity"));
   if (name == "sand")
     require(material.friction_angle > 0 && material.friction_angle < 90, material_key(index, "friction_angle"),
             "must be in (0, 90) degrees (got " + std::to_string(material.friction_angle) + ")");
@@ -158,6 +159,7 @@ PlasticParameters plastic_parameters(const MaterialParams& material) {
   q.critical_compression = material.critical_compression;
   q.critical_stretch = material.critical_stretch;
   q.snow_hardening = material.xi;
+  q.fluid_viscosity = material.name == "fluid" ? material.viscosity : 0.0;
   return q;
 }
 

@@ -32,6 +32,7 @@ struct MaterialParams {
   double cohesion = 0.0;
   bool volume_correction = true;
   double critical_compression = 2.5e-2, critical_stretch = 7.5e-3;
+  double viscosity = 0.0; // fluid: Newtonian viscosity [Pa s]
 
   double mu() const { return E / (2.0 * (1.0 + nu)); }
   double lambda() const { return E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)); }

@@ -36,7 +36,7 @@
 //   "shape_function"  "quadratic" | "cubic" (B-spline)
 //   "elastic_model"   "fixed_corotated" | "neo_hookean" (of the top-level material)
 //   material keys     "cohesion" (sand, Pa), "volume_correction" (sand, default true),
-//                     "critical_compression", "critical_stretch" (snow)
+//                     "critical_compression", "critical_stretch" (snow), "viscosity" (fluid, Pa s)
 //   "particles"       [{"shape": "box" | "sphere" | "cylinder", "center",
 //                       "half_size" (box), "radius" (sphere, cylinder),
 //                       "half_height", "axis" 0|1|2 (cylinder), "particles_per_cell",
@@ -390,6 +390,7 @@ void read_material(ObjectReader& reader, MaterialParams& material) {
   reader.read("volume_correction", material.volume_correction);
   reader.read("critical_compression", material.critical_compression);
   reader.read("critical_stretch", material.critical_stretch);
+  reader.read("viscosity", material.viscosity);
 }
 
 MaterialRegion read_material_region(const json& value, const std::string& path, const UnknownKeyPolicy& policy,

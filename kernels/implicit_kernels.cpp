@@ -62,6 +62,26 @@ void project_oblique_nodes(const ImplicitGrid& ig, const DeviceView<double* [3]>
       });
 }
 
+// At every oblique slip node of a free-DOF vector: y <- P y + value(node) n, the
+// tangential part kept and the normal one replaced.
+template <class Value>
+void replace_oblique_normal(const ImplicitGrid& ig, const char* label, const FreeVector& y, const Value& value) {
+  if (ig.oblique_count == 0) return;
+  auto list = ig.oblique_nodes;
+  auto normal = ig.slip_normal;
+  auto dof = ig.dof;
+  Kokkos::parallel_for(
+      label, Kokkos::RangePolicy<ExecSpace>(0, ig.oblique_count), KOKKOS_LAMBDA(const int o) {
+        const int node = list(o);
+        double along = 0;
+        for (int d = 0; d < 3; ++d)
+          along += y(dof(node, d)) * normal(node, d);
+        const double replacement = value(node);
+        for (int d = 0; d < 3; ++d)
+          y(dof(node, d)) += (replacement - along) * normal(node, d);
+      });
+}
+
 } // namespace
 
 void ImplicitGrid::fit(const Grid& grid) {
@@ -330,7 +350,7 @@ void implicit_predictor(const ImplicitGrid& ig, const NewmarkParameters& nm, con
   Kokkos::parallel_for(
       "ipg::implicit_predictor", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
       KOKKOS_LAMBDA(const int i) { x(i) = du_star(node(i), comp(i)) + w * a_n(node(i), comp(i)); });
-  constrain_oblique(ig, nm, x, true);
+  constrain_oblique(ig, nm, x);
 }
 
 void reset_contacts(ImplicitGrid& ig) {
@@ -408,45 +428,31 @@ int update_contacts(const ImplicitGrid& ig, const NewmarkParameters& nm, const C
   return changed;
 }
 
-void constrain_oblique(const ImplicitGrid& ig, const NewmarkParameters& nm, const FreeVector& x,
-                       bool displacement) {
-  if (ig.oblique_count == 0) return;
-  auto list = ig.oblique_nodes;
+void constrain_oblique(const ImplicitGrid& ig, const NewmarkParameters& nm, const FreeVector& x) {
   auto normal = ig.slip_normal, v_hist = ig.v_hist;
-  auto dof = ig.dof;
   const double s = nm.velocity_scale();
-  Kokkos::parallel_for(
-      "ipg::constrain_oblique", Kokkos::RangePolicy<ExecSpace>(0, ig.oblique_count), KOKKOS_LAMBDA(const int o) {
-        const int node = list(o);
-        double xn = 0, target = 0;
-        for (int d = 0; d < 3; ++d) {
-          xn += x(dof(node, d)) * normal(node, d);
-          target -= v_hist(node, d) * normal(node, d) / s; // (v_hist + S du) . n = 0
-        }
+  // The normal displacement with (v_hist + S du) . n = 0.
+  replace_oblique_normal(
+      ig, "ipg::constrain_oblique", x, KOKKOS_LAMBDA(const int node) {
+        double target = 0;
         for (int d = 0; d < 3; ++d)
-          x(dof(node, d)) += ((displacement ? target : 0.0) - xn) * normal(node, d);
+          target -= v_hist(node, d) * normal(node, d) / s;
+        return target;
       });
 }
 
 void constrain_oblique_product(const ImplicitGrid& ig, const NewmarkParameters& nm, const ConstFreeVector& p,
                                const FreeVector& y) {
-  if (ig.oblique_count == 0) return;
-  auto list = ig.oblique_nodes;
   auto normal = ig.slip_normal;
   auto dof = ig.dof;
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
-  Kokkos::parallel_for(
-      "ipg::constrain_oblique_product", Kokkos::RangePolicy<ExecSpace>(0, ig.oblique_count),
-      KOKKOS_LAMBDA(const int o) {
-        const int node = list(o);
-        double yn = 0, pn = 0;
-        for (int d = 0; d < 3; ++d) {
-          yn += y(dof(node, d)) * normal(node, d);
-          pn += p(dof(node, d)) * normal(node, d);
-        }
+  replace_oblique_normal(
+      ig, "ipg::constrain_oblique_product", y, KOKKOS_LAMBDA(const int node) {
+        double pn = 0;
         for (int d = 0; d < 3; ++d)
-          y(dof(node, d)) += (mass(node) * ms * pn - yn) * normal(node, d);
+          pn += p(dof(node, d)) * normal(node, d);
+        return mass(node) * ms * pn;
       });
 }
 
@@ -552,26 +558,17 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
         if (!(g - g == 0.0)) ++bad;
       },
       nonfinite);
-  if (ig.oblique_count > 0) {
-    // G <- P G + m / (beta dt^2) (n . du - target) n: tangential balance, normal
-    // displacement held at the zero-normal-velocity target.
-    auto list = ig.oblique_nodes;
-    auto normal = ig.slip_normal, v_hist = ig.v_hist;
-    auto dof = ig.dof;
-    const double s = nm.velocity_scale();
-    Kokkos::parallel_for(
-        "ipg::implicit_gradient_oblique", Kokkos::RangePolicy<ExecSpace>(0, ig.oblique_count),
-        KOKKOS_LAMBDA(const int o) {
-          const int n = list(o);
-          double gn = 0, offset = 0;
-          for (int d = 0; d < 3; ++d) {
-            gn += gradient(dof(n, d)) * normal(n, d);
-            offset += (du(n, d) + v_hist(n, d) / s) * normal(n, d);
-          }
-          for (int d = 0; d < 3; ++d)
-            gradient(dof(n, d)) += (m_field(n) * ms * offset - gn) * normal(n, d);
-        });
-  }
+  // Oblique slip: G <- P G + m / (beta dt^2) (n . du - target) n, the tangential
+  // balance with the normal displacement held at its zero-normal-velocity target.
+  auto normal = ig.slip_normal, v_hist = ig.v_hist;
+  const double s = nm.velocity_scale();
+  replace_oblique_normal(
+      ig, "ipg::implicit_gradient_oblique", gradient, KOKKOS_LAMBDA(const int n) {
+        double offset = 0;
+        for (int d = 0; d < 3; ++d)
+          offset += (du(n, d) + v_hist(n, d) / s) * normal(n, d);
+        return m_field(n) * ms * offset;
+      });
   result.finite = nonfinite == 0 && std::isfinite(result.min_J) && std::isfinite(result.elastic_energy);
   return result;
 }

@@ -129,11 +129,10 @@ void reset_contacts(ImplicitGrid& ig);
 int update_contacts(const ImplicitGrid& ig, const NewmarkParameters& newmark, const ConstFreeVector& du,
                     double tolerance);
 
-// Oblique slip constraints on a free-DOF vector: x <- P x + target n (target: the
-// normal displacement giving zero normal velocity, or 0 for directions), and on a
-// product: y <- P y + m / (beta dt^2) (n . p) n.
-void constrain_oblique(const ImplicitGrid& ig, const NewmarkParameters& newmark, const FreeVector& x,
-                       bool displacement);
+// Oblique slip constraints: a displacement's normal component set to its target
+// (zero normal velocity), x <- P x + target n; a Jacobian product's normal row,
+// y <- P y + m / (beta dt^2) (n . p) n.
+void constrain_oblique(const ImplicitGrid& ig, const NewmarkParameters& newmark, const FreeVector& x);
 void constrain_oblique_product(const ImplicitGrid& ig, const NewmarkParameters& newmark, const ConstFreeVector& p,
                                const FreeVector& y);
 

@@ -120,6 +120,7 @@ TEST_P(PlasticJacobianCheck, ConsistentProductMatchesCentralDifferences) {
   m.name = GetParam();
   m.yield_stress = 300;
   m.plastic_viscosity = 0.5;
+  m.viscosity = 2.0;
   m.softening = 1e3;
   m.hardening = 1;
   m.xi = 0.05;

@@ -74,8 +74,9 @@ class BothIntegrators : public ::testing::TestWithParam<Integrator> {};
 TEST_P(BothIntegrators, SandColumnCollapsesStopsAndRunsOutWithItsAspectRatio) {
   const Collapse low = collapse(GetParam(), 0.2, 1.0), tall = collapse(GetParam(), 0.5, 1.0);
   ASSERT_TRUE(low.ok && tall.ok);
-  std::printf("aspect 1: runout %.3f m, kinetic energy %.2e -> %.2e J; aspect 2.5: runout %.3f m, %.2e -> %.2e J\n",
-              low.runout, low.peak_kinetic, low.final_kinetic, tall.runout, tall.peak_kinetic, tall.final_kinetic);
+  std::printf(
+      "aspect 1: runout %.3f m, kinetic energy %.2e -> %.2e J; aspect 2.5: runout %.3f m, %.2e -> %.2e J\n",
+      low.runout, low.peak_kinetic, low.final_kinetic, tall.runout, tall.peak_kinetic, tall.final_kinetic);
   EXPECT_GT(low.runout, 0.1 + 0.03); // it spread beyond its base
   EXPECT_GT(tall.runout, low.runout + 0.05);
   EXPECT_LT(low.final_kinetic, 0.02 * low.peak_kinetic); // and came to rest
@@ -123,4 +124,39 @@ TEST_P(BothIntegrators, EveryMaterialRuns) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Materials, BothIntegrators, ::testing::Values(Integrator::Explicit, Integrator::Implicit));
+INSTANTIATE_TEST_SUITE_P(Materials, BothIntegrators,
+                         ::testing::Values(Integrator::Explicit, Integrator::Implicit));
+
+// A fluid's viscosity damps a shear flow, in both integrators: kinetic energy after
+// 0.1 s falls with eta (and with eta = 0 the pressure alone barely touches it).
+TEST_P(BothIntegrators, FluidViscosityDampsShear) {
+  auto remaining = [&](double viscosity) {
+    SceneDescription scene = test_support::cube_scene(2e5, GetParam() == Integrator::Implicit ? 2e-3 : 2e-4);
+    scene.integrator = GetParam();
+    scene.materials[0].name = "fluid";
+    scene.materials[0].viscosity = viscosity;
+    SimulationState state(scene);
+    // v_x = 2 (z - 1.2): a shear flow (C = its gradient).
+    auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
+    auto v = Kokkos::create_mirror_view(state.particles.v);
+    auto c = Kokkos::create_mirror_view(state.particles.C);
+    Kokkos::deep_copy(c, 0.0);
+    for (int p = 0; p < state.particles.count; ++p) {
+      v(p, 0) = 2.0 * (x(p, 2) - 1.2);
+      v(p, 1) = v(p, 2) = 0;
+      c(p, 0, 2) = 2.0;
+    }
+    Kokkos::deep_copy(state.particles.v, v);
+    Kokkos::deep_copy(state.particles.C, c);
+    const double before = kinetic(state.particles);
+    auto solver = make_integrator(state);
+    for (double t = 0; t < 0.1 - 1e-12; t += scene.substep_dt)
+      EXPECT_TRUE(solver->step(t, scene.substep_dt).converged);
+    return kinetic(state.particles) / before;
+  };
+  const double inviscid = remaining(0.0), viscous = remaining(20.0);
+  std::printf("kinetic energy left after 0.1 s: %.3f without viscosity, %.3f with eta = 20 Pa s\n", inviscid,
+              viscous);
+  EXPECT_GT(inviscid, 0.8);
+  EXPECT_LT(viscous, 0.9 * inviscid); // measured: 0.800 explicit, 0.803 implicit
+}

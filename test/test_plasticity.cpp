@@ -102,10 +102,10 @@ TEST(Plasticity, ElasticRangeStressIsEnergyGradient) {
   std::mt19937 rng(5);
   PlasticParameters snow;
   snow.critical_compression = snow.critical_stretch = 0.5; // wide: no clamping here
-  auto check = [&](auto law_tag, const PlasticParameters& q, double amplitude) {
+  auto check = [&](auto law_tag, const PlasticParameters& q, auto make_stretches) {
     using Law = decltype(law_tag);
     for (int trial = 0; trial < 10; ++trial) {
-      const Mat3 f = deformation(rng, random_stretches(rng, amplitude));
+      const Mat3 f = deformation(rng, make_stretches());
       const Mat3 p = plastic_first_piola<Law>(f, q, point(), kDt);
       for (int a = 0; a < 3; ++a)
         for (int b = 0; b < 3; ++b) {
@@ -118,25 +118,11 @@ TEST(Plasticity, ElasticRangeStressIsEnergyGradient) {
         }
     }
   };
-  check(VonMisesHencky{}, metal(1e9), 0.2);
-  check(SnowStomakhin{}, snow, 0.2);
+  auto random = [&] { return random_stretches(rng, 0.2); };
+  check(VonMisesHencky{}, metal(1e9), random);
+  check(SnowStomakhin{}, snow, random);
   // Sand in the elastic range: a compressed state inside the cone.
-  for (int trial = 0; trial < 10; ++trial) {
-    const Vec3 s = vec3(0.9, 0.91, 0.92);
-    const Mat3 f = deformation(rng, s);
-    const Mat3 p = plastic_first_piola<DruckerPragerHencky>(f, sand(), point(), kDt);
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) {
-        const double eps = 1e-7;
-        Mat3 fp = f, fm = f;
-        fp(a, b) += eps;
-        fm(a, b) -= eps;
-        const double fd = (energy_of<DruckerPragerHencky>(fp, sand(), point()) -
-                           energy_of<DruckerPragerHencky>(fm, sand(), point())) /
-                          (2 * eps);
-        EXPECT_NEAR(p(a, b), fd, 1e-6 * (kMu + kLambda));
-      }
-  }
+  check(DruckerPragerHencky{}, sand(), [] { return vec3(0.9, 0.91, 0.92); });
   // Fluid: P = K (J - 1) cof F for any F.
   const Mat3 f = deformation(rng, vec3(1.1, 0.9, 0.95));
   const double bulk = kLambda + 2 * kMu / 3, j = determinant(f);
