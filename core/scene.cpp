@@ -324,7 +324,7 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require(implicit.rtol >= 0.0, "implicit.rtol", "must be >= 0");
   require(implicit.atol > 0.0 || implicit.rtol > 0.0, "implicit.atol",
           "atol and rtol are both 0: Newton could never converge");
-  require(implicit.max_newton >= 1, "implicit.max_newton", "must be >= 1");
+  require(implicit.max_newton >= 0, "implicit.max_newton", "must be >= 1, or 0 for the default");
   require(implicit.gmres_restart >= 1, "implicit.gmres_restart", "must be >= 1");
   require(implicit.gmres_max_iters >= 1, "implicit.gmres_max_iters", "must be >= 1");
   require_one_of(implicit.gmres_orthogonalization, {"ICGS", "IMGS", "DGKS"}, "implicit.gmres_orthogonalization");

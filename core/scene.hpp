@@ -122,7 +122,10 @@ struct ImplicitSettings {
   double forcing_initial_tolerance = 1e-2;  // Eisenstat-Walker: the first Newton iteration's
   // rtol 1e-8 changed no trajectory (benchmarks), at 1.3x the Newton iterations.
   double atol = 1e-10, rtol = 1e-6;
-  int max_newton = 30;
+  // Newton iterations before a step is rejected; 0: 30, or 60 when a material is
+  // plastic (a return map's kinks make Newton's tail linear: measured on sand and
+  // metal at 200x the base step, 60 turns most rejections into converged steps).
+  int max_newton = 0;
   int gmres_restart = 50, gmres_max_iters = 500;
   std::string gmres_orthogonalization = "ICGS"; // Belos: ICGS | IMGS | DGKS
   // Line-search merit: residual (the paper's 1/2 |R|^2), energy (the incremental

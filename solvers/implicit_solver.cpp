@@ -439,7 +439,9 @@ public:
     auto tests = Teuchos::rcp(new Combo(Combo::OR));
     tests->addStatusTest(Teuchos::rcp(new FiniteValue()));
     tests->addStatusTest(converged);
-    tests->addStatusTest(Teuchos::rcp(new MaxIters(settings_.max_newton)));
+    const int max_newton =
+        settings_.max_newton > 0 ? settings_.max_newton : (has_plastic_material(state_.materials) ? 60 : 30);
+    tests->addStatusTest(Teuchos::rcp(new MaxIters(max_newton)));
     tests->addStatusTest(Teuchos::rcp(new Stagnation(6, 0.999)));
 
     auto params = nox_parameters(context);
