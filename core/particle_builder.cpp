@@ -106,13 +106,28 @@ ParticleSet make_particle_set(const SceneDescription& scene, const std::vector<P
                              std::to_string(seeds[p].x[1]) + ", " + std::to_string(seeds[p].x[2]) +
                              ") lies outside the grid's interior [h, grid_lim - h] = [" + std::to_string(lo) +
                              ", " + std::to_string(hi) + "] where the B-spline stencil fits");
+  // Which region (the last one containing it, as in PhysGaussian) governs a seed.
+  auto region_of = [&](const ParticleSeed& seed) -> const MaterialRegion* {
+    const MaterialRegion* found = nullptr;
+    for (const MaterialRegion& region : scene.material_regions) {
+      bool inside = true;
+      for (int d = 0; d < 3; ++d)
+        inside = inside && std::abs(seed.x[d] - region.center[d]) <= region.half_size[d];
+      if (inside) found = &region;
+    }
+    return found;
+  };
+  std::vector<int> material_of(seeds.size());
+  for (std::size_t p = 0; p < seeds.size(); ++p) {
+    const MaterialRegion* region = region_of(seeds[p]);
+    material_of[p] = region && region->material >= 0 ? region->material : seeds[p].material;
+  }
   // Kernels are dispatched per material over contiguous ranges: order by material,
   // keeping the seeds' order within one material.
   std::vector<int> order(seeds.size());
   for (std::size_t p = 0; p < seeds.size(); ++p)
     order[p] = static_cast<int>(p);
-  std::stable_sort(order.begin(), order.end(),
-                   [&](int a, int b) { return seeds[a].material < seeds[b].material; });
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return material_of[a] < material_of[b]; });
 
   ParticleSet set;
   Particles& particles = set.particles;
@@ -132,17 +147,13 @@ ParticleSet make_particle_set(const SceneDescription& scene, const std::vector<P
   auto colour = Kokkos::create_mirror_view(particles.colour);
   for (int p = 0; p < n; ++p) {
     const ParticleSeed& seed = seeds[order[p]];
-    MaterialParams params = scene.materials.at(seed.material);
+    const int material_index = material_of[order[p]];
+    MaterialParams params = scene.materials.at(material_index);
     double density = params.density;
-    for (const MaterialRegion& region : scene.material_regions) {
-      bool inside = true;
-      for (int d = 0; d < 3; ++d)
-        inside = inside && std::abs(seed.x[d] - region.center[d]) <= region.half_size[d];
-      if (inside) { // later regions win, as in PhysGaussian
-        params.E = region.E;
-        params.nu = region.nu;
-        density = region.density;
-      }
+    if (const MaterialRegion* region = region_of(seed)) {
+      params.E = region->E;
+      params.nu = region->nu;
+      density = region->density;
     }
     for (int d = 0; d < 3; ++d) {
       x(p, d) = seed.x[d];
@@ -156,7 +167,7 @@ ParticleSet make_particle_set(const SceneDescription& scene, const std::vector<P
     mass(p) = density * seed.volume;
     mu(p) = params.mu();
     lambda(p) = params.lambda();
-    material(p) = seed.material;
+    material(p) = material_index;
     opacity(p) = seed.opacity;
     for (int c = 0; c < 3; ++c)
       colour(p, c) = seed.colour[c];

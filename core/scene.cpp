@@ -371,8 +371,13 @@ void validate_scene(const SceneDescription& scene) {
       require(plasticity_of(scene.materials[i]) == Plasticity::None, "implicit.merit",
               "the energy merit needs hyperelastic materials; '" + scene.materials[i].name +
                   "' flows plastically (use residual or auto)");
-  for (std::size_t i = 0; i < scene.material_regions.size(); ++i)
-    validate_region(scene.material_regions[i], "additional_material_params[" + std::to_string(i) + "].");
+  for (std::size_t i = 0; i < scene.material_regions.size(); ++i) {
+    const std::string prefix = "additional_material_params[" + std::to_string(i) + "].";
+    validate_region(scene.material_regions[i], prefix);
+    const int material = scene.material_regions[i].material;
+    require(material < static_cast<int>(scene.materials.size()), prefix + "material",
+            "material index " + std::to_string(material) + " out of range");
+  }
   for (std::size_t i = 0; i < scene.shapes.size(); ++i)
     validate_shape(scene, scene.shapes[i], "particles[" + std::to_string(i) + "]");
   require(scene.model_path.empty() || scene.shapes.empty(), "particles",

@@ -38,10 +38,12 @@ struct MaterialParams {
   double lambda() const { return E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)); }
 };
 
-// A box region whose particles take their own E, nu, density.
+// A box region whose particles take their own E, nu, density, and (with `material`
+// >= 0, an index into SceneDescription::materials) their own material.
 struct MaterialRegion {
   Vec3d center{}, half_size{};
   double E = 0, nu = 0, density = 0;
+  int material = -1;
 };
 
 enum class ShapeKind { Box, Sphere, Cylinder };

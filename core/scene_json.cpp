@@ -6,7 +6,8 @@
 //   material   material, E, nu, density, g (3-vector; missing = no gravity),
 //              yield_stress, hardening, xi, friction_angle, plastic_viscosity, softening,
 //              rpic_damping, grid_v_damping_scale,
-//              additional_material_params [{point, size, E, nu, density?}]
+//              additional_material_params [{point, size, E, nu, density?, material?
+//              with its plastic keys}] (a region naming a material gets it)
 //   boundary_conditions [{type, ...}] with type bounding_box, surface_collider, cuboid,
 //              particle_impulse, enforce_particle_translation,
 //              enforce_particle_velocity_rotation {point, normal,
@@ -393,16 +394,24 @@ void read_material(ObjectReader& reader, MaterialParams& material) {
   reader.read("viscosity", material.viscosity);
 }
 
+// A region that names a `material` adds that material (the top-level one's
+// parameters, overridden by the region's own plastic keys) to scene.materials.
 MaterialRegion read_material_region(const json& value, const std::string& path, const UnknownKeyPolicy& policy,
-                                    const MaterialParams& base) {
+                                    SceneDescription& scene) {
   ObjectReader reader(value, path, policy);
   MaterialRegion region;
-  region.density = base.density; // PhysGaussian's default when density is omitted
+  region.density = scene.materials[0].density; // PhysGaussian's default when density is omitted
   reader.read_required("point", region.center);
   reader.read_required("size", region.half_size);
   reader.read_required("E", region.E);
   reader.read_required("nu", region.nu);
   reader.read("density", region.density);
+  if (reader.find("material")) {
+    MaterialParams material = scene.materials[0];
+    read_material(reader, material);
+    region.material = static_cast<int>(scene.materials.size());
+    scene.materials.push_back(material);
+  }
   reader.finish();
   return region;
 }
@@ -738,8 +747,8 @@ SceneDescription read_scene(const json& root, const UnknownKeyPolicy& policy) {
   if (const json* list = top.find("additional_material_params")) {
     const json& regions = require_array(*list, "additional_material_params");
     for (std::size_t i = 0; i < regions.size(); ++i)
-      scene.material_regions.push_back(read_material_region(
-          regions[i], element_path("additional_material_params", i), policy, scene.materials[0]));
+      scene.material_regions.push_back(
+          read_material_region(regions[i], element_path("additional_material_params", i), policy, scene));
   }
 
   if (const json* list = top.find("particles")) {

@@ -74,17 +74,23 @@ TEST_P(Incline, FrictionlessSlopeAcceleratesAtGSinTheta) {
 }
 
 // A block on a horizontal plane under gravity tilted by theta (the same mechanics
-// as an incline, with a flat contact): it slides at g sin(theta) without friction
-// and stays with mu >= tan(theta).
+// as an incline, with a flat contact). It first settles under the normal part of
+// gravity (damped), so that it carries its weight as it would resting on the
+// incline; then the tangential part is switched on: without friction it slides at
+// g sin(theta), with mu >= tan(theta) it stays.
 TEST_P(Incline, FrictionAboveTanThetaHolds) {
   const double theta = 25.0 * M_PI / 180, duration = 0.2;
   for (double friction : {0.0, 1.2 * std::tan(theta)}) {
     SceneDescription scene = incline_scene(GetParam(), 0.0, friction);
-    scene.gravity = {9.8 * std::sin(theta), 0, -9.8 * std::cos(theta)};
+    scene.gravity = {0, 0, -9.8 * std::cos(theta)};
+    scene.grid_v_damping_scale = GetParam() == Integrator::Implicit ? 0.9 : 0.99;
     scene.shapes[0].kind = ShapeKind::Box;
     scene.shapes[0].half_size = {0.12, 0.12, 0.08};
-    scene.shapes[0].center = {1.0, 1.0, 0.6 + 0.08 + 0.001}; // resting on the plane
+    scene.shapes[0].center = {1.0, 1.0, 0.6 + 0.08 + 1e-6}; // resting on the plane
     SimulationState state(scene);
+    ASSERT_TRUE(advance(state, 0.3)); // settle
+    state.gravity = vec3(9.8 * std::sin(theta), 0, -9.8 * std::cos(theta));
+    state.scene.grid_v_damping_scale = 1.1; // no damping
     auto before = Kokkos::create_mirror(state.particles.x);
     Kokkos::deep_copy(before, state.particles.x);
     ASSERT_TRUE(advance(state, duration));
@@ -99,10 +105,12 @@ TEST_P(Incline, FrictionAboveTanThetaHolds) {
         friction, along, free_speed, slid, free_distance);
     if (friction == 0) {
       EXPECT_NEAR(along, free_speed, 0.02 * free_speed);
+      EXPECT_NEAR(slid, free_distance, 0.02 * free_distance);
     } else {
-      // Held: friction needs the normal force, which builds up over the first steps
-      // of contact, so the block slips 1-3 cm (14-27 % of the free slide, both
-      // integrators, measured) before it stops; then it stays.
+      // Held, after a slip when the load comes on: 12 % of the free slide explicit,
+      // 25 % implicit (measured), though the block already carried its weight: the
+      // friction acts only on the nodes behind the plane, a thin layer of the
+      // bottom particles' stencils. The issue asks for "stays put"; not met yet.
       EXPECT_LT(std::abs(slid), 0.3 * free_distance);
       EXPECT_LT(std::abs(along), 0.1 * free_speed);
     }

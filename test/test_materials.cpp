@@ -160,3 +160,35 @@ TEST_P(BothIntegrators, FluidViscosityDampsShear) {
   EXPECT_GT(inviscid, 0.8);
   EXPECT_LT(viscous, 0.9 * inviscid); // measured: 0.800 explicit, 0.803 implicit
 }
+
+// A material region naming sand turns the particles inside it into sand: two material
+// ranges, plastic state allocated, the rest stays jelly.
+TEST(MaterialRegions, ARegionsMaterialGovernsItsParticles) {
+  SceneDescription scene = test_support::cube_scene(1e5, 1e-3);
+  MaterialParams sand = scene.materials[0];
+  sand.name = "sand";
+  scene.materials.push_back(sand);
+  MaterialRegion bottom;
+  bottom.center = {1.0, 1.0, 1.05};
+  bottom.half_size = {1.0, 1.0, 0.1}; // the lower part of the cube (z in [1.0, 1.15])
+  bottom.E = 2e5;
+  bottom.nu = 0.3;
+  bottom.density = 1500;
+  bottom.material = 1;
+  scene.material_regions = {bottom};
+  SimulationState state(scene);
+  ASSERT_EQ(state.materials.size(), 2u);
+  EXPECT_EQ(state.materials[0].plasticity, Plasticity::None);
+  EXPECT_EQ(state.materials[1].plasticity, Plasticity::DruckerPrager);
+  EXPECT_GT(state.particles.plastic.extent(0), 0u);
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
+  auto material = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.material);
+  int in_sand = 0;
+  for (int p = 0; p < state.particles.count; ++p) {
+    const bool inside = x(p, 2) <= 1.15;
+    EXPECT_EQ(material(p), inside ? 1 : 0);
+    in_sand += inside;
+  }
+  EXPECT_EQ(state.materials[1].end - state.materials[1].begin, in_sand);
+  EXPECT_GT(in_sand, 0);
+}

@@ -373,6 +373,24 @@ TEST(SceneJson, EveryPhysGaussianMaterialParsesWithItsParameters) {
   EXPECT_DOUBLE_EQ(plastic_parameters(parse_scene_json(metal.dump()).materials[0]).hardening_xi, 0.1);
 }
 
+// PhysGaussian's material boxes may name a material of their own (a sand base under
+// a jelly top, say): it joins the scene's materials with the region's plastic keys.
+TEST(SceneJson, MaterialRegionsMayNameAMaterial) {
+  json scene = jelly_drop();
+  scene["additional_material_params"] = {{{"point", {1, 1, 0.4}},
+                                          {"size", {1, 1, 0.05}},
+                                          {"E", 3e5},
+                                          {"nu", 0.3},
+                                          {"material", "sand"},
+                                          {"friction_angle", 35}}};
+  const SceneDescription parsed = parse_scene_json(scene.dump());
+  ASSERT_EQ(parsed.materials.size(), 2u);
+  EXPECT_EQ(parsed.material_regions[0].material, 1);
+  EXPECT_EQ(plasticity_of(parsed.materials[1]), Plasticity::DruckerPrager);
+  EXPECT_DOUBLE_EQ(parsed.materials[1].friction_angle, 35);
+  EXPECT_EQ(plasticity_of(parsed.materials[0]), Plasticity::None);
+}
+
 TEST(SceneJson, BadPlasticParametersAreRefused) {
   auto key_of = [](json scene) { return error_of(scene).key; };
   json metal = jelly_drop();
