@@ -125,12 +125,9 @@ void validate_material(const MaterialParams& material, std::size_t index) {
   require_positive(material.E, material_key(index, "E"));
   require_poisson_ratio(material.nu, material_key(index, "nu"));
   require_positive(material.density, material_key(index, "density"));
-  require_finite(material.yield_stress, material_key(index, "yield_stress"));
   require_finite(material.hardening, material_key(index, "hardening"));
-  require_finite(material.xi, material_key(index, "xi"));
   require_finite(material.friction_angle, material_key(index, "friction_angle"));
-  require_finite(material.plastic_viscosity, material_key(index, "plastic_viscosity"));
-  require_finite(material.softening, material_key(index, "softening"));
+  require_finite(material.critical_stretch, material_key(index, "critical_stretch"));
 }
 
 } // namespace
@@ -371,6 +368,10 @@ void validate_scene(const SceneDescription& scene) {
       require(plasticity_of(scene.materials[i]) == Plasticity::None, "implicit.merit",
               "the energy merit needs hyperelastic materials; '" + scene.materials[i].name +
                   "' flows plastically (use residual or auto)");
+  if (scene.integrator == Integrator::Implicit && scene.implicit.merit == "energy")
+    for (const BoundaryCondition& bc : scene.boundary_conditions)
+      require(bc.friction == 0, "implicit.merit",
+              "the energy merit has no term for friction (use residual or auto)");
   for (std::size_t i = 0; i < scene.material_regions.size(); ++i) {
     const std::string prefix = "additional_material_params[" + std::to_string(i) + "].";
     validate_region(scene.material_regions[i], prefix);
