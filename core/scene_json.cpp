@@ -370,6 +370,14 @@ private:
 // ---------------------------------------------------------------------------------
 // The parts of a scene.
 
+std::vector<double> to_number_list(const json& value, const std::string& path) {
+  std::vector<double> numbers;
+  const json& list = require_array(value, path);
+  for (std::size_t i = 0; i < list.size(); ++i)
+    numbers.push_back(to_number(list[i], element_path(path, i)));
+  return numbers;
+}
+
 void read_material(ObjectReader& reader, MaterialParams& material) {
   reader.read("material", material.name);
   if (const json* model = reader.find("elastic_model")) {
@@ -521,12 +529,10 @@ BoundaryCondition read_boundary(const json& value, const std::string& path, cons
     reader.read_required("normal", bc.normal);
     bc.normal = normalized(bc.normal, reader.path("normal"));
     const std::string extent_path = reader.path("half_height_and_radius");
-    const json* extent = reader.find("half_height_and_radius");
-    if (!extent) throw SceneError(extent_path, "required key missing");
-    if (!extent->is_array() || extent->size() != 2 || !(*extent)[0].is_number() || !(*extent)[1].is_number())
-      throw SceneError(extent_path, "expected [half_height, radius]");
-    bc.half_height = (*extent)[0].get<double>();
-    bc.radius = (*extent)[1].get<double>();
+    const std::vector<double> extent = to_number_list(reader.require("half_height_and_radius"), extent_path);
+    if (extent.size() != 2) throw SceneError(extent_path, "expected [half_height, radius]");
+    bc.half_height = extent[0];
+    bc.radius = extent[1];
     reader.read("rotation_scale", bc.rotation_scale);
     reader.read("translation_scale", bc.translation_scale);
     reader.read("start_time", bc.start_time);
@@ -599,14 +605,6 @@ void read_output(const json& value, OutputSettings& output, const UnknownKeyPoli
   reader.read("render_png", output.render_png);
   reader.read("png_size", output.png_size);
   reader.finish();
-}
-
-std::vector<double> to_number_list(const json& value, const std::string& path) {
-  std::vector<double> numbers;
-  const json& list = require_array(value, path);
-  for (std::size_t i = 0; i < list.size(); ++i)
-    numbers.push_back(to_number(list[i], element_path(path, i)));
-  return numbers;
 }
 
 // A box [xmin, xmax, ymin, ymax, zmin, zmax] with min < max on every axis.

@@ -62,6 +62,16 @@ void project_oblique_nodes(const ImplicitGrid& ig, const DeviceView<double* [3]>
       });
 }
 
+// The normal displacement at an oblique slip node that gives zero normal velocity at
+// the step's end: (v_hist + S du) . n = 0.
+KOKKOS_INLINE_FUNCTION double oblique_target(const DeviceView<double* [3]>& v_hist,
+                                             const DeviceView<double* [3]>& normal, int node, double s) {
+  double target = 0;
+  for (int d = 0; d < 3; ++d)
+    target -= v_hist(node, d) * normal(node, d) / s;
+  return target;
+}
+
 // At every oblique slip node of a free-DOF vector: y <- P y + value(node) n, the
 // tangential part kept and the normal one replaced.
 template <class Value>
@@ -431,14 +441,9 @@ int update_contacts(const ImplicitGrid& ig, const NewmarkParameters& nm, const C
 void constrain_oblique(const ImplicitGrid& ig, const NewmarkParameters& nm, const FreeVector& x) {
   auto normal = ig.slip_normal, v_hist = ig.v_hist;
   const double s = nm.velocity_scale();
-  // The normal displacement with (v_hist + S du) . n = 0.
   replace_oblique_normal(
-      ig, "ipg::constrain_oblique", x, KOKKOS_LAMBDA(const int node) {
-        double target = 0;
-        for (int d = 0; d < 3; ++d)
-          target -= v_hist(node, d) * normal(node, d) / s;
-        return target;
-      });
+      ig, "ipg::constrain_oblique", x,
+      KOKKOS_LAMBDA(const int node) { return oblique_target(v_hist, normal, node, s); });
 }
 
 void constrain_oblique_product(const ImplicitGrid& ig, const NewmarkParameters& nm, const ConstFreeVector& p,
@@ -564,10 +569,10 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
   const double s = nm.velocity_scale();
   replace_oblique_normal(
       ig, "ipg::implicit_gradient_oblique", gradient, KOKKOS_LAMBDA(const int n) {
-        double offset = 0;
+        double along = 0;
         for (int d = 0; d < 3; ++d)
-          offset += (du(n, d) + v_hist(n, d) / s) * normal(n, d);
-        return m_field(n) * ms * offset;
+          along += du(n, d) * normal(n, d);
+        return m_field(n) * ms * (along - oblique_target(v_hist, normal, n, s));
       });
   result.finite = nonfinite == 0 && std::isfinite(result.min_J) && std::isfinite(result.elastic_energy);
   return result;

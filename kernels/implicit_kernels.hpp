@@ -77,7 +77,6 @@ struct ImplicitGrid {
   DeviceView<double*[3]> contact_normal, friction_force;
   DeviceView<int*> contact_kind, contact_state;
   DeviceView<double*> contact_friction;
-  bool contact_rules = false;         // the scene has a separate or frictional collider
   DeviceView<double*> paper_diagonal; // per node (preconditioner)
   int free_dofs = 0, free_node_count = 0;
   long long grid_layout_version = -1; // the grid layout `previous_dof` refers to

@@ -77,7 +77,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
   }
   step_time_ = t;
   prescribed_ = particle_state.prescribed;
-  reset_contacts(grid_);
+  if (has_contact_rules()) reset_contacts(grid_); // else no node ever leaves kContactRule
   const bool changed = classify();
   if (newmark_.velocity_kinematics) {
     auto timer = timers_.scope("dof_setup");

@@ -91,13 +91,9 @@ TEST_P(Incline, FrictionAboveTanThetaHolds) {
     ASSERT_TRUE(advance(state, 0.3)); // settle
     state.gravity = vec3(9.8 * std::sin(theta), 0, -9.8 * std::cos(theta));
     state.scene.grid_v_damping_scale = 1.1; // no damping
-    auto before = Kokkos::create_mirror(state.particles.x);
-    Kokkos::deep_copy(before, state.particles.x);
+    const std::vector<double> before = test_support::host_positions(state.particles);
     ASSERT_TRUE(advance(state, duration));
-    auto after = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
-    double slid = 0;
-    for (int p = 0; p < state.particles.count; ++p)
-      slid += (after(p, 0) - before(p, 0)) / state.particles.count;
+    const double slid = test_support::mean_shift(before, test_support::host_positions(state.particles), 0);
     const double along = centre_of_mass_velocity(state.particles)[0];
     const double free_speed = 9.8 * std::sin(theta) * duration, free_distance = 0.5 * free_speed * duration;
     std::printf(
@@ -221,18 +217,18 @@ TEST_P(Incline, ParticleRotationTurnsTheCylinderAtItsRate) {
   spin.translation_scale = 0.1;
   scene.boundary_conditions = {spin};
   SimulationState state(scene);
-  auto before = Kokkos::create_mirror(state.particles.x); // a copy, not an alias
-  Kokkos::deep_copy(before, state.particles.x);
+  const std::vector<double> before = test_support::host_positions(state.particles);
   const double duration = 0.25;
   ASSERT_TRUE(advance(state, duration));
-  auto after = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
+  const std::vector<double> after = test_support::host_positions(state.particles);
   double worst_angle = 0, worst_lift = 0;
   for (int p = 0; p < state.particles.count; ++p) {
-    const double r0x = before(p, 0) - 1, r0y = before(p, 1) - 1, r1x = after(p, 0) - 1, r1y = after(p, 1) - 1;
+    const double r0x = before[3 * p] - 1, r0y = before[3 * p + 1] - 1, r1x = after[3 * p] - 1,
+                 r1y = after[3 * p + 1] - 1;
     if (std::hypot(r0x, r0y) < 0.05) continue; // the angle of the axis' own particles is noise
     const double angle = std::atan2(r0x * r1y - r0y * r1x, r0x * r1x + r0y * r1y);
     worst_angle = std::max(worst_angle, std::abs(angle - 2.0 * duration));
-    worst_lift = std::max(worst_lift, std::abs(after(p, 2) - before(p, 2) - 0.1 * duration));
+    worst_lift = std::max(worst_lift, std::abs(after[3 * p + 2] - before[3 * p + 2] - 0.1 * duration));
   }
   std::printf("rotation: worst angle error %.2e rad of %.2f, worst axial error %.2e m\n", worst_angle,
               2.0 * duration, worst_lift);
@@ -256,13 +252,9 @@ TEST_P(Incline, MovingCuboidCarriesTheBodyAndResetStopsIt) {
   box.reset = true;
   scene.boundary_conditions = {box};
   SimulationState state(scene);
-  auto before = Kokkos::create_mirror(state.particles.x); // a copy, not an alias
-  Kokkos::deep_copy(before, state.particles.x);
+  const std::vector<double> before = test_support::host_positions(state.particles);
   ASSERT_TRUE(advance(state, 0.2 + 10 * scene.substep_dt));
-  auto after = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
-  double mean_shift = 0;
-  for (int p = 0; p < state.particles.count; ++p)
-    mean_shift += (after(p, 0) - before(p, 0)) / state.particles.count;
+  const double mean_shift = test_support::mean_shift(before, test_support::host_positions(state.particles), 0);
   const double speed = centre_of_mass_velocity(state.particles)[0];
   std::printf("cuboid: body moved %.4f m (box 0.1 m), speed after the reset %.2e m/s\n", mean_shift, speed);
   EXPECT_NEAR(mean_shift, 0.1, 0.02 * 0.1);

@@ -41,6 +41,21 @@ inline Particles random_particles(int n, double lo, double hi, unsigned seed, do
   return p;
 }
 
+// A host copy of the particle positions, x[3 p + d] (never an alias of the device data).
+inline std::vector<double> host_positions(const Particles& p) {
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
+  return std::vector<double>(x.data(), x.data() + 3 * p.count);
+}
+
+// The mean displacement along `axis` between two host_positions copies.
+inline double mean_shift(const std::vector<double>& before, const std::vector<double>& after, int axis) {
+  double shift = 0;
+  const std::size_t count = before.size() / 3;
+  for (std::size_t p = 0; p < count; ++p)
+    shift += (after[3 * p + axis] - before[3 * p + axis]) / static_cast<double>(count);
+  return shift;
+}
+
 inline std::vector<MaterialRange> one_range(int n) {
   MaterialRange r;
   r.model = ElasticModel::FixedCorotated;

@@ -10,13 +10,9 @@
 #include <random>
 
 using namespace ipg;
+using test_support::host_positions;
 
 namespace {
-
-std::vector<double> host_positions(const Particles& p) {
-  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-  return std::vector<double>(x.data(), x.data() + 3 * p.count);
-}
 
 void set_uniform_stretch(Particles& particles, double s) {
   auto f = Kokkos::create_mirror_view(particles.F);

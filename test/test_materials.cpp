@@ -10,15 +10,6 @@ using namespace ipg;
 
 namespace {
 
-double kinetic(const Particles& particles) {
-  auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.v);
-  auto m = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.mass);
-  double e = 0;
-  for (int p = 0; p < particles.count; ++p)
-    e += 0.5 * m(p) * (v(p, 0) * v(p, 0) + v(p, 1) * v(p, 1) + v(p, 2) * v(p, 2));
-  return e;
-}
-
 // The farthest particle from the column's axis (x = y = 1) in x.
 double runout(const Particles& particles) {
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
@@ -60,9 +51,9 @@ Collapse collapse(Integrator integrator, double height, double duration) {
       c.ok = false;
       return c;
     }
-    c.peak_kinetic = std::max(c.peak_kinetic, kinetic(state.particles));
+    c.peak_kinetic = std::max(c.peak_kinetic, kinetic_energy(state.particles, scene.shape_function, scene.h()));
   }
-  c.final_kinetic = kinetic(state.particles);
+  c.final_kinetic = kinetic_energy(state.particles, scene.shape_function, scene.h());
   c.runout = runout(state.particles);
   return c;
 }
@@ -148,11 +139,11 @@ TEST_P(BothIntegrators, FluidViscosityDampsShear) {
     }
     Kokkos::deep_copy(state.particles.v, v);
     Kokkos::deep_copy(state.particles.C, c);
-    const double before = kinetic(state.particles);
+    const double before = kinetic_energy(state.particles, scene.shape_function, scene.h());
     auto solver = make_integrator(state);
     for (double t = 0; t < 0.1 - 1e-12; t += scene.substep_dt)
       EXPECT_TRUE(solver->step(t, scene.substep_dt).converged);
-    return kinetic(state.particles) / before;
+    return kinetic_energy(state.particles, scene.shape_function, scene.h()) / before;
   };
   const double inviscid = remaining(0.0), viscous = remaining(20.0);
   std::printf("kinetic energy left after 0.1 s: %.3f without viscosity, %.3f with eta = 20 Pa s\n", inviscid,
