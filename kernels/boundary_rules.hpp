@@ -17,6 +17,19 @@ struct NodeConstraint {
   double friction = 0;          // kNormal: Coulomb coefficient of the tangential motion
 };
 
+// Whether node (i, j, k) is in a surface collider's layer: behind its plane, and for a
+// frictional wall also within the first cell in front of it. The nodes behind the
+// plane carry under half of a touching particle's B-spline weight, too little for
+// friction to hold the material (a block under mu = 1.2 tan(theta) slipped by 12 %
+// (explicit) and 25 % (implicit) of the free slide with them alone, 1-2 % with the
+// layer, about its elastic shear). The frictional wall's surface then sits up to one
+// cell in front of the plane instead of up to one cell behind it.
+KOKKOS_INLINE_FUNCTION bool in_collider_layer(const Grid& grid, int i, int j, int k, const GridBoundary& b) {
+  const double dist = (i * grid.h - b.point[0]) * b.normal[0] + (j * grid.h - b.point[1]) * b.normal[1] +
+                      (k * grid.h - b.point[2]) * b.normal[2];
+  return dist < (b.friction > 0 ? grid.h : 0.0);
+}
+
 // `probe` is the velocity that decides one-sided conditions (moving into a wall):
 // the explicit step's updated grid velocity, the implicit step's predicted one
 // (v^n + dt f_ext / m). A node resting on a wall (probe normal velocity 0) counts as
@@ -34,12 +47,10 @@ KOKKOS_INLINE_FUNCTION NodeConstraint node_constraint(const Grid& grid, int i, i
     if (c.axes) c.kind = NodeConstraint::kAxes;
     break;
   case BoundaryKind::SurfaceCollider: {
-    double dist = 0, vn = 0;
-    for (int d = 0; d < 3; ++d) {
-      dist += (xn[d] - b.point[d]) * b.normal[d];
+    if (!in_collider_layer(grid, i, j, k, b)) break;
+    double vn = 0;
+    for (int d = 0; d < 3; ++d)
       vn += probe[d] * b.normal[d];
-    }
-    if (dist >= 0) break;
     const auto surface = static_cast<SurfaceType>(b.surface);
     if (surface == SurfaceType::Sticky) {
       c.kind = NodeConstraint::kVelocity;

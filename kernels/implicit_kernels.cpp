@@ -225,10 +225,7 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
           if (static_cast<BoundaryKind>(bc.kind) != BoundaryKind::SurfaceCollider) continue;
           const auto surface = static_cast<SurfaceType>(bc.surface);
           if (surface == SurfaceType::Sticky) continue;
-          const double dist = (i * grid.h - bc.point[0]) * bc.normal[0] +
-                              (j * grid.h - bc.point[1]) * bc.normal[1] +
-                              (k * grid.h - bc.point[2]) * bc.normal[2];
-          if (dist >= 0) continue;
+          if (!in_collider_layer(grid, i, j, k, bc)) continue;
           kind = surface == SurfaceType::Separate ? 2 : 1;
           mu = bc.friction;
           for (int d = 0; d < 3; ++d)

@@ -1,6 +1,6 @@
 // Boundary conditions in both integrators, against closed forms: a block on a
 // frictionless incline accelerates at g sin(theta); with friction mu >= tan(theta) it
-// stays; a separate floor lets a ball bounce, a sticky one holds it.
+// stays (up to its elastic shear); a separate floor lets a ball bounce, a sticky one holds it.
 #include "solvers/integrator_factory.hpp"
 #include "solvers/simulation_state.hpp"
 #include "test/test_helpers.hpp"
@@ -80,7 +80,7 @@ TEST_P(Incline, FrictionlessSlopeAcceleratesAtGSinTheta) {
 // g sin(theta), with mu >= tan(theta) it stays.
 TEST_P(Incline, FrictionAboveTanThetaHolds) {
   const double theta = 25.0 * M_PI / 180, duration = 0.2;
-  for (double friction : {0.0, 1.2 * std::tan(theta)}) {
+  for (double friction : {0.0, 0.5 * std::tan(theta), 1.2 * std::tan(theta)}) {
     SceneDescription scene = incline_scene(GetParam(), 0.0, friction);
     scene.gravity = {0, 0, -9.8 * std::cos(theta)};
     scene.grid_v_damping_scale = GetParam() == Integrator::Implicit ? 0.9 : 0.99;
@@ -102,13 +102,24 @@ TEST_P(Incline, FrictionAboveTanThetaHolds) {
     if (friction == 0) {
       EXPECT_NEAR(along, free_speed, 0.02 * free_speed);
       EXPECT_NEAR(slid, free_distance, 0.02 * free_distance);
+    } else if (friction < std::tan(theta)) {
+      // Kinetic: g (sin(theta) - mu cos(theta)), half the free acceleration here.
+      const double kinetic = 1.0 - friction / std::tan(theta);
+      EXPECT_NEAR(along, kinetic * free_speed, 0.05 * kinetic * free_speed);
+      EXPECT_NEAR(slid, kinetic * free_distance, 0.05 * kinetic * free_distance);
     } else {
-      // Held, after a slip when the load comes on: 12 % of the free slide explicit,
-      // 25 % implicit (measured), though the block already carried its weight: the
-      // friction acts only on the nodes behind the plane, a thin layer of the
-      // bottom particles' stencils. The issue asks for "stays put"; not met yet.
-      EXPECT_LT(std::abs(slid), 0.3 * free_distance);
-      EXPECT_LT(std::abs(along), 0.1 * free_speed);
+      // Held: what moves is the block's elastic shear under the tangential load,
+      // rho g sin(theta) H^2 / (3 G) at rest for the mean, up to twice that while it
+      // swings (measured: 1.8x explicit, 3.1x implicit). Without the frictional layer
+      // in front of the plane it slipped by 12 % / 25 % of the free slide.
+      const double shear_modulus = scene.materials[0].E / (2 * (1 + scene.materials[0].nu));
+      const double height = 2 * scene.shapes[0].half_size[2];
+      const double static_shear =
+          scene.materials[0].density * 9.8 * std::sin(theta) * height * height / (3 * shear_modulus);
+      std::printf("  elastic shear at rest %.2e m: slid %.2f of it\n", static_shear, slid / static_shear);
+      EXPECT_LT(std::abs(slid), 4 * static_shear);
+      EXPECT_LT(std::abs(slid), 0.02 * free_distance);
+      EXPECT_LT(std::abs(along), 0.005 * free_speed);
     }
   }
 }
