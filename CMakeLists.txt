@@ -54,19 +54,20 @@ target_compile_options(ipg_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow=
 add_library(ipg_core
   core/scene.cpp core/scene_json.cpp core/grid.cpp core/particles.cpp core/particle_builder.cpp
   core/frame_writer.cpp core/summary_writer.cpp core/png_writer.cpp core/splat_preview.cpp
-  core/gaussian_ply.cpp core/gaussian_math.cpp core/model_preprocessing.cpp core/model_generator.cpp core/thread_placement.cpp)
+  core/gaussian_ply.cpp core/gaussian_math.cpp core/model_preprocessing.cpp core/model_generator.cpp core/thread_placement.cpp core/camera.cpp)
 target_include_directories(ipg_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(ipg_core SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(ipg_core PUBLIC ipg_trilinos ${HDF5_C_LIBRARIES} nlohmann_json::nlohmann_json
                       ZLIB::ZLIB PRIVATE ipg_warnings)
 
 add_library(ipg_kernels kernels/transfers.cpp kernels/implicit_kernels.cpp kernels/grid_hierarchy.cpp
-  kernels/particle_filling.cpp)
+  kernels/particle_filling.cpp kernels/splat_renderer.cpp)
 target_link_libraries(ipg_kernels PUBLIC ipg_core PRIVATE ipg_warnings)
 
 add_library(ipg_solvers
   solvers/boundary_runtime.cpp solvers/simulation_state.cpp solvers/explicit_solver.cpp
   solvers/simulation.cpp solvers/integrator_factory.cpp solvers/newmark_problem.cpp solvers/model_input.cpp
+  solvers/frame_renderer.cpp
   # The translation units that compile Tpetra/Belos/Ifpack2/MueLu/NOX templates:
   solvers/implicit_linear_solver.cpp solvers/multigrid_preconditioner.cpp solvers/implicit_solver.cpp)
 target_link_libraries(ipg_solvers PUBLIC ipg_kernels PRIVATE ipg_warnings)

@@ -16,3 +16,7 @@ target_link_libraries(stream_triad PRIVATE ipg_core ipg_warnings)
 # The 3DGS PLY reader's and writer's speed (plain C++).
 add_executable(ply_load_throughput ply_load_throughput.cpp)
 target_link_libraries(ply_load_throughput PRIVATE ipg_core ipg_warnings)
+
+# The splat renderer's frame rate.
+add_executable(render_throughput render_throughput.cpp)
+target_link_libraries(render_throughput PRIVATE ipg_kernels ipg_warnings)

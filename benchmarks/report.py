@@ -348,6 +348,23 @@ if ficus:
     md.append(table(["method", "k", "dt", "status", "mwRMSD vs ref", "wall s", "time / explicit k=1", "steps",
                      "Newton", "GMRES"], body))
 
+# --- Splat renderer -----------------------------------------------------------------------
+render_runs = jsonl("render", "render_throughput.jsonl")
+if render_runs:
+    md.append("\n## Splat renderer (`render`)\n\n")
+    first = render_runs[0]
+    md.append(f"A generated plant of {first['gaussians']} Gaussians (SH degree 3), {first['width']} x {first['height']}, "
+              f"an orbit camera that it fills to about 80 % of the height (`render/plant.png`); seconds per frame "
+              f"are each run's median of 5 frames, then the median over runs:\n")
+    body = []
+    for threads in sorted({r["threads"] for r in render_runs}):
+        runs = [r for r in render_runs if r["threads"] == threads]
+        seconds = median([r["median_seconds"] for r in runs])
+        body.append([threads, len(runs), runs[0]["visible"], runs[0]["tile_entries"], fmt(seconds), fmt(1.0 / seconds),
+                     fmt(runs[0]["gaussians"] * runs[0]["width"] * runs[0]["height"] / seconds / threads)])
+    md.append(table(["threads", "runs", "visible Gaussians", "(Gaussian, tile) pairs", "seconds / frame",
+                     "frames / s", "Gaussians x pixels / s / thread"], body))
+
 # --- Reference problems ----------------------------------------------------------------
 bar = rows("reference", "bar.csv")
 if bar:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The benchmark harness. One command per experiment, or all of them:
-#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|spectrum|model|scaling|report]...
+#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|spectrum|model|scaling|render|report]...
 # Results (CSV), the markdown summary and PNG plots go to benchmarks/results (or
 # $IPG_BENCH_OUT). QUICK=1 runs every experiment at a token size (a smoke test).
 # Runs use $THREADS OpenMP threads (default 2); TIMEOUT caps each stability run [s].
@@ -217,6 +217,22 @@ model() {
   rm -rf "$OUT/model/plant_model" # regenerated from the seed; not a result
 }
 
+render() {
+  # The splat renderer: a generated 3e5-Gaussian plant (SH degree 3) at 800 x 800 on
+  # 1 and 2 threads; each run's median of 5 frames, then the median of $REPEATS runs.
+  local count=300000 size=800 repeats="$REPEATS"
+  quick && count=20000 && size=200 && repeats=1
+  mkdir -p "$OUT/render"
+  log "render: $count Gaussians at ${size}x$size, 1 and 2 threads, $repeats runs"
+  : >"$OUT/render/render_throughput.jsonl"
+  for t in 1 2; do
+    for _ in $(seq "$repeats"); do
+      "$BIN/render_throughput" --count "$count" --size "$size" --repeats 5 --png "$OUT/render/plant.png" \
+        --kokkos-threads="$t" >>"$OUT/render/render_throughput.jsonl"
+    done
+  done
+}
+
 report() {
   log "report: $OUT/SUMMARY.md and PNG plots"
   python3 "$ROOT/benchmarks/report.py" "$OUT"
@@ -225,9 +241,9 @@ report() {
 [[ $# -eq 0 ]] && set -- all
 for experiment in "$@"; do
   case "$experiment" in
-  all) reference && stability && pareto && stiffness && multigrid && density && spectrum && model && scaling && report ;;
-  reference | stability | pareto | stiffness | multigrid | density | spectrum | model | scaling | report) "$experiment" ;;
-  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density spectrum model scaling report)" >&2
+  all) reference && stability && pareto && stiffness && multigrid && density && spectrum && model && scaling && render && report ;;
+  reference | stability | pareto | stiffness | multigrid | density | spectrum | model | scaling | render | report) "$experiment" ;;
+  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density spectrum model scaling render report)" >&2
     exit 2 ;;
   esac
 done

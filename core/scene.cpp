@@ -333,6 +333,36 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require(implicit.easy_steps_to_grow >= 1, "implicit.easy_steps_to_grow", "must be >= 1");
 }
 
+void validate_rendering(const OutputSettings& output, const CameraSettings& camera) {
+  const auto image_side = [](int side) { return side == 0 || (side >= 1 && side <= 16384); };
+  require(image_side(output.image_width), "output.image_width",
+          "must be in [1, 16384] (or 0: the camera's), got " + std::to_string(output.image_width));
+  require(image_side(output.image_height), "output.image_height",
+          "must be in [1, 16384] (or 0: the camera's), got " + std::to_string(output.image_height));
+  require_finite(output.fov_degrees, "output.fov_degrees");
+  require(output.fov_degrees == 0 || (output.fov_degrees > 0 && output.fov_degrees < 180), "output.fov_degrees",
+          "must be in (0, 180) degrees (or 0: the camera's), got " + format_number(output.fov_degrees));
+  require(!output.compile_video || output.render_img, "output.compile_video",
+          "needs render_img (--render_img): the video is made of the rendered frames");
+  require(camera.default_camera_index >= -1, "default_camera_index",
+          "must be >= 0 (a camera of cameras.json) or -1 (the orbit camera), got " +
+              std::to_string(camera.default_camera_index));
+  require(camera.default_camera_index >= 0 || camera.has_orbit, "default_camera_index",
+          "-1 (the orbit camera) needs init_azimuthm, init_elevation and init_radius");
+  for (double value : {camera.init_azimuth, camera.init_elevation, camera.init_radius, camera.delta_a,
+                       camera.delta_e, camera.delta_r})
+    require_finite(value, "init_* / delta_*");
+  require(!camera.has_orbit || camera.init_radius > 0, "init_radius",
+          "must be > 0, got " + format_number(camera.init_radius));
+  for (int d = 0; d < 3; ++d) {
+    require_finite(camera.viewpoint_center[d], "mpm_space_viewpoint_center");
+    require_finite(camera.vertical_upward_axis[d], "mpm_space_vertical_upward_axis");
+  }
+  const Vec3d& up = camera.vertical_upward_axis;
+  require(up[0] * up[0] + up[1] * up[1] + up[2] * up[2] > 0, "mpm_space_vertical_upward_axis",
+          "must not be the zero vector");
+}
+
 } // namespace
 
 void validate_scene(const SceneDescription& scene) {
@@ -388,8 +418,7 @@ void validate_scene(const SceneDescription& scene) {
     validate_boundary(scene, scene.boundary_conditions[i], "boundary_conditions[" + std::to_string(i) + "]");
 
   validate_implicit(scene.implicit);
-  require(scene.output.png_size >= 1, "output.png_size",
-          "must be >= 1, got " + std::to_string(scene.output.png_size));
+  validate_rendering(scene.output, scene.camera);
 }
 
 const std::vector<PreconditionerInfo>& preconditioner_names() {

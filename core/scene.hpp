@@ -157,8 +157,31 @@ struct OutputSettings {
   bool write_xdmf = true;
   bool write_ply = true;             // with a 3DGS model: ply/frame_NNNNNN.ply, the moved model
   std::string ply_format = "binary"; // binary (little-endian) | big_endian | ascii
-  bool render_png = false;
+  bool render_png = false;           // the cheap side-view preview: preview/frame_NNNNNN.png
   int png_size = 256;
+  // The photometric splat render: images/frame_NNNNNN.png, and video.mp4 (ffmpeg) at
+  // one frame per frame_dt. Size and vertical field of view: 0 keeps the camera's.
+  bool render_img = false;
+  bool compile_video = false;
+  bool white_bg = false;
+  int image_width = 0, image_height = 0;
+  double fov_degrees = 0;
+};
+
+// PhysGaussian's camera keys. Positions and axes are in the simulation (mpm) space and
+// are carried back into the model's frame like the Gaussians are.
+struct CameraSettings {
+  Vec3d viewpoint_center{1, 1, 1};     // mpm_space_viewpoint_center
+  Vec3d vertical_upward_axis{0, 0, 1}; // mpm_space_vertical_upward_axis
+  // >= 0: that camera of the model's cameras.json, unmoved; -1: the orbit camera at
+  // (init_azimuthm, init_elevation, init_radius), moving by delta_* per frame when
+  // move_camera is set.
+  int default_camera_index = 0;
+  bool show_hint = false; // print the default camera's orbit coordinates
+  bool has_orbit = false; // init_azimuthm, init_elevation and init_radius all given
+  double init_azimuth = 0, init_elevation = 0, init_radius = 0;
+  bool move_camera = false;
+  double delta_a = 0, delta_e = 0, delta_r = 0;
 };
 
 // PhysGaussian's particle_filling: interior particles for closed objects, found by
@@ -220,6 +243,7 @@ struct SceneDescription {
   double cfl_number = 0.3;
   ImplicitSettings implicit;
   OutputSettings output;
+  CameraSettings camera;
   // A 3DGS model (a .ply, or a model folder whose largest point_cloud/iteration_N is
   // used): its Gaussians become the particles, after `preprocessing`. Empty: the
   // particles come from `shapes`.

@@ -20,11 +20,12 @@
 //              search_exclude_direction, ray_cast_direction, max_particles_num,
 //              max_partciels_per_cell (sic) or max_particles_per_cell, boundary,
 //              smooth, visualize}.
+//   camera     mpm_space_viewpoint_center, mpm_space_vertical_upward_axis,
+//              default_camera_index (>= 0: that camera of the model's cameras.json;
+//              -1: the orbit camera), show_hint, init_azimuthm (sic), init_elevation,
+//              init_radius, move_camera, delta_a, delta_e, delta_r (per frame).
 //   Accepted without effect: pic_damping (PhysGaussian reads it, its solver does not
-//              use it); the camera keys mpm_space_vertical_upward_axis,
-//              mpm_space_viewpoint_center, default_camera_index, show_hint,
-//              init_azimuthm (sic), init_elevation, init_radius, move_camera, delta_a,
-//              delta_e, delta_r, with a warning that they have no effect yet.
+//              use it).
 //   Missing keys take PhysGaussian's defaults, so its files behave the same here:
 //   E = 1e5, frame_dt = 1e-2, frame_num = 100 (the others match scene.hpp).
 //   Flags may be written true/false or 0/1 (PhysGaussian writes "reset": 1).
@@ -52,7 +53,9 @@
 //                      merit, preconditioner_update, parameter_file, max_step_halvings,
 //                      easy_steps_to_grow}: the fields of ImplicitSettings
 //   "output"          {write_frames, write_xdmf, write_ply, ply_format (binary |
-//                      big_endian | ascii), render_png, png_size}
+//                      big_endian | ascii), render_png, png_size (the side-view
+//                      preview), render_img, compile_video, white_bg, image_width,
+//                      image_height, fov_degrees (the splat render; 0: the camera's)}
 //   "model"           a 3DGS model (.ply or model folder), relative to the scene
 //                     file's directory; --model on the command line overrides it
 //   in a bounding_box boundary condition: "layer_cells" (wall layer width in cells)
@@ -604,6 +607,12 @@ void read_output(const json& value, OutputSettings& output, const UnknownKeyPoli
   }
   reader.read("render_png", output.render_png);
   reader.read("png_size", output.png_size);
+  reader.read("render_img", output.render_img);
+  reader.read("compile_video", output.compile_video);
+  reader.read("white_bg", output.white_bg);
+  reader.read("image_width", output.image_width);
+  reader.read("image_height", output.image_height);
+  reader.read("fov_degrees", output.fov_degrees);
   reader.finish();
 }
 
@@ -775,16 +784,24 @@ SceneDescription read_scene(const json& root, const UnknownKeyPolicy& policy) {
   read_preprocessing(top, scene.preprocessing, policy, scene.n_grid);
   top.accept({// read by PhysGaussian, unused by its solver
               "pic_damping"});
-  // The orbit camera drives PhysGaussian's renderer, which this engine does not have
-  // yet: the run goes on, and the user is told these keys have no effect.
-  std::string camera_keys;
-  for (const char* key :
-       {"mpm_space_vertical_upward_axis", "mpm_space_viewpoint_center", "default_camera_index", "show_hint",
-        "init_azimuthm", "init_elevation", "init_radius", "move_camera", "delta_a", "delta_e", "delta_r"})
-    if (top.find(key)) camera_keys += (camera_keys.empty() ? "" : ", ") + std::string(key);
-  if (!camera_keys.empty())
-    policy.warn("camera keys (" + camera_keys +
-                ") are not supported yet: there is no photometric renderer, so they have no effect");
+  CameraSettings& camera = scene.camera;
+  top.read("mpm_space_viewpoint_center", camera.viewpoint_center);
+  top.read("mpm_space_vertical_upward_axis", camera.vertical_upward_axis);
+  top.read("default_camera_index", camera.default_camera_index);
+  top.read("show_hint", camera.show_hint);
+  int orbit_keys = 0;
+  for (const auto& [key, value] : {std::pair<const char*, double*>{"init_azimuthm", &camera.init_azimuth},
+                                   {"init_elevation", &camera.init_elevation},
+                                   {"init_radius", &camera.init_radius}})
+    if (top.find(key)) {
+      top.read(key, *value);
+      ++orbit_keys;
+    }
+  camera.has_orbit = orbit_keys == 3;
+  top.read("move_camera", camera.move_camera);
+  top.read("delta_a", camera.delta_a);
+  top.read("delta_e", camera.delta_e);
+  top.read("delta_r", camera.delta_r);
   top.finish();
 
   validate_scene(scene);

@@ -15,7 +15,8 @@ namespace {
   if (!problem.empty()) std::fprintf(stderr, "error: %s\n", problem.c_str());
   std::fprintf(stderr,
                "usage: %s %s[--out DIR] [--integrator explicit|implicit] [--dt SECONDS] [--frames N]\n"
-               "       [--preconditioner NAME] [--jvp exact|fd] [--quiet] [--kokkos-threads=N]\n",
+               "       [--preconditioner NAME] [--jvp exact|fd] [--quiet] [--kokkos-threads=N]\n"
+               "       [--render_img] [--compile_video] [--white_bg] [--image-size W[xH]] [--fov DEGREES]\n",
                program, is_runner ? "SCENE.json | --config SCENE.json " : "");
   if (is_runner)
     std::fprintf(stderr, "       [--model PLY_OR_MODEL_DIR] [--ply-format binary|big_endian|ascii]\n"
@@ -78,9 +79,27 @@ DriverArguments parse_driver_arguments(int argc, char** argv, bool is_runner, co
       args.output_ply = true;
     else if (is_runner && a == "--output_h5")
       args.output_h5 = true;
-    else if (is_runner && (a == "--render_img" || a == "--compile_video" || a == "--white_bg" || a == "--debug"))
-      args.warnings.push_back(a + " is accepted for PhysGaussian's command line but has no effect yet "
-                                  "(no photometric renderer)");
+    else if (a == "--render_img")
+      args.render_img = true;
+    else if (a == "--compile_video")
+      args.render_img = args.compile_video = true;
+    else if (a == "--white_bg")
+      args.white_bg = true;
+    else if (a == "--image-size") {
+      const std::string text = value("--image-size");
+      int w = 0, h = 0;
+      char x = 0, rest = 0;
+      const int read = std::sscanf(text.c_str(), "%d%c%d%c", &w, &x, &h, &rest);
+      if (!((read == 3 && x == 'x') || read == 1) || w < 1 || w > 16384 || (read == 3 && (h < 1 || h > 16384)))
+        usage(argv[0], is_runner, "--image-size expects W or WxH in [1, 16384], got '" + text + "'");
+      args.image_width = w;
+      args.image_height = read == 3 ? h : w;
+    } else if (a == "--fov") {
+      args.fov_degrees = number("--fov");
+      if (!(args.fov_degrees > 0 && args.fov_degrees < 180))
+        usage(argv[0], is_runner, "--fov expects degrees in (0, 180)");
+    } else if (is_runner && a == "--debug")
+      args.warnings.push_back("--debug is accepted for PhysGaussian's command line but has no effect");
     else if (a == "--help" || a == "-h")
       usage(argv[0], is_runner, "");
     else if (a.rfind("--kokkos", 0) == 0)
@@ -109,6 +128,14 @@ void apply_overrides(SceneDescription& scene, const DriverArguments& args) {
   if (args.ply_format_given) scene.output.ply_format = args.ply_format;
   if (args.output_ply && scene.model_path.empty())
     throw SceneError("--output_ply", "PLY frames need a 3DGS model (--model PATH)");
+  if (args.render_img) scene.output.render_img = true;
+  if (args.compile_video) scene.output.compile_video = true;
+  if (args.white_bg) scene.output.white_bg = true;
+  if (args.image_width > 0) {
+    scene.output.image_width = args.image_width;
+    scene.output.image_height = args.image_height;
+  }
+  if (args.fov_degrees > 0) scene.output.fov_degrees = args.fov_degrees;
   if (args.output_ply || args.output_h5) {
     scene.output.write_frames = args.output_h5;
     scene.output.write_ply = args.output_ply;
@@ -125,10 +152,12 @@ int run_driver(SceneDescription scene, const DriverArguments& args) {
     options.out_dir = args.out_dir;
     options.progress = !args.quiet;
     const RunSummary summary = run_simulation(scene, options);
-    std::printf("%s: %d steps, %d frames in %s (summary.json, steps.csv%s%s)\n",
+    std::printf("%s: %d steps, %d frames in %s (summary.json, steps.csv%s%s%s)\n",
                 summary.diverged ? "FAILED" : "ok", summary.steps, summary.frames_written, args.out_dir.c_str(),
                 scene.output.write_frames ? ", frames/, frames.xdmf" : "",
-                !scene.model_path.empty() && scene.output.write_ply ? ", ply/" : "");
+                !scene.model_path.empty() && scene.output.write_ply ? ", ply/" : "",
+                scene.output.render_img ? (scene.output.compile_video ? ", images/, video.mp4" : ", images/")
+                                        : "");
     return summary.diverged ? 1 : 0;
   } catch (const SceneError& e) {
     std::fprintf(stderr, "scene error: %s\n", e.what());

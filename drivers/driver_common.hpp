@@ -27,6 +27,10 @@ struct DriverArguments {
   // PhysGaussian's output switches: when either is given only the named outputs are
   // written; when neither is, HDF5 frames and (with a model) PLY frames both are.
   bool output_ply = false, output_h5 = false;
+  // The splat render (--render_img, --compile_video, --white_bg, --image-size, --fov).
+  bool render_img = false, compile_video = false, white_bg = false;
+  int image_width = 0, image_height = 0;
+  double fov_degrees = 0;
   std::vector<std::string> warnings; // accepted flags without effect here
 };
 

@@ -153,7 +153,7 @@ nlohmann::ordered_json camera_ring(const SyntheticBounds& bounds) {
   const int width = 800, height = 800;
   const double fov = 50.0 * pi / 180.0;
   const double focal = 0.5 * width / std::tan(0.5 * fov);
-  const double radius = 1.1 * size / std::tan(0.5 * fov); // the object fills most of the view
+  const double radius = 1.1 * size / std::tan(0.5 * fov); // the object spans about half of the view
   const double elevation = 20.0 * pi / 180.0;
   nlohmann::ordered_json cameras = nlohmann::ordered_json::array();
   for (int k = 0; k < 8; ++k) {

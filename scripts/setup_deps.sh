@@ -9,7 +9,8 @@ set -euo pipefail
 CACHE_ROOT="${IPG_CACHE_DIR:-/var/cache/ipg-sim}"
 APT_PACKAGES=(build-essential cmake ninja-build pkg-config dpkg-dev
   openmpi-bin libopenmpi-dev libhdf5-openmpi-dev libblas-dev liblapack-dev
-  libgtest-dev libgmock-dev nlohmann-json3-dev zlib1g-dev gnuplot-nox clang-format python3-numpy)
+  libgtest-dev libgmock-dev nlohmann-json3-dev zlib1g-dev gnuplot-nox clang-format python3-numpy
+  ffmpeg)
 
 log() { printf '[setup %s] %s\n' "$(date +%H:%M:%S)" "$*"; }
 

@@ -108,10 +108,21 @@ ModelFrameWriter::ModelFrameWriter(std::shared_ptr<const ModelInput> input, cons
     for (std::size_t j = 0; j < filled; ++j)
       output_.position[model.count + j] = input_->prepared.transform.to_model(input_->filled_position[j]);
   }
-  std::filesystem::create_directories(directory_);
 }
 
 void ModelFrameWriter::write(const SimulationState& state, int frame_index) {
+  update(state, frame_index);
+  write_ply(frame_index);
+}
+
+void ModelFrameWriter::write_ply(int frame_index) const {
+  std::filesystem::create_directories(directory_);
+  char name[64];
+  std::snprintf(name, sizeof name, "/frame_%06d.ply", frame_index);
+  write_gaussian_ply(directory_ + name, output_, format_);
+}
+
+void ModelFrameWriter::update(const SimulationState& state, int frame_index) {
   const ModelInput& input = *input_;
   const PreparedModel& prepared = input.prepared;
   const GaussianModel& model = prepared.model;
@@ -164,9 +175,6 @@ void ModelFrameWriter::write(const SimulationState& state, int frame_index) {
           }
         });
   }
-  char name[64];
-  std::snprintf(name, sizeof name, "/frame_%06d.ply", frame_index);
-  write_gaussian_ply(directory_ + name, output_, format_);
 }
 
 } // namespace ipg

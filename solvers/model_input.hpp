@@ -52,7 +52,12 @@ PlyFormat ply_format(const std::string& name);
 class ModelFrameWriter {
 public:
   ModelFrameWriter(std::shared_ptr<const ModelInput> input, const std::string& out_dir, PlyFormat format);
+  // update, then write_ply.
   void write(const SimulationState& state, int frame_index);
+  // The moved model of this state (frame 0: the input itself), for the PLY and the render.
+  void update(const SimulationState& state, int frame_index);
+  const GaussianModel& model() const { return output_; }
+  void write_ply(int frame_index) const;
 
 private:
   std::shared_ptr<const ModelInput> input_;

@@ -3,7 +3,9 @@
 #include "core/png_writer.hpp"
 #include "core/splat_preview.hpp"
 #include "core/summary_writer.hpp"
+#include "solvers/frame_renderer.hpp"
 #include "solvers/integrator_factory.hpp"
+#include "solvers/model_input.hpp"
 #include "solvers/simulation_state.hpp"
 #include <algorithm>
 #include <chrono>
@@ -84,8 +86,13 @@ template <class View, class Ids> auto in_input_order(const View& view, const Ids
 } // namespace
 
 void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
-                       FrameWriter* frames, ModelFrameWriter* ply) {
-  if (ply) ply->write(state, index);
+                       const FrameOutputs& outputs) {
+  if (outputs.model) {
+    outputs.model->update(state, index);
+    if (outputs.write_ply) outputs.model->write_ply(index);
+  }
+  if (outputs.renderer) outputs.renderer->render(state, outputs.model ? &outputs.model->model() : nullptr, index);
+  FrameWriter* frames = outputs.frames;
   if (!frames && !state.scene.output.render_png) return;
   const Particles& p = state.particles;
   const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
@@ -137,8 +144,8 @@ void write_state_frame(const SimulationState& state, const std::string& out_dir,
     splats.domain = state.grid.lim;
     const int size = state.scene.output.png_size;
     char name[64];
-    std::snprintf(name, sizeof name, "/images/frame_%06d.png", index);
-    std::filesystem::create_directories(out_dir + "/images");
+    std::snprintf(name, sizeof name, "/preview/frame_%06d.png", index);
+    std::filesystem::create_directories(out_dir + "/preview");
     write_png_rgb(out_dir + name, size, size, render_splat_preview(splats, size));
   }
 }
@@ -160,16 +167,25 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   const double mass_total = total_mass(state.particles);
   const bool has_out_dir = !options.out_dir.empty();
   std::unique_ptr<FrameWriter> writer;
-  std::unique_ptr<ModelFrameWriter> ply_writer;
+  std::unique_ptr<ModelFrameWriter> model_writer;
+  std::unique_ptr<FrameRenderer> renderer;
   if (has_out_dir) std::filesystem::create_directories(options.out_dir);
   if (has_out_dir && scene.output.write_frames)
     writer = std::make_unique<FrameWriter>(options.out_dir, scene.output.write_xdmf);
-  if (has_out_dir && state.model && scene.output.write_ply)
-    ply_writer =
+  const bool rendering = has_out_dir && scene.output.render_img;
+  if (has_out_dir && state.model && (scene.output.write_ply || rendering))
+    model_writer =
         std::make_unique<ModelFrameWriter>(state.model, options.out_dir, ply_format(scene.output.ply_format));
-  const bool writing = writer || ply_writer || (has_out_dir && scene.output.render_png);
+  if (rendering)
+    renderer = std::make_unique<FrameRenderer>(scene, state.model.get(), options.out_dir, options.progress);
+  FrameOutputs outputs;
+  outputs.frames = writer.get();
+  outputs.model = model_writer.get();
+  outputs.write_ply = scene.output.write_ply;
+  outputs.renderer = renderer.get();
+  const bool writing = writer || model_writer || renderer || (has_out_dir && scene.output.render_png);
   if (writing) {
-    write_state_frame(state, options.out_dir, 0, 0.0, writer.get(), ply_writer.get());
+    write_state_frame(state, options.out_dir, 0, 0.0, outputs);
     ++summary.frames_written;
   }
   if (options.on_frame) options.on_frame(state, 0, 0.0);
@@ -254,7 +270,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
     if (options.on_frame) options.on_frame(state, frame, t);
     if (writing) {
       auto timer = integrator->timers().scope("output");
-      write_state_frame(state, options.out_dir, frame, t, writer.get(), ply_writer.get());
+      write_state_frame(state, options.out_dir, frame, t, outputs);
       ++summary.frames_written;
     }
   }
@@ -271,6 +287,12 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
                  summary.diverged || summary.timed_out ? "STOPPED" : "done", summary.steps, summary.rejected_steps,
                  t, summary.wall_seconds);
     if (!summary.failure.empty()) std::fprintf(stderr, "[ipg] %s\n", summary.failure.c_str());
+    if (renderer)
+      std::fprintf(stderr, "[ipg] rendered %d images in %.2f s\n", summary.frames_written, renderer->seconds());
+  }
+  if (renderer && scene.output.compile_video) {
+    renderer->compile_video(scene.frame_dt);
+    if (options.progress) std::fprintf(stderr, "[ipg] video: %s/video.mp4\n", options.out_dir.c_str());
   }
   return summary;
 }

@@ -56,9 +56,17 @@ inline double mean_unknowns(const RunSummary& s) {
 
 RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options);
 
-// Writes frame `index` of the state to out_dir: HDF5 (when `frames` is given), the
-// moved 3DGS model as PLY (when `ply` is given), and the PNG preview when asked.
+// A frame's writers; each may be absent.
+struct FrameOutputs {
+  class FrameWriter* frames = nullptr;     // HDF5
+  class ModelFrameWriter* model = nullptr; // the moved 3DGS model
+  bool write_ply = false;                  // ... written as PLY
+  class FrameRenderer* renderer = nullptr; // images/frame_NNNNNN.png
+};
+
+// Writes frame `index` of the state to out_dir: HDF5, the moved 3DGS model as PLY,
+// the splat render, and the side-view preview when asked.
 void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
-                       class FrameWriter* frames, class ModelFrameWriter* ply);
+                       const FrameOutputs& outputs);
 
 } // namespace ipg

@@ -20,6 +20,7 @@ ipg_gtest(test_implicit)
 ipg_gtest(test_multigrid)
 ipg_gtest(test_particle_filling)
 ipg_gtest(test_model_input)
+ipg_gtest(test_splat_renderer)
 
 # Plain C++ tests (no Kokkos needed).
 foreach(name test_scene_json test_io test_gaussian_ply test_gaussian_math test_model_preprocessing test_model_generator)
@@ -48,6 +49,13 @@ ipg_bad_scene(cli_outside_grid bad_outside_grid.json "scene error.*particles\\[0
 # The default scene runs end to end and writes its frames.
 add_test(NAME cli_jelly_drop_short COMMAND jelly_drop --frames 3 --quiet --out ${CMAKE_CURRENT_BINARY_DIR}/jelly_short)
 set_tests_properties(cli_jelly_drop_short PROPERTIES PASS_REGULAR_EXPRESSION "ok: [0-9]+ steps, 4 frames" LABELS cli)
+
+# A run renders its frames and compiles them into a video (ffmpeg).
+add_test(NAME cli_render_video
+         COMMAND jelly_drop --frames 2 --quiet --render_img --compile_video --image-size 96x64
+                 --out ${CMAKE_CURRENT_BINARY_DIR}/render_video)
+set_tests_properties(cli_render_video PROPERTIES PASS_REGULAR_EXPRESSION "ok: [0-9]+ steps, 3 frames.*images/, video.mp4"
+                     LABELS cli)
 
 # The stiff-impulse scene file runs with the implicit integrator at 20x the base step.
 add_test(NAME cli_stiff_impulse_implicit

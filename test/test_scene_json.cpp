@@ -318,15 +318,50 @@ TEST(SceneJson, BadPreprocessingValuesNameTheKey) {
   EXPECT_EQ(error_of(scene).key, "particle_filling.boundary");
 }
 
-TEST(SceneJson, CameraKeysRunWithAWarningNamingThem) {
+TEST(SceneJson, CameraKeysAndRenderOutputAreReadAndChecked) {
   json scene = jelly_drop();
-  scene["mpm_space_viewpoint_center"] = {1, 1, 1};
+  scene["mpm_space_viewpoint_center"] = {1, 1.2, 1};
+  scene["mpm_space_vertical_upward_axis"] = {0, 0, 1};
+  scene["default_camera_index"] = -1;
   scene["init_azimuthm"] = -76.8;
+  scene["init_elevation"] = 5;
+  scene["init_radius"] = 2.5;
+  scene["move_camera"] = true;
+  scene["delta_a"] = 0.5;
+  scene["output"] = {{"render_img", true}, {"compile_video", true}, {"white_bg", true},
+                     {"image_width", 320}, {"image_height", 240},   {"fov_degrees", 40}};
   std::vector<std::string> warnings;
-  EXPECT_NO_THROW(parse_scene_json(scene.dump(), false, &warnings));
-  ASSERT_EQ(warnings.size(), 1u);
-  EXPECT_TRUE(contains(warnings[0], "mpm_space_viewpoint_center, init_azimuthm")) << warnings[0];
-  EXPECT_TRUE(contains(warnings[0], "no effect")) << warnings[0];
+  const SceneDescription parsed = parse_scene_json(scene.dump(), false, &warnings);
+  EXPECT_TRUE(warnings.empty());
+  EXPECT_EQ(parsed.camera.viewpoint_center, (Vec3d{1, 1.2, 1}));
+  EXPECT_EQ(parsed.camera.default_camera_index, -1);
+  EXPECT_TRUE(parsed.camera.has_orbit);
+  EXPECT_EQ(parsed.camera.init_azimuth, -76.8);
+  EXPECT_EQ(parsed.camera.init_radius, 2.5);
+  EXPECT_TRUE(parsed.camera.move_camera);
+  EXPECT_EQ(parsed.camera.delta_a, 0.5);
+  EXPECT_TRUE(parsed.output.render_img && parsed.output.compile_video && parsed.output.white_bg);
+  EXPECT_EQ(parsed.output.image_width, 320);
+  EXPECT_EQ(parsed.output.fov_degrees, 40);
+
+  json bad = scene;
+  bad.erase("init_radius"); // the orbit camera needs all three
+  EXPECT_EQ(error_of(bad).key, "default_camera_index");
+  bad = scene;
+  bad["init_radius"] = 0;
+  EXPECT_EQ(error_of(bad).key, "init_radius");
+  bad = scene;
+  bad["mpm_space_vertical_upward_axis"] = {0, 0, 0};
+  EXPECT_EQ(error_of(bad).key, "mpm_space_vertical_upward_axis");
+  bad = scene;
+  bad["output"]["fov_degrees"] = 180;
+  EXPECT_EQ(error_of(bad).key, "output.fov_degrees");
+  bad = scene;
+  bad["output"]["image_width"] = -4;
+  EXPECT_EQ(error_of(bad).key, "output.image_width");
+  bad = scene;
+  bad["output"]["render_img"] = false; // a video of no images
+  EXPECT_EQ(error_of(bad).key, "output.compile_video");
 }
 
 TEST(SceneJson, UnknownMaterial) {
