@@ -67,20 +67,29 @@ int main(int argc, char** argv) {
   const SplatCloud cloud = splat_cloud_from_model(model);
   SplatRenderer renderer;
   std::vector<float> image = renderer.render(cloud, camera, {}); // warm-up: buffers allocated
-  std::vector<double> seconds;
+  std::vector<double> seconds, phases[4];
   for (int r = 0; r < repeats; ++r) {
     const auto start = std::chrono::steady_clock::now();
     image = renderer.render(cloud, camera, {});
     seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    const RenderStats& s = renderer.stats();
+    phases[0].push_back(s.project_seconds);
+    phases[1].push_back(s.bin_seconds);
+    phases[2].push_back(s.sort_seconds);
+    phases[3].push_back(s.composite_seconds);
   }
+  const auto median_of = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
   if (!png.empty()) write_png_rgb(png, size, size, to_rgb8(image));
-  std::vector<double> sorted = seconds;
-  std::sort(sorted.begin(), sorted.end());
-  const double median = sorted[sorted.size() / 2];
+  const double median = median_of(seconds);
   std::printf("{\"gaussians\":%ld,\"width\":%d,\"height\":%d,\"threads\":%d,\"sh_degree\":3,\"visible\":%d,"
-              "\"tile_entries\":%lld,\"median_seconds\":%.6f,\"frames_per_second\":%.4f,\"seconds\":[",
+              "\"tile_entries\":%lld,\"median_seconds\":%.6f,\"frames_per_second\":%.4f,\"project_seconds\":%.6f,"
+              "\"bin_seconds\":%.6f,\"sort_seconds\":%.6f,\"composite_seconds\":%.6f,\"seconds\":[",
               count, size, size, Kokkos::DefaultExecutionSpace().concurrency(), renderer.stats().visible,
-              renderer.stats().tile_entries, median, 1.0 / median);
+              renderer.stats().tile_entries, median, 1.0 / median, median_of(phases[0]), median_of(phases[1]),
+              median_of(phases[2]), median_of(phases[3]));
   for (std::size_t r = 0; r < seconds.size(); ++r)
     std::printf("%s%.6f", r ? "," : "", seconds[r]);
   std::printf("]}\n");

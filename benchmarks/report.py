@@ -11,7 +11,8 @@ import subprocess
 import sys
 
 OUT = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(__file__), "results")
-SCENES = ["stiff_impulse", "pillow_drop", "bread_tear", "metal_bend", "sand_collapse"]
+SCENES = ["stiff_impulse", "pillow_drop", "bread_tear", "metal_bend", "sand_collapse", "foam_bend", "plasticine_bend",
+          "snow_collapse", "fluid_collapse"]
 
 
 def rows(*parts):
@@ -360,10 +361,12 @@ if render_runs:
     for threads in sorted({r["threads"] for r in render_runs}):
         runs = [r for r in render_runs if r["threads"] == threads]
         seconds = median([r["median_seconds"] for r in runs])
-        body.append([threads, len(runs), runs[0]["visible"], runs[0]["tile_entries"], fmt(seconds), fmt(1.0 / seconds),
-                     fmt(runs[0]["gaussians"] * runs[0]["width"] * runs[0]["height"] / seconds / threads)])
+        phases = [fmt(median([r.get(k + "_seconds") for r in runs])) for k in ["project", "bin", "sort", "composite"]]
+        body.append([threads, len(runs), runs[0]["visible"], runs[0]["tile_entries"], fmt(seconds), fmt(1.0 / seconds)]
+                    + phases + [fmt(runs[0]["gaussians"] * runs[0]["width"] * runs[0]["height"] / seconds / threads)])
     md.append(table(["threads", "runs", "visible Gaussians", "(Gaussian, tile) pairs", "seconds / frame",
-                     "frames / s", "Gaussians x pixels / s / thread"], body))
+                     "frames / s", "project s", "bin s", "sort s", "composite s", "Gaussians x pixels / s / thread"],
+                    body))
 
 # --- Reference problems ----------------------------------------------------------------
 bar = rows("reference", "bar.csv")

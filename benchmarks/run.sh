@@ -43,7 +43,8 @@ reference() {
 stability() {
   local ks="1,2,4,6,8,10,12,14,16,18,20,40,100,200" frames=()
   quick && ks="1,20" && frames=(--frames 1)
-  for scene in stiff_impulse pillow_drop bread_tear metal_bend sand_collapse; do
+  for scene in stiff_impulse pillow_drop bread_tear metal_bend sand_collapse foam_bend plasticine_bend \
+    snow_collapse fluid_collapse; do
     log "stability protocol: $scene"
     "$BIN/stability_sweep" --scene "$scene" --out "$OUT/stability/$scene" --method explicit --method implicit \
       --ks "$ks" --timeout "$TIMEOUT" "${frames[@]}" "${K[@]}"

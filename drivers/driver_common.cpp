@@ -16,7 +16,8 @@ namespace {
   std::fprintf(stderr,
                "usage: %s %s[--out DIR] [--integrator explicit|implicit] [--dt SECONDS] [--frames N]\n"
                "       [--preconditioner NAME] [--jvp exact|fd] [--quiet] [--kokkos-threads=N]\n"
-               "       [--render_img] [--compile_video] [--white_bg] [--image-size W[xH]] [--fov DEGREES]\n",
+               "       [--render_img] [--compile_video] [--white_bg] [--image-size W[xH]] [--fov DEGREES]\n"
+               "       [--camera N (default_camera_index)]\n",
                program, is_runner ? "SCENE.json | --config SCENE.json " : "");
   if (is_runner)
     std::fprintf(stderr, "       [--model PLY_OR_MODEL_DIR] [--ply-format binary|big_endian|ascii]\n"
@@ -98,6 +99,11 @@ DriverArguments parse_driver_arguments(int argc, char** argv, bool is_runner, co
       args.fov_degrees = number("--fov");
       if (!(args.fov_degrees > 0 && args.fov_degrees < 180))
         usage(argv[0], is_runner, "--fov expects degrees in (0, 180)");
+    } else if (a == "--camera") {
+      const double index = number("--camera");
+      if (index < -1 || index > 1e6 || std::floor(index) != index)
+        usage(argv[0], is_runner, "--camera expects a camera index (>= 0) or -1 (the orbit camera)");
+      args.camera_index = static_cast<int>(index);
     } else if (is_runner && a == "--debug")
       args.warnings.push_back("--debug is accepted for PhysGaussian's command line but has no effect");
     else if (a == "--help" || a == "-h")
@@ -136,6 +142,8 @@ void apply_overrides(SceneDescription& scene, const DriverArguments& args) {
     scene.output.image_height = args.image_height;
   }
   if (args.fov_degrees > 0) scene.output.fov_degrees = args.fov_degrees;
+  if (args.camera_index != DriverArguments::kNoCameraOverride)
+    scene.camera.default_camera_index = args.camera_index;
   if (args.output_ply || args.output_h5) {
     scene.output.write_frames = args.output_h5;
     scene.output.write_ply = args.output_ply;

@@ -27,11 +27,14 @@ struct DriverArguments {
   // PhysGaussian's output switches: when either is given only the named outputs are
   // written; when neither is, HDF5 frames and (with a model) PLY frames both are.
   bool output_ply = false, output_h5 = false;
-  // The splat render (--render_img, --compile_video, --white_bg, --image-size, --fov).
+  // The splat render (--render_img, --compile_video, --white_bg, --image-size, --fov,
+  // --camera).
   bool render_img = false, compile_video = false, white_bg = false;
   int image_width = 0, image_height = 0;
   double fov_degrees = 0;
-  std::vector<std::string> warnings; // accepted flags without effect here
+  static constexpr int kNoCameraOverride = -2;
+  int camera_index = kNoCameraOverride; // --camera: the scene's default_camera_index
+  std::vector<std::string> warnings;    // accepted flags without effect here
 };
 
 // Parses the flags above; exits with a usage message (code 2) on a bad one.

@@ -31,15 +31,16 @@ SceneDescription bread_tear_scene(int particles_per_cell) {
 }
 
 std::vector<std::string> stability_scene_names() {
-  return {"stiff_impulse", "pillow_drop", "bread_tear", "metal_bend", "sand_collapse", "ficus_physgaussian"};
+  return {"stiff_impulse", "pillow_drop",     "bread_tear",    "metal_bend",     "sand_collapse",
+          "foam_bend",     "plasticine_bend", "snow_collapse", "fluid_collapse", "ficus_physgaussian"};
 }
 
 SceneDescription stability_scene(const std::string& name, int particles_per_cell) {
   for (const std::string& known : stability_scene_names())
     if (name == known) return named_scene(name, particles_per_cell);
   throw std::invalid_argument("unknown scene '" + name +
-                              "' (stiff_impulse, pillow_drop, bread_tear, metal_bend, sand_collapse, "
-                              "ficus_physgaussian with --model)");
+                              "' (stiff_impulse, pillow_drop, bread_tear, metal_bend, sand_collapse, foam_bend, "
+                              "plasticine_bend, snow_collapse, fluid_collapse, ficus_physgaussian with --model)");
 }
 
 } // namespace ipg

@@ -12,6 +12,11 @@
 //                  end, bending plastically under gravity (PhysGaussian's bent plane).
 //   sand_collapse: a sand column (friction angle 30 degrees) collapsing onto a sticky
 //                  floor (PhysGaussian's collapsing wolf).
+//   foam_bend, plasticine_bend: metal_bend's cantilever as foam (plastic viscosity
+//                  2e4 Pa s) and as plasticine (softening 5e5 Pa).
+//   snow_collapse: sand_collapse's column as snow (E = 1.4e5, density 400, xi = 10).
+//   fluid_collapse: the column as a fluid (bulk from E = 2e5, viscosity 1 Pa s) on a
+//                  slip floor (a dam break).
 #include "core/scene.hpp"
 #include <string>
 #include <vector>

@@ -116,4 +116,37 @@ KOKKOS_INLINE_FUNCTION int normal_axis(const double normal[3]) {
   return -1;
 }
 
+// How the constraints at one node combine: each as it says, except that an oblique
+// normal together with another axis or normal constraint (not along the same normal)
+// holds the node at rest. One projected row cannot state two walls (implicit), and
+// projecting onto one plane after the other leaves a velocity across the first
+// (explicit); the node sits in a corner of two walls, where at rest is the safe answer.
+// A prescribed velocity (sticky wall, cuboid) keeps its target.
+struct ConstraintMix {
+  bool velocity = false, oblique = false, other = false, conflict = false;
+  double oblique_normal[3] = {0, 0, 0}, other_normal[3] = {0, 0, 0};
+
+  KOKKOS_INLINE_FUNCTION void add(const NodeConstraint& c) {
+    if (c.kind == NodeConstraint::kVelocity) velocity = true;
+    if (c.kind == NodeConstraint::kAxes) {
+      if (oblique) conflict = true;
+      other = true;
+      other_normal[0] = other_normal[1] = other_normal[2] = 0; // an axis is not a plane's normal
+    }
+    if (c.kind != NodeConstraint::kNormal) return;
+    const bool is_oblique = normal_axis(c.normal) < 0;
+    double* seen = is_oblique ? oblique_normal : other_normal;
+    if (is_oblique ? (oblique || other) : oblique) {
+      const double* first = oblique ? oblique_normal : other_normal;
+      const double along = first[0] * c.normal[0] + first[1] * c.normal[1] + first[2] * c.normal[2];
+      if (kmath::fabs(along) < 1.0 - 1e-9) conflict = true;
+    }
+    for (int d = 0; d < 3; ++d)
+      seen[d] = c.normal[d];
+    (is_oblique ? oblique : other) = true;
+  }
+  // The node is held at rest (velocity 0 on every component not prescribed).
+  KOKKOS_INLINE_FUNCTION bool hold() const { return conflict && !velocity; }
+};
+
 } // namespace ipg

@@ -193,8 +193,10 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
         for (int d = 0; d < 3; ++d)
           predicted[d] = v_n(node, d) + dt * f_ext(node, d) / m;
         double oblique[3] = {0, 0, 0};
+        ConstraintMix mix;
         for (int b = 0; b < boundary_count; ++b) {
           const NodeConstraint c = node_constraint(grid, i, j, k, boundaries(b), predicted);
+          mix.add(c);
           if (c.kind == NodeConstraint::kVelocity) {
             for (int d = 0; d < 3; ++d) {
               fixed[d] = true;
@@ -217,6 +219,12 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
             }
           }
         }
+        if (mix.hold())
+          for (int d = 0; d < 3; ++d)
+            if (!fixed[d]) {
+              fixed[d] = true;
+              target[d] = 0;
+            }
         // Contact with slip / separate colliders: what the active set decided last.
         int kind = 0;
         double contact_n[3] = {0, 0, 0}, mu = 0;

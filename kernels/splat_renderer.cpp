@@ -1,6 +1,7 @@
 #include "kernels/splat_renderer.hpp"
 #include "core/gaussian_math.hpp"
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -97,10 +98,19 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
   ensure_size(alpha_, n, "render.alpha");
   ensure_size(depth_, n, "render.depth");
   ensure_size(tile_rect_, n, "render.tile_rect");
+  ensure_size(pixel_rect_, n, "render.pixel_rect");
   ensure_size(tile_count_, tiles, "render.tile_count");
   ensure_size(tile_start_, tiles + 1, "render.tile_start");
   ensure_size(tile_cursor_, tiles, "render.tile_cursor");
 
+  auto clock = std::chrono::steady_clock::now();
+  const auto lap = [&clock]() {
+    Kokkos::fence();
+    const auto now = std::chrono::steady_clock::now();
+    const double seconds = std::chrono::duration<double>(now - clock).count();
+    clock = now;
+    return seconds;
+  };
   // 1. Per Gaussian: camera frame, EWA 2D covariance, tile rectangle, colour.
   double axes[3][3], centre[3];
   for (int r = 0; r < 3; ++r) {
@@ -124,6 +134,7 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
   auto alpha = alpha_;
   auto depth = depth_;
   auto rect = tile_rect_;
+  auto pixels = pixel_rect_;
   Kokkos::parallel_for(
       "ipg::splat_preprocess", Kokkos::RangePolicy<ExecSpace>(0, n), KOKKOS_LAMBDA(const int g) {
         for (int e = 0; e < 4; ++e)
@@ -162,7 +173,16 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
         const int x1 = static_cast<int>(kmath::fmin(double(tiles_x), kmath::floor((u + radius) / kTile) + 1));
         const int y0 = static_cast<int>(kmath::fmax(0.0, kmath::floor((v - radius) / kTile)));
         const int y1 = static_cast<int>(kmath::fmin(double(tiles_y), kmath::floor((v + radius) / kTile) + 1));
-        if (x0 >= x1 || y0 >= y1) return;
+        // Where alpha = opacity exp(-d^T Sigma^-1 d / 2) can reach 1/255 (an ellipse; its
+        // bounding box, a pixel wider against round-off): the only pixels compositing
+        // can change, so the loop over a tile skips the rest with the same result.
+        const double level = 2.0 * kmath::log(255.0 * opacity(g));
+        if (x0 >= x1 || y0 >= y1 || !(level > 0)) return;
+        const double reach_x = kmath::sqrt(level * a) + 1.0, reach_y = kmath::sqrt(level * c2) + 1.0;
+        pixels(g, 0) = static_cast<int>(kmath::fmax(0.0, kmath::ceil(u - reach_x - 0.5)));
+        pixels(g, 1) = static_cast<int>(kmath::fmin(double(width), kmath::floor(u + reach_x - 0.5) + 1));
+        pixels(g, 2) = static_cast<int>(kmath::fmax(0.0, kmath::ceil(v - reach_y - 0.5)));
+        pixels(g, 3) = static_cast<int>(kmath::fmin(double(height), kmath::floor(v + reach_y - 0.5) + 1));
         rect(g, 0) = x0;
         rect(g, 1) = x1;
         rect(g, 2) = y0;
@@ -185,6 +205,7 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
         }
       });
 
+  stats_.project_seconds = lap();
   // 2. Bin: count per tile, scan, fill (a counting sort by tile).
   auto count = tile_count_, start = tile_start_, cursor = tile_cursor_;
   Kokkos::deep_copy(count, 0);
@@ -219,6 +240,7 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
   stats_.visible = visible;
   stats_.tile_entries = entries;
 
+  stats_.bin_seconds = lap();
   // 3. Depth order within each tile; ties by index, so the picture does not depend on
   // the order the atomics filled the lists in.
   static_assert(Kokkos::SpaceAccessibility<Kokkos::HostSpace, MemSpace>::accessible,
@@ -231,6 +253,7 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
                   [&](int p, int q) { return depth(p) < depth(q) || (depth(p) == depth(q) && p < q); });
       });
 
+  stats_.sort_seconds = lap();
   // 4. Composite each tile front to back.
   Kokkos::View<float* [3], Kokkos::LayoutRight, MemSpace> image(
       Kokkos::view_alloc(Kokkos::WithoutInitializing, std::string("render.image")),
@@ -255,25 +278,31 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
           const float u = pix(g, 0), v = pix(g, 1);
           const float ca = conic(g, 0), cb = conic(g, 1), cc = conic(g, 2), op = alpha(g);
           const float cr = colour(g, 0), cgr = colour(g, 1), cbl = colour(g, 2);
-          for (int p = 0; p < kTilePixels; ++p) {
-            if (done[p]) continue;
-            const float dx = u - (px0 + p % kTile + 0.5f), dy = v - (py0 + p / kTile + 0.5f);
-            const float power = -0.5f * (ca * dx * dx + cc * dy * dy) - cb * dx * dy;
-            if (power > 0.0f) continue;
-            const float a = kmath::fmin(kMaxAlpha, op * kmath::exp(power));
-            if (a < kMinAlpha) continue;
-            const float next = transmittance[p] * (1.0f - a);
-            if (next < kMinTransmittance) {
-              done[p] = true;
-              --remaining;
-              continue;
+          const int qx0 = pixels(g, 0) > px0 ? pixels(g, 0) - px0 : 0;
+          const int qx1 = pixels(g, 1) - px0 < kTile ? pixels(g, 1) - px0 : kTile;
+          const int qy0 = pixels(g, 2) > py0 ? pixels(g, 2) - py0 : 0;
+          const int qy1 = pixels(g, 3) - py0 < kTile ? pixels(g, 3) - py0 : kTile;
+          for (int qy = qy0; qy < qy1; ++qy)
+            for (int qx = qx0; qx < qx1; ++qx) {
+              const int p = qy * kTile + qx;
+              if (done[p]) continue;
+              const float dx = u - (px0 + qx + 0.5f), dy = v - (py0 + qy + 0.5f);
+              const float power = -0.5f * (ca * dx * dx + cc * dy * dy) - cb * dx * dy;
+              if (power > 0.0f) continue;
+              const float a = kmath::fmin(kMaxAlpha, op * kmath::exp(power));
+              if (a < kMinAlpha) continue;
+              const float next = transmittance[p] * (1.0f - a);
+              if (next < kMinTransmittance) {
+                done[p] = true;
+                --remaining;
+                continue;
+              }
+              const float weight = a * transmittance[p];
+              rgb[p][0] += cr * weight;
+              rgb[p][1] += cgr * weight;
+              rgb[p][2] += cbl * weight;
+              transmittance[p] = next;
             }
-            const float weight = a * transmittance[p];
-            rgb[p][0] += cr * weight;
-            rgb[p][1] += cgr * weight;
-            rgb[p][2] += cbl * weight;
-            transmittance[p] = next;
-          }
         }
         for (int p = 0; p < kTilePixels; ++p) {
           if (p % kTile >= w || p / kTile >= h) continue;
@@ -282,6 +311,7 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
             image(pixel, ch) = rgb[p][ch] + transmittance[p] * bg[ch];
         }
       });
+  stats_.composite_seconds = lap();
   auto host = Kokkos::create_mirror_view(image);
   Kokkos::deep_copy(host, image);
   return std::vector<float>(host.data(), host.data() + host.size());

@@ -46,6 +46,8 @@ struct RenderSettings {
 struct RenderStats {
   int visible = 0;            // Gaussians in front of the near plane that touch a tile
   long long tile_entries = 0; // (Gaussian, tile) pairs composited
+  // Wall time of the last frame's phases [s].
+  double project_seconds = 0, bin_seconds = 0, sort_seconds = 0, composite_seconds = 0;
 };
 
 // Holds the work buffers between frames, so rendering a sequence allocates once.
@@ -63,7 +65,8 @@ private:
   DeviceView<float* [3]> colour_;  // RGB in the view direction
   DeviceView<float*> alpha_;       // opacity
   DeviceView<double*> depth_;      // camera z
-  DeviceView<int* [4]> tile_rect_; // tiles [x0, x1) x [y0, y1); empty when culled
+  DeviceView<int* [4]> tile_rect_;  // tiles [x0, x1) x [y0, y1); empty when culled
+  DeviceView<int* [4]> pixel_rect_; // pixels [x0, x1) x [y0, y1) where alpha can reach 1/255
   DeviceView<int*> tile_count_, tile_start_, tile_cursor_;
   DeviceView<int*> tile_list_; // Gaussian indices, grouped by tile, depth order
 };

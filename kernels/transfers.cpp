@@ -153,8 +153,15 @@ void p2g_shape(const Grid& grid, const Particles& particles, const std::vector<M
 // The boundary conditions at one node, in order; v is the node's velocity.
 KOKKOS_INLINE_FUNCTION void apply_boundaries_at_node(const Grid& grid, int i, int j, int k,
                                                      const GridBoundaryList& boundaries, int count, double v[3]) {
-  for (int b = 0; b < count; ++b)
-    constrain_velocity(node_constraint(grid, i, j, k, boundaries(b), v), v);
+  ConstraintMix mix;
+  for (int b = 0; b < count; ++b) {
+    const NodeConstraint c = node_constraint(grid, i, j, k, boundaries(b), v);
+    mix.add(c);
+    constrain_velocity(c, v);
+  }
+  if (mix.hold())
+    for (int d = 0; d < 3; ++d)
+      v[d] = 0;
 }
 
 } // namespace

@@ -1,6 +1,7 @@
 // Boundary conditions in both integrators, against closed forms: a block on a
 // frictionless incline accelerates at g sin(theta); with friction mu >= tan(theta) it
 // stays (up to its elastic shear); a separate floor lets a ball bounce, a sticky one holds it.
+#include "kernels/boundary_rules.hpp"
 #include "solvers/integrator_factory.hpp"
 #include "solvers/simulation_state.hpp"
 #include "test/test_helpers.hpp"
@@ -207,6 +208,50 @@ TEST(ParticleConditions, SequentialReleaseFreesLayersInOrderAtTheirTimes) {
       EXPECT_EQ(count, 0);
     }
   }
+}
+
+// Where two walls meet, the constraints combine: two coordinate planes each fix their
+// axis (the node slides along the edge), but an oblique plane with any other wall
+// holds the node, in both integrators (ConstraintMix): projecting onto one oblique
+// plane after another leaves a velocity across the first.
+TEST(BoundaryRules, ObliqueWallsHoldTheNodesBehindTwoOfThem) {
+  Grid grid;
+  grid.n = 32;
+  grid.h = grid.lim / grid.n;
+  const auto wall = [](double nx, double nz) {
+    GridBoundary b;
+    b.kind = static_cast<int>(BoundaryKind::SurfaceCollider);
+    b.surface = static_cast<int>(SurfaceType::Slip);
+    b.point[0] = 1.0;
+    b.point[2] = 0.6;
+    b.normal[0] = nx;
+    b.normal[2] = nz;
+    return b;
+  };
+  const double s = 0.5, c = std::sqrt(0.75);
+  const GridBoundary left = wall(s, c), right = wall(-s, c), floor = wall(0, 1), side = wall(1, 0);
+  const int i = 16, k = 8; // x = 1.0, z = 0.5: behind every wall above
+  double v[3] = {0.3, 0.1, -0.8};
+  // One after the other, the second projection gives back a velocity across the first wall.
+  double sequential[3] = {v[0], v[1], v[2]};
+  constrain_velocity(node_constraint(grid, i, 0, k, left, sequential), sequential);
+  constrain_velocity(node_constraint(grid, i, 0, k, right, sequential), sequential);
+  EXPECT_GT(std::abs(sequential[0] * s + sequential[2] * c), 0.1);
+  ConstraintMix oblique_pair;
+  oblique_pair.add(node_constraint(grid, i, 0, k, left, v));
+  oblique_pair.add(node_constraint(grid, i, 0, k, right, v));
+  EXPECT_TRUE(oblique_pair.hold());
+  ConstraintMix oblique_and_floor;
+  oblique_and_floor.add(node_constraint(grid, i, 0, k, floor, v));
+  oblique_and_floor.add(node_constraint(grid, i, 0, k, left, v));
+  EXPECT_TRUE(oblique_and_floor.hold());
+  ConstraintMix coordinate_planes, same_plane_twice;
+  coordinate_planes.add(node_constraint(grid, i, 0, k, floor, v));
+  coordinate_planes.add(node_constraint(grid, i, 0, k, side, v));
+  EXPECT_FALSE(coordinate_planes.hold());
+  same_plane_twice.add(node_constraint(grid, i, 0, k, left, v));
+  same_plane_twice.add(node_constraint(grid, i, 0, k, left, v));
+  EXPECT_FALSE(same_plane_twice.hold());
 }
 
 // enforce_particle_velocity_rotation turns the cylinder's particles at the given
