@@ -1,6 +1,8 @@
 #include "core/particle_builder.hpp"
+#include "core/resource_limits.hpp"
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <string>
 
@@ -40,11 +42,35 @@ Vec3d shape_extent(const ShapeSource& s) {
   return s.half_size;
 }
 
+double particle_bytes(const SceneDescription& scene) {
+  return scene.integrator == Integrator::Implicit ? kImplicitBytesPerParticle : kExplicitBytesPerParticle;
+}
+
+std::string format_count(double n) {
+  char text[32];
+  std::snprintf(text, sizeof text, n < 1e6 ? "%.0f" : "%.3g", n);
+  return text;
+}
+
 } // namespace
 
 ParticleSet build_particles(const SceneDescription& scene) {
   const double h = scene.h();
   const double lo = h, hi = scene.grid_lim - h;
+  // How many lattice points the shapes' boxes hold, before anything is allocated.
+  double lattice_points = 0;
+  for (const ShapeSource& shape : scene.shapes) {
+    const Vec3d extent = shape_extent(shape);
+    double points = 1;
+    for (int d = 0; d < 3; ++d)
+      points *= std::floor(2.0 * extent[d] / (h / shape.particles_per_cell) + 1e-9);
+    lattice_points += points;
+  }
+  if (!(lattice_points <= static_cast<double>(std::numeric_limits<int>::max())))
+    throw SceneError("particles", "the shapes would make up to " + format_count(lattice_points) +
+                                      " particles, more than the 2^31 - 1 supported (lower particles_per_cell)");
+  require_memory(lattice_points * (sizeof(ParticleSeed) + particle_bytes(scene)), "particles",
+                 "a run of up to " + format_count(lattice_points) + " particles");
   std::vector<ParticleSeed> seeds;
   for (int mat = 0; mat < static_cast<int>(scene.materials.size()); ++mat) {
     for (std::size_t si = 0; si < scene.shapes.size(); ++si) {
@@ -97,6 +123,8 @@ ParticleSet make_particle_set(const SceneDescription& scene, const std::vector<P
   if (seeds.empty()) throw SceneError(source_key, "the scene has no particles");
   if (seeds.size() > static_cast<std::size_t>(std::numeric_limits<int>::max()))
     throw SceneError(source_key, std::to_string(seeds.size()) + " particles exceed the supported count");
+  require_memory(static_cast<double>(seeds.size()) * particle_bytes(scene), source_key,
+                 "a run of " + format_count(static_cast<double>(seeds.size())) + " particles");
   const double lo = scene.h(), hi = scene.grid_lim - scene.h();
   for (std::size_t p = 0; p < seeds.size(); ++p)
     for (int d = 0; d < 3; ++d)

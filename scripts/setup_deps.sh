@@ -10,7 +10,7 @@ CACHE_ROOT="${IPG_CACHE_DIR:-/var/cache/ipg-sim}"
 APT_PACKAGES=(build-essential cmake ninja-build pkg-config dpkg-dev
   openmpi-bin libopenmpi-dev libhdf5-openmpi-dev libblas-dev liblapack-dev
   libgtest-dev libgmock-dev nlohmann-json3-dev zlib1g-dev gnuplot-nox clang-format python3-numpy
-  ffmpeg)
+  ffmpeg clang libclang-rt-14-dev ccache)
 
 log() { printf '[setup %s] %s\n' "$(date +%H:%M:%S)" "$*"; }
 
@@ -125,9 +125,15 @@ else
     debian_source_line >"$APTDIR/sources.list"
     APT_OPTS=(-o Dir::Etc::sourcelist="$APTDIR/sources.list" -o Dir::Etc::sourceparts=-
       -o Dir::State::Lists="$APTDIR/lists" -o APT::Get::List-Cleanup=0)
-    apt-get "${APT_OPTS[@]}" update -q
-    (cd "$WORK" && apt-get "${APT_OPTS[@]}" source -q trilinos)
-    SRC=$(ls -d "$WORK"/trilinos-"$TRILINOS_VERSION"* | head -n1)
+    fetch_failed() {
+      echo "setup_deps: could not fetch Debian's trilinos $TRILINOS_VERSION source package ($1) with" \
+        "$(cat "$APTDIR/sources.list"); check the network and that this archive serves source packages" >&2
+      exit 1
+    }
+    apt-get "${APT_OPTS[@]}" update -q || fetch_failed "apt-get update failed"
+    (cd "$WORK" && apt-get "${APT_OPTS[@]}" source -q trilinos) || fetch_failed "apt-get source failed"
+    SRC=$(ls -d "$WORK"/trilinos-"$TRILINOS_VERSION"* 2>/dev/null | head -n1 || true)
+    [[ -n "$SRC" ]] || fetch_failed "the archive has another trilinos version"
   fi
   log "configuring Trilinos from $SRC"
   cmake -S "$SRC" -B "$WORK/build" -G Ninja -DCMAKE_INSTALL_PREFIX="$PREFIX" "${TRILINOS_OPTIONS[@]}" \

@@ -1,5 +1,7 @@
 #include "solvers/explicit_solver.hpp"
 #include <cmath>
+#include <string>
+#include <type_traits>
 
 namespace ipg {
 
@@ -11,16 +13,43 @@ StepOutcome ExplicitSolver::step(double t, double dt) {
   }
   StepOutcome total;
   const double sub = dt / pieces;
+  save_state();
   for (int i = 0; i < pieces; ++i) {
     StepOutcome one = single_step(t + i * sub, sub);
     total.clamped_mass += one.clamped_mass;
     if (!one.converged) {
+      restore_state();
       total.converged = false;
       total.failure = one.failure;
       break;
     }
   }
   return total;
+}
+
+void ExplicitSolver::save_state() {
+  auto timer = timers_.scope("particle_ops");
+  const Particles& p = state_.particles;
+  const auto copy = [](auto& saved, const auto& live, const char* label) {
+    if (saved.extent(0) != live.extent(0))
+      saved = std::decay_t<decltype(saved)>(Kokkos::view_alloc(Kokkos::WithoutInitializing, std::string(label)),
+                                            live.extent(0));
+    Kokkos::deep_copy(saved, live);
+  };
+  copy(saved_x_, p.x, "explicit.saved_x");
+  copy(saved_v_, p.v, "explicit.saved_v");
+  copy(saved_C_, p.C, "explicit.saved_C");
+  copy(saved_F_, p.F, "explicit.saved_F");
+  copy(saved_plastic_, p.plastic, "explicit.saved_plastic");
+}
+
+void ExplicitSolver::restore_state() {
+  Particles& p = state_.particles;
+  Kokkos::deep_copy(p.x, saved_x_);
+  Kokkos::deep_copy(p.v, saved_v_);
+  Kokkos::deep_copy(p.C, saved_C_);
+  Kokkos::deep_copy(p.F, saved_F_);
+  Kokkos::deep_copy(p.plastic, saved_plastic_);
 }
 
 StepOutcome ExplicitSolver::single_step(double t, double dt) {

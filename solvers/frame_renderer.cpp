@@ -1,6 +1,7 @@
 #include "solvers/frame_renderer.hpp"
 #include "core/png_writer.hpp"
 #include "solvers/model_input.hpp"
+#include "solvers/simulation.hpp"
 #include "solvers/simulation_state.hpp"
 #include <algorithm>
 #include <chrono>
@@ -51,7 +52,9 @@ FrameRenderer::FrameRenderer(const SceneDescription& scene, const ModelInput* mo
       keys_.init_azimuth = 135;
       keys_.init_elevation = 15;
       keys_.init_radius = 2.0 * scene.grid_lim;
-      if (centre == Vec3d{1, 1, 1}) centre = {0.5 * scene.grid_lim, 0.5 * scene.grid_lim, 0.5 * scene.grid_lim};
+      // The default centre, PhysGaussian's (1, 1, 1), is the middle of its 2 m domain.
+      if (centre == CameraSettings{}.viewpoint_center)
+        centre = {0.5 * scene.grid_lim, 0.5 * scene.grid_lim, 0.5 * scene.grid_lim};
     }
     orbit_ = true;
   } else {
@@ -119,19 +122,7 @@ void FrameRenderer::render(const SimulationState& state, const GaussianModel* mo
     auto cov0 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.cov0);
     auto colour = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.colour);
     auto opacity = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.opacity);
-    std::vector<double> cov(9 * static_cast<std::size_t>(p.count));
-    for (int i = 0; i < p.count; ++i) {
-      Mat3 fm, c0;
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) {
-          fm(a, b) = f(i, a, b);
-          c0(a, b) = cov0(i, a, b);
-        }
-      const Mat3 c = fm * c0 * transpose(fm);
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b)
-          cov[9 * static_cast<std::size_t>(i) + 3 * a + b] = c(a, b);
-    }
+    const std::vector<double> cov = deformed_covariances(f, cov0);
     SplatInput input;
     input.count = p.count;
     input.x = x.data();

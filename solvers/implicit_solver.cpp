@@ -4,6 +4,7 @@
 #include "solvers/implicit_solver.hpp"
 #include "solvers/implicit_linear_solver.hpp"
 #include "solvers/newmark_problem.hpp"
+#include "solvers/parameter_file.hpp"
 #include "solvers/simulation_state.hpp"
 #include <NOX.H>
 #include <NOX_Direction_Generic.H>
@@ -18,8 +19,6 @@
 #include <NOX_StatusTest_MaxIters.H>
 #include <NOX_StatusTest_NormF.H>
 #include <NOX_StatusTest_Stagnation.H>
-#include <Teuchos_XMLParameterListHelpers.hpp>
-#include <Teuchos_YamlParameterListHelpers.hpp>
 #include <Tpetra_Core.hpp>
 #include <cmath>
 
@@ -347,17 +346,6 @@ private:
   const SolveContext& context_;
   std::string name_ = "incremental potential";
 };
-
-Teuchos::ParameterList read_parameter_file(const std::string& path) {
-  if (path.empty()) return Teuchos::ParameterList();
-  const bool yaml =
-      path.size() > 5 && (path.substr(path.size() - 5) == ".yaml" || path.substr(path.size() - 4) == ".yml");
-  try {
-    return yaml ? *Teuchos::getParametersFromYamlFile(path) : *Teuchos::getParametersFromXmlFile(path);
-  } catch (const std::exception& e) {
-    throw SceneError("implicit.parameter_file", "cannot read ParameterList file '" + path + "': " + e.what());
-  }
-}
 
 // ---------------------------------------------------------------- integrator
 class ImplicitSolver : public TimeIntegrator {

@@ -85,6 +85,24 @@ template <class View, class Ids> auto in_input_order(const View& view, const Ids
 }
 } // namespace
 
+std::vector<double> deformed_covariances(const HostMatrices& f, const HostMatrices& cov0) {
+  const std::size_t count = f.extent(0);
+  std::vector<double> cov(9 * count);
+  for (std::size_t i = 0; i < count; ++i) {
+    Mat3 fm, c0;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) {
+        fm(a, b) = f(i, a, b);
+        c0(a, b) = cov0(i, a, b);
+      }
+    const Mat3 c = fm * c0 * transpose(fm);
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b)
+        cov[9 * i + 3 * a + b] = c(a, b);
+  }
+  return cov;
+}
+
 void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
                        const FrameOutputs& outputs) {
   if (outputs.model) {
@@ -103,20 +121,14 @@ void write_state_frame(const SimulationState& state, const std::string& out_dir,
   const auto mass = in_input_order(p.mass, id);
   const auto vol0 = in_input_order(p.volume0, id);
   const auto material = in_input_order(p.material, id);
-  // The Gaussian's covariance follows the deformation: cov = F cov0 F^T; the current
-  // volume is J V0.
-  std::vector<double> cov(9 * p.count), volume(p.count);
+  // The Gaussian's covariance follows the deformation; the current volume is J V0.
+  const std::vector<double> cov = deformed_covariances(f, cov0);
+  std::vector<double> volume(p.count);
   for (int i = 0; i < p.count; ++i) {
-    Mat3 fm, c0;
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) {
-        fm(a, b) = f(i, a, b);
-        c0(a, b) = cov0(i, a, b);
-      }
-    const Mat3 c = fm * c0 * transpose(fm);
+    Mat3 fm;
     for (int a = 0; a < 3; ++a)
       for (int b = 0; b < 3; ++b)
-        cov[9 * i + 3 * a + b] = c(a, b);
+        fm(a, b) = f(i, a, b);
     volume[i] = determinant(fm) * vol0(i);
   }
   FrameData frame;

@@ -45,6 +45,15 @@ ipg_bad_scene(cli_negative_E bad_negative_E.json "scene error.*E: must be > 0")
 ipg_bad_scene(cli_unknown_key bad_unknown_key.json "scene error.*substep_dtt.*substep_dt")
 ipg_bad_scene(cli_malformed bad_malformed.json "scene error.*malformed JSON")
 ipg_bad_scene(cli_outside_grid bad_outside_grid.json "scene error.*particles\\[0\\].*grid")
+ipg_bad_scene(cli_too_many_particles bad_too_many_particles.json "scene error.*particles.*more than the 2\\^31 - 1")
+# A scene that does not fit the memory (capped to 256 MB here; 8e6 particles need ~13 GB)
+# is refused before anything is allocated, with the estimate.
+add_test(NAME cli_memory_estimate
+         COMMAND ${CMAKE_COMMAND} -E env IPG_MEMORY_LIMIT_MB=256
+                 $<TARGET_FILE:ipg-sim> ${CMAKE_CURRENT_SOURCE_DIR}/data/big_cube.json --out ${CMAKE_CURRENT_BINARY_DIR}/big_cube)
+set_tests_properties(cli_memory_estimate PROPERTIES
+                     PASS_REGULAR_EXPRESSION "scene error: particles: a run of up to 8e\\+06 particles needs about [0-9.]+ GB of memory, but 0.268 GB are available"
+                     LABELS cli)
 
 # The default scene runs end to end and writes its frames.
 add_test(NAME cli_jelly_drop_short COMMAND jelly_drop --frames 3 --quiet --out ${CMAKE_CURRENT_BINARY_DIR}/jelly_short)
@@ -159,3 +168,18 @@ add_test(NAME cli_model_missing
          COMMAND ipg-sim ${PROJECT_SOURCE_DIR}/scenes/ficus_physgaussian.json --out ${CMAKE_CURRENT_BINARY_DIR}/no_model)
 set_tests_properties(cli_model_missing PROPERTIES LABELS cli
                      PASS_REGULAR_EXPRESSION "scene error.*no particles.*--model PATH")
+
+# The unit tests again under AddressSanitizer + UndefinedBehaviorSanitizer, and each
+# fuzz target for 60 s (both built by scripts/build_checks.sh, which ./test.sh runs
+# after the main build, into build-sanitize and build-fuzz beside this build).
+if(NOT IPG_SANITIZE)
+  add_test(NAME sanitize_unit_tests
+           COMMAND ctest --test-dir ${CMAKE_BINARY_DIR}-sanitize -L unit --output-on-failure)
+  set_tests_properties(sanitize_unit_tests PROPERTIES LABELS sanitize TIMEOUT 1800 ENVIRONMENT
+    "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1;UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
+  foreach(target scene_json ply parameter_list)
+    add_test(NAME fuzz_${target} COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/run_fuzz.sh ${target} 60)
+    set_tests_properties(fuzz_${target} PROPERTIES LABELS fuzz TIMEOUT 300
+                         ENVIRONMENT "IPG_BUILD_DIR=${CMAKE_BINARY_DIR}")
+  endforeach()
+endif()

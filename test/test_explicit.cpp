@@ -1,5 +1,6 @@
 #include "solvers/explicit_solver.hpp"
 #include "test/test_helpers.hpp"
+#include <cmath>
 #include <gtest/gtest.h>
 
 using namespace ipg;
@@ -95,9 +96,20 @@ TEST(Explicit, DivergenceIsReportedNotHidden) {
   ExplicitSolver solver(state);
   EXPECT_LT(solver.cfl_dt(), 1e-3);
   bool failed = false;
-  for (int n = 0; n < 200 && !failed; ++n)
-    failed = !solver.step(n * 1e-2, 1e-2).converged;
+  std::vector<double> before, after;
+  int steps = 0;
+  for (; steps < 200 && !failed; ++steps) {
+    before = test_support::host_positions(state.particles);
+    failed = !solver.step(steps * 1e-2, 1e-2).converged;
+  }
   EXPECT_TRUE(failed);
+  // The failed step leaves the particles as they were before it: finite, the last good state.
+  after = test_support::host_positions(state.particles);
+  EXPECT_EQ(after, before) << "after " << steps << " steps";
+  auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
+  for (std::size_t i = 0; i < v.size(); ++i)
+    ASSERT_TRUE(std::isfinite(v.data()[i]));
+  EXPECT_GT(steps, 1); // it blew up after some good steps, not at once
 }
 
 TEST(Explicit, AutoSubstepKeepsStiffBodyStable) {
