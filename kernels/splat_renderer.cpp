@@ -95,7 +95,6 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
   ensure_size(centre_, n, "render.centre");
   ensure_size(conic_, n, "render.conic");
   ensure_size(colour_, n, "render.colour");
-  ensure_size(alpha_, n, "render.alpha");
   ensure_size(depth_, n, "render.depth");
   ensure_size(tile_rect_, n, "render.tile_rect");
   ensure_size(pixel_rect_, n, "render.pixel_rect");
@@ -131,7 +130,6 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
   auto pix = centre_;
   auto conic = conic_;
   auto colour = colour_;
-  auto alpha = alpha_;
   auto depth = depth_;
   auto rect = tile_rect_;
   auto pixels = pixel_rect_;
@@ -193,7 +191,6 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
         conic(g, 1) = static_cast<float>(-b / det);
         conic(g, 2) = static_cast<float>(a / det);
         depth(g) = t[2];
-        alpha(g) = opacity(g);
         const double norm = kmath::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         double basis[16];
         sh_basis(degree, vec3(d[0] / norm, d[1] / norm, d[2] / norm), basis);
@@ -276,7 +273,7 @@ std::vector<float> SplatRenderer::render(const SplatCloud& cloud, const Camera& 
         for (int e = start(t); e < start(t + 1) && remaining > 0; ++e) {
           const int g = list(e);
           const float u = pix(g, 0), v = pix(g, 1);
-          const float ca = conic(g, 0), cb = conic(g, 1), cc = conic(g, 2), op = alpha(g);
+          const float ca = conic(g, 0), cb = conic(g, 1), cc = conic(g, 2), op = opacity(g);
           const float cr = colour(g, 0), cgr = colour(g, 1), cbl = colour(g, 2);
           const int qx0 = pixels(g, 0) > px0 ? pixels(g, 0) - px0 : 0;
           const int qx1 = pixels(g, 1) - px0 < kTile ? pixels(g, 1) - px0 : kTile;

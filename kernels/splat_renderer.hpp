@@ -60,11 +60,10 @@ public:
 
 private:
   RenderStats stats_;
-  DeviceView<float* [2]> centre_;  // pixel coordinates of the mean
-  DeviceView<float* [3]> conic_;   // inverse 2D covariance (a, b, c)
-  DeviceView<float* [3]> colour_;  // RGB in the view direction
-  DeviceView<float*> alpha_;       // opacity
-  DeviceView<double*> depth_;      // camera z
+  DeviceView<float* [2]> centre_;   // pixel coordinates of the mean
+  DeviceView<float* [3]> conic_;    // inverse 2D covariance (a, b, c)
+  DeviceView<float* [3]> colour_;   // RGB in the view direction
+  DeviceView<double*> depth_;       // camera z
   DeviceView<int* [4]> tile_rect_;  // tiles [x0, x1) x [y0, y1); empty when culled
   DeviceView<int* [4]> pixel_rect_; // pixels [x0, x1) x [y0, y1) where alpha can reach 1/255
   DeviceView<int*> tile_count_, tile_start_, tile_cursor_;

@@ -1,8 +1,6 @@
 #include "solvers/frame_renderer.hpp"
 #include "core/png_writer.hpp"
 #include "solvers/model_input.hpp"
-#include "solvers/simulation.hpp"
-#include "solvers/simulation_state.hpp"
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -109,29 +107,16 @@ Camera FrameRenderer::camera(int frame_index) const {
   }
 }
 
-void FrameRenderer::render(const SimulationState& state, const GaussianModel* model, int frame_index) {
+void FrameRenderer::render(const GaussianModel& model, int frame_index) {
+  draw(splat_cloud_from_model(model), frame_index);
+}
+
+void FrameRenderer::render(const SplatInput& particles, int frame_index) {
+  draw(splat_cloud_from_particles(particles), frame_index);
+}
+
+void FrameRenderer::draw(const SplatCloud& cloud, int frame_index) {
   const auto start = std::chrono::steady_clock::now();
-  SplatCloud cloud;
-  if (model) {
-    cloud = splat_cloud_from_model(*model);
-  } else {
-    // The particles' own Gaussians: cov = F cov0 F^T, flat colour, in simulation space.
-    const Particles& p = state.particles;
-    auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-    auto f = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.F);
-    auto cov0 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.cov0);
-    auto colour = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.colour);
-    auto opacity = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.opacity);
-    const std::vector<double> cov = deformed_covariances(f, cov0);
-    SplatInput input;
-    input.count = p.count;
-    input.x = x.data();
-    input.cov = cov.data();
-    input.colour = colour.data();
-    input.colour_stride = p.colour_coefficients;
-    input.opacity = opacity.data();
-    cloud = splat_cloud_from_particles(input);
-  }
   const Camera view = camera(frame_index);
   const std::vector<unsigned char> rgb = to_rgb8(renderer_.render(cloud, view, settings_));
   char name[64];

@@ -16,7 +16,6 @@
 namespace ipg {
 
 struct ModelInput;
-struct SimulationState;
 
 // Where a model's cameras.json is: the model folder's, or for a .ply path the nearest
 // of its parent folders' (point_cloud/iteration_N/point_cloud.ply sits 3 below).
@@ -31,8 +30,10 @@ public:
 
   // The camera of image `frame_index` (the orbit moves with it).
   Camera camera(int frame_index) const;
-  // Renders `model` (the moved 3DGS model) or, without one, the state's particles.
-  void render(const SimulationState& state, const GaussianModel* model, int frame_index);
+  // Renders image `frame_index`: the moved 3DGS model, or (a scene without one) the
+  // particles' own Gaussians.
+  void render(const GaussianModel& model, int frame_index);
+  void render(const SplatInput& particles, int frame_index);
   // out_dir/video.mp4 at one image per frame_dt (ffmpeg, libx264, yuv420p). Throws
   // std::runtime_error when ffmpeg is missing or fails; no partial file is left.
   void compile_video(double frame_dt) const;
@@ -40,6 +41,7 @@ public:
   double seconds() const { return seconds_; } // time spent rendering
 
 private:
+  void draw(const SplatCloud& cloud, int frame_index);
   SplatRenderer renderer_;
   RenderSettings settings_;
   CameraSettings keys_;

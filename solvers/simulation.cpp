@@ -83,9 +83,8 @@ template <class View, class Ids> auto in_input_order(const View& view, const Ids
     std::copy_n(stored.data() + q * row, row, out.data() + static_cast<std::size_t>(id(q)) * row);
   return out;
 }
-} // namespace
-
-std::vector<double> deformed_covariances(const HostMatrices& f, const HostMatrices& cov0) {
+// Per particle cov = F cov0 F^T (count x 9, row-major) from host copies of F and cov0.
+template <class Matrices> std::vector<double> deformed_covariances(const Matrices& f, const Matrices& cov0) {
   const std::size_t count = f.extent(0);
   std::vector<double> cov(9 * count);
   for (std::size_t i = 0; i < count; ++i) {
@@ -103,15 +102,19 @@ std::vector<double> deformed_covariances(const HostMatrices& f, const HostMatric
   return cov;
 }
 
+} // namespace
+
 void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
                        const FrameOutputs& outputs) {
   if (outputs.model) {
     outputs.model->update(state, index);
     if (outputs.write_ply) outputs.model->write_ply(index);
   }
-  if (outputs.renderer) outputs.renderer->render(state, outputs.model ? &outputs.model->model() : nullptr, index);
+  if (outputs.renderer && outputs.model) outputs.renderer->render(outputs.model->model(), index);
   FrameWriter* frames = outputs.frames;
-  if (!frames && !state.scene.output.render_png) return;
+  // The particles' own Gaussians, for the preview and for a render without a model.
+  const bool particle_render = outputs.renderer && !outputs.model;
+  if (!frames && !state.scene.output.render_png && !particle_render) return;
   const Particles& p = state.particles;
   const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
   const auto x = in_input_order(p.x, id);
@@ -143,17 +146,19 @@ void write_state_frame(const SimulationState& state, const std::string& out_dir,
   frame.volume = volume.data();
   frame.material = material.data();
   if (frames) frames->write(frame);
+  if (!state.scene.output.render_png && !particle_render) return;
+  const auto colour = in_input_order(p.colour, id);
+  const auto opacity = in_input_order(p.opacity, id);
+  SplatInput splats;
+  splats.count = p.count;
+  splats.x = x.data();
+  splats.cov = cov.data();
+  splats.colour = colour.data();
+  splats.colour_stride = p.colour_coefficients;
+  splats.opacity = opacity.data();
+  splats.domain = state.grid.lim;
+  if (particle_render) outputs.renderer->render(splats, index);
   if (state.scene.output.render_png) {
-    const auto colour = in_input_order(p.colour, id);
-    const auto opacity = in_input_order(p.opacity, id);
-    SplatInput splats;
-    splats.count = p.count;
-    splats.x = x.data();
-    splats.cov = cov.data();
-    splats.colour = colour.data();
-    splats.colour_stride = p.colour_coefficients;
-    splats.opacity = opacity.data();
-    splats.domain = state.grid.lim;
     const int size = state.scene.output.png_size;
     char name[64];
     std::snprintf(name, sizeof name, "/preview/frame_%06d.png", index);

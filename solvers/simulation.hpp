@@ -4,7 +4,6 @@
 // per-step telemetry and summary.json, and shows progress with an ETA.
 #include "core/scene.hpp"
 #include "solvers/time_integrator.hpp"
-#include <Kokkos_Core.hpp>
 #include <functional>
 #include <map>
 #include <string>
@@ -56,10 +55,6 @@ inline double mean_unknowns(const RunSummary& s) {
 }
 
 RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options);
-
-// Per particle cov = F cov0 F^T (count x 9, row-major) from host copies of F and cov0.
-using HostMatrices = Kokkos::View<const double* [3][3], Kokkos::LayoutRight, Kokkos::HostSpace>;
-std::vector<double> deformed_covariances(const HostMatrices& f, const HostMatrices& cov0);
 
 // A frame's writers; each may be absent.
 struct FrameOutputs {
