@@ -62,7 +62,7 @@ add_library(ipg_core
   core/scene.cpp core/scene_json.cpp core/grid.cpp core/particles.cpp core/particle_builder.cpp
   core/frame_writer.cpp core/summary_writer.cpp core/png_writer.cpp core/splat_preview.cpp
   core/gaussian_ply.cpp core/gaussian_math.cpp core/model_preprocessing.cpp core/model_generator.cpp core/thread_placement.cpp core/camera.cpp
-  core/resource_limits.cpp)
+  core/resource_limits.cpp core/hdf5_util.cpp core/checkpoint.cpp)
 target_include_directories(ipg_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(ipg_core SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(ipg_core PUBLIC ipg_trilinos ${HDF5_C_LIBRARIES} nlohmann_json::nlohmann_json
@@ -75,7 +75,7 @@ target_link_libraries(ipg_kernels PUBLIC ipg_core PRIVATE ipg_warnings)
 add_library(ipg_solvers
   solvers/boundary_runtime.cpp solvers/simulation_state.cpp solvers/explicit_solver.cpp
   solvers/simulation.cpp solvers/integrator_factory.cpp solvers/newmark_problem.cpp solvers/model_input.cpp
-  solvers/frame_renderer.cpp solvers/parameter_file.cpp
+  solvers/frame_renderer.cpp solvers/parameter_file.cpp solvers/state_checkpoint.cpp
   # The translation units that compile Tpetra/Belos/Ifpack2/MueLu/NOX templates:
   solvers/implicit_linear_solver.cpp solvers/multigrid_preconditioner.cpp solvers/implicit_solver.cpp)
 target_link_libraries(ipg_solvers PUBLIC ipg_kernels PRIVATE ipg_warnings)

@@ -40,6 +40,11 @@ public:
   // the previous files stay as they were.
   void write(const FrameData& frame);
 
+  // Takes frames 0..last_index already in out_dir/frames (a resumed run's earlier
+  // output) into the XDMF index, reading only their times and particle counts.
+  // Throws std::runtime_error when one of them cannot be read.
+  void adopt_existing(int last_index);
+
   // Paths of the frame files written so far, in frame-index order.
   const std::vector<std::string>& files() const { return files_; }
 

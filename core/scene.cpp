@@ -302,7 +302,8 @@ void validate_implicit(const ImplicitSettings& implicit) {
   if (!find_preconditioner(implicit.preconditioner))
     throw SceneError("implicit.preconditioner",
                      "unknown value '" + implicit.preconditioner + "'; valid: " + preconditioner_list());
-  require_one_of(implicit.jacobian_product, {"auto", "matrix_free", "assembled"}, "implicit.jacobian_product");
+  require_one_of(implicit.jacobian_product, {"auto", "auto_measured", "matrix_free", "assembled"},
+                 "implicit.jacobian_product");
   require(!(implicit.jacobian_product == "assembled" && implicit.jvp == "fd"), "implicit.jacobian_product",
           "'assembled' is the exact tangent; it cannot be combined with jvp 'fd'");
 
@@ -368,6 +369,8 @@ void validate_rendering(const OutputSettings& output, const CameraSettings& came
 void validate_scene(const SceneDescription& scene) {
   require(scene.output.png_size >= 16 && scene.output.png_size <= 8192, "output.png_size",
           "must be in [16, 8192]");
+  require(scene.output.checkpoint_every >= 0, "output.checkpoint_every",
+          "must be >= 0 (0: no checkpoints), got " + std::to_string(scene.output.checkpoint_every));
   require(!scene.name.empty(), "name", "must not be empty");
 
   require_positive(scene.substep_dt, "substep_dt");

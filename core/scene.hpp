@@ -116,7 +116,8 @@ struct ImplicitSettings {
   // The Hessian product inside GMRES: the matrix-free particle pass, the assembled
   // tangent (work per node instead of per particle, but one assembly per Newton
   // iteration), or auto: per step, whichever ImplicitLinearSolver::choose_product
-  // finds cheaper from this run's measured costs and its running GMRES count.
+  // finds cheaper from calibrated costs and the running GMRES count (reproducible),
+  // or auto_measured: the same from this run's measured costs (not reproducible).
   std::string jacobian_product = "auto";
   int ilu_level = 0;
   std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
@@ -166,6 +167,12 @@ struct OutputSettings {
   bool white_bg = false;
   int image_width = 0, image_height = 0;
   double fov_degrees = 0;
+  // A checkpoint (checkpoints/checkpoint_NNNNNN.h5, the state --resume continues from)
+  // after every this many frames; 0: none. Only the newest two are kept.
+  int checkpoint_every = 1;
+  // When an output cannot be written (disk full, directory gone): "stop" the run with
+  // the error, or "continue" simulating without further output.
+  std::string on_write_error = "stop";
 };
 
 // PhysGaussian's camera keys. Positions and axes are in the simulation (mpm) space and

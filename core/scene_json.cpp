@@ -55,7 +55,9 @@
 //   "output"          {write_frames, write_xdmf, write_ply, ply_format (binary |
 //                      big_endian | ascii), render_png, png_size (the side-view
 //                      preview), render_img, compile_video, white_bg, image_width,
-//                      image_height, fov_degrees (the splat render; 0: the camera's)}
+//                      image_height, fov_degrees (the splat render; 0: the camera's),
+//                      checkpoint_every (frames; 0: none), on_write_error (stop |
+//                      continue)}
 //   "model"           a 3DGS model (.ply or model folder), relative to the scene
 //                     file's directory; --model on the command line overrides it
 //   in a bounding_box boundary condition: "layer_cells" (wall layer width in cells)
@@ -613,6 +615,13 @@ void read_output(const json& value, OutputSettings& output, const UnknownKeyPoli
   reader.read("image_width", output.image_width);
   reader.read("image_height", output.image_height);
   reader.read("fov_degrees", output.fov_degrees);
+  reader.read("checkpoint_every", output.checkpoint_every);
+  if (const json* policy_value = reader.find("on_write_error")) {
+    output.on_write_error = to_string(*policy_value, reader.path("on_write_error"));
+    if (output.on_write_error != "stop" && output.on_write_error != "continue")
+      throw SceneError(reader.path("on_write_error"),
+                       "expected stop or continue, got '" + output.on_write_error + "'");
+  }
   reader.finish();
 }
 

@@ -7,6 +7,9 @@
 #include <stdexcept>
 #include <system_error>
 
+#include <fcntl.h>
+#include <unistd.h>
+
 namespace ipg {
 
 namespace fs = std::filesystem;
@@ -20,7 +23,36 @@ void remove_temporary(const fs::path& tmp_path) {
   if (fs::is_regular_file(tmp_path, ignored)) fs::remove(tmp_path, ignored);
 }
 
+// fsync of a file or directory by path; false (errno set) when it cannot be done.
+bool sync_path(const fs::path& path, bool directory) {
+  const int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
+  if (fd < 0) return false;
+  const bool ok = ::fsync(fd) == 0;
+  const int saved = errno;
+  ::close(fd);
+  errno = saved;
+  return ok;
+}
+
 } // namespace
+
+void commit_file(const std::string& tmp_path, const std::string& final_path) {
+  if (!sync_path(tmp_path, false)) {
+    const std::string reason = std::strerror(errno);
+    remove_temporary(tmp_path);
+    throw std::runtime_error("cannot flush '" + tmp_path + "' to disk: " + reason);
+  }
+  std::error_code ec;
+  fs::rename(tmp_path, final_path, ec);
+  if (ec) {
+    remove_temporary(tmp_path);
+    throw std::runtime_error("cannot rename '" + tmp_path + "' to '" + final_path + "': " + ec.message());
+  }
+  // The rename itself is durable only once the directory is; a directory that cannot
+  // be opened (some file systems) still holds the renamed file.
+  const fs::path parent = fs::path(final_path).has_parent_path() ? fs::path(final_path).parent_path() : ".";
+  sync_path(parent, true);
+}
 
 void write_file_atomically(const std::string& path, const std::string& contents) {
   const fs::path target(path);
@@ -46,12 +78,7 @@ void write_file_atomically(const std::string& path, const std::string& contents)
     throw std::runtime_error("failed writing '" + tmp_path.string() + "': " + reason);
   }
 
-  std::error_code ec;
-  fs::rename(tmp_path, target, ec);
-  if (ec) {
-    remove_temporary(tmp_path);
-    throw std::runtime_error("cannot rename '" + tmp_path.string() + "' to '" + path + "': " + ec.message());
-  }
+  commit_file(tmp_path.string(), path);
 }
 
 void write_json_atomically(const std::string& path, const nlohmann::json& j) {

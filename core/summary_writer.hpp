@@ -8,6 +8,11 @@
 
 namespace ipg {
 
+// Moves a fully written temporary into place so that it survives a power loss: the
+// file is flushed to disk (fsync) before the rename, the directory after it. Throws
+// std::runtime_error naming the file on failure and removes the temporary then.
+void commit_file(const std::string& tmp_path, const std::string& final_path);
+
 // Writes `contents` (any bytes) to `path` via a temporary file and rename. Creates the
 // parent directory if missing. Throws std::runtime_error naming the file on failure;
 // an existing file at `path` is left untouched unless the rename succeeds.

@@ -4,6 +4,7 @@
 #include "drivers/scenes.hpp"
 #include <Tpetra_Core.hpp>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
@@ -15,7 +16,7 @@ namespace {
   if (!problem.empty()) std::fprintf(stderr, "error: %s\n", problem.c_str());
   std::fprintf(stderr,
                "usage: %s %s[--out DIR] [--integrator explicit|implicit] [--dt SECONDS] [--frames N]\n"
-               "       [--preconditioner NAME] [--jvp exact|fd] [--quiet] [--kokkos-threads=N]\n"
+               "       [--preconditioner NAME] [--jvp exact|fd] [--quiet] [--resume] [--kokkos-threads=N]\n"
                "       [--render_img] [--compile_video] [--white_bg] [--image-size W[xH]] [--fov DEGREES]\n"
                "       [--camera N (default_camera_index)]\n",
                program, is_runner ? "SCENE.json | --config SCENE.json " : "");
@@ -66,6 +67,8 @@ DriverArguments parse_driver_arguments(int argc, char** argv, bool is_runner, co
       args.frames = static_cast<int>(frames);
     } else if (a == "--quiet")
       args.quiet = true;
+    else if (a == "--resume")
+      args.resume = true;
     else if (is_runner && a == "--allow-unknown-keys")
       args.allow_unknown_keys = true;
     else if (is_runner && (a == "--model" || a == "--model_path"))
@@ -152,6 +155,9 @@ void apply_overrides(SceneDescription& scene, const DriverArguments& args) {
 }
 
 int run_driver(SceneDescription scene, const DriverArguments& args) {
+  // A file-size limit (ulimit -f) then fails the write with EFBIG, which the run
+  // reports like a full disk, instead of killing the process mid-file.
+  std::signal(SIGXFSZ, SIG_IGN);
   for (const std::string& warning : args.warnings)
     std::fprintf(stderr, "warning: %s\n", warning.c_str());
   try {
@@ -159,14 +165,17 @@ int run_driver(SceneDescription scene, const DriverArguments& args) {
     RunOptions options;
     options.out_dir = args.out_dir;
     options.progress = !args.quiet;
+    options.resume = args.resume;
     const RunSummary summary = run_simulation(scene, options);
+    if (summary.output_failed) std::fprintf(stderr, "error: %s\n", summary.output_failure.c_str());
+    if (summary.resumed_from_frame >= 0) std::printf("resumed from frame %d\n", summary.resumed_from_frame);
     std::printf("%s: %d steps, %d frames in %s (summary.json, steps.csv%s%s%s)\n",
-                summary.diverged ? "FAILED" : "ok", summary.steps, summary.frames_written, args.out_dir.c_str(),
-                scene.output.write_frames ? ", frames/, frames.xdmf" : "",
+                summary.diverged || summary.output_failed ? "FAILED" : "ok", summary.steps, summary.frames_written,
+                args.out_dir.c_str(), scene.output.write_frames ? ", frames/, frames.xdmf" : "",
                 !scene.model_path.empty() && scene.output.write_ply ? ", ply/" : "",
                 scene.output.render_img ? (scene.output.compile_video ? ", images/, video.mp4" : ", images/")
                                         : "");
-    return summary.diverged ? 1 : 0;
+    return summary.diverged || summary.output_failed ? 1 : 0;
   } catch (const SceneError& e) {
     std::fprintf(stderr, "scene error: %s\n", e.what());
     return 2;

@@ -1,7 +1,7 @@
 #pragma once
 // Shared command line of the executables:
 //   DRIVER [--out DIR] [--integrator explicit|implicit] [--dt S] [--frames N]
-//          [--preconditioner P] [--jvp exact|fd] [--quiet]
+//          [--preconditioner P] [--jvp exact|fd] [--quiet] [--resume]
 //   ipg-sim SCENE.json | --config SCENE.json  [--model PATH] [--ply-format F]
 //          [--output_ply] [--output_h5] [--allow-unknown-keys]  (+ the flags above)
 // PhysGaussian's spellings --model_path, --output_path and --config work too.
@@ -23,6 +23,7 @@ struct DriverArguments {
   double dt = 0;
   int frames = -1;
   bool quiet = false;
+  bool resume = false; // --resume: continue from the newest checkpoint in out_dir
   bool allow_unknown_keys = false;
   // PhysGaussian's output switches: when either is given only the named outputs are
   // written; when neither is, HDF5 frames and (with a model) PLY frames both are.

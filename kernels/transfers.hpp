@@ -128,16 +128,31 @@ void reduce_each_scattering(const char* label, const ParticleBins* bins, int ran
     add(m, s);
     return;
   }
+  // Each block reduces its particles on its own, then a static-schedule pass sums
+  // the blocks: the sum's rounding is then the same on every run at a thread count
+  // (a reduction over the dynamic schedule would depend on which thread took which
+  // block, and so would a line search deciding by it).
   auto offsets = bins->offsets, order = bins->order;
   for (int colour = 0; colour < 8; ++colour) {
     const BlockColour blocks(*bins, range_index, colour);
-    double m = min_value, s = 0;
-    Kokkos::parallel_reduce(
-        label, ColourPolicy(0, blocks.count()),
-        KOKKOS_LAMBDA(const int w, double& lm, double& ls) {
+    if (blocks.count() == 0) continue;
+    DeviceView<double* [2]> partial(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::block_partials"),
+                                    blocks.count());
+    Kokkos::parallel_for(
+        label, ColourPolicy(0, blocks.count()), KOKKOS_LAMBDA(const int w) {
           const int key = blocks.key(w);
+          double lm = Kokkos::reduction_identity<double>::min(), ls = 0;
           for (int q = offsets(key); q < offsets(key + 1); ++q)
             body(std::false_type{}, order(q), lm, ls);
+          partial(w, 0) = lm;
+          partial(w, 1) = ls;
+        });
+    double m = min_value, s = 0;
+    Kokkos::parallel_reduce(
+        label, Kokkos::RangePolicy<ExecSpace>(0, blocks.count()),
+        KOKKOS_LAMBDA(const int w, double& lm, double& ls) {
+          lm = partial(w, 0) < lm ? partial(w, 0) : lm;
+          ls += partial(w, 1);
         },
         Kokkos::Min<double>(m), s);
     add(m, s);

@@ -230,6 +230,16 @@ struct ImplicitLinearSolver::Impl {
   // B-splines, 53k particles): a matrix-free product 0.13 us per particle, an
   // assembled one 0.4 ns per nonzero, an assembly 2.8 us per particle (21 products).
   CostMeter matrix_free_cost{1.3e-7}, assembled_cost{4e-10}, assembly_cost{2.8e-6};
+  std::vector<std::pair<std::string, CostMeter*>> cost_meters() {
+    return {{"matrix_free_cost", &matrix_free_cost},
+            {"assembled_cost", &assembled_cost},
+            {"assembly_cost", &assembly_cost}};
+  }
+  std::vector<std::pair<std::string, const CostMeter*>> cost_meters() const {
+    return {{"matrix_free_cost", &matrix_free_cost},
+            {"assembled_cost", &assembled_cost},
+            {"assembly_cost", &assembly_cost}};
+  }
   Teuchos::RCP<Ifpack2::Preconditioner<double>> ifpack2;
   std::unique_ptr<MultigridPreconditioner> multigrid;
   Teuchos::RCP<Belos::SolverManager<double, TpetraMultiVector, TpetraOperator>> belos;
@@ -332,21 +342,26 @@ void ImplicitLinearSolver::choose_product() {
   Impl& m = *impl_;
   const std::string& mode = m.settings.jacobian_product;
   // Cost of one Newton iteration's products, matrix-free (work per particle) against
-  // assembled (one assembly per particle, then work per nonzero), from the measured
-  // costs and the running mean of GMRES iterations (plus the initial residual's
-  // product). The nonzeros are the pattern's once built, else 3 x 125 x 0.75 per
-  // free DOF for quadratic B-splines.
+  // assembled (one assembly per particle, then work per nonzero), from the running
+  // mean of GMRES iterations (plus the initial residual's product) and the costs per
+  // unit of work. "auto" takes the calibrated costs and estimates the nonzeros as
+  // 3 x 125 x 0.75 per free DOF (quadratic B-splines), so that its choices depend
+  // only on the state: the same on every run and after --resume. "auto_measured"
+  // takes this run's measured costs and the built pattern's nonzeros, which adapt to
+  // the machine but make the choice, and the frames' last bits, vary between runs.
+  const bool measured = mode == "auto_measured";
+  auto cost = [measured](const CostMeter& meter) { return measured ? meter.estimate() : meter.guess; };
   const double particles = m.problem.particle_count();
   const double reach = 2 * m.problem.stencil_reach() + 1;
-  const double nonzeros = m.product_matrix.matrix.is_null()
+  const double nonzeros = !measured || m.product_matrix.matrix.is_null()
                               ? m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75
                               : static_cast<double>(m.product_matrix.pattern.nonzeros);
   const double products = m.gmres_per_solve + 1;
-  const double matrix_free = products * particles * m.matrix_free_cost.estimate();
-  const double assembled =
-      particles * m.assembly_cost.estimate() + products * nonzeros * m.assembled_cost.estimate();
+  const double matrix_free = products * particles * cost(m.matrix_free_cost);
+  const double assembled = particles * cost(m.assembly_cost) + products * nonzeros * cost(m.assembled_cost);
+  const bool automatic = mode == "auto" || measured;
   m.use_assembled_product = m.settings.jvp == "exact" && m.problem.oblique_constraints() == 0 &&
-                            (mode == "assembled" || (mode == "auto" && assembled < matrix_free));
+                            (mode == "assembled" || (automatic && assembled < matrix_free));
   if (!m.use_assembled_product) {
     m.product = m.matrix_free;
     return;
@@ -416,6 +431,30 @@ LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVecto
   const double inner = m.phase("jacobian_products") + m.phase("preconditioner_apply") - inner_before;
   m.timers.add("krylov_overhead", elapsed - inner);
   return result;
+}
+
+std::map<std::string, double> ImplicitLinearSolver::carried_state() const {
+  const Impl& m = *impl_;
+  std::map<std::string, double> state{{"gmres_per_solve", m.gmres_per_solve}};
+  for (const auto& [name, meter] : m.cost_meters()) {
+    state[name + ".seconds_per_unit"] = meter->seconds_per_unit;
+    state[name + ".samples"] = static_cast<double>(meter->samples);
+  }
+  return state;
+}
+
+void ImplicitLinearSolver::restore_carried_state(const std::map<std::string, double>& state) {
+  Impl& m = *impl_;
+  auto value = [&](const std::string& name) {
+    const auto it = state.find(name);
+    if (it == state.end()) throw std::runtime_error("checkpoint lacks the implicit solver's '" + name + "'");
+    return it->second;
+  };
+  m.gmres_per_solve = value("gmres_per_solve");
+  for (const auto& [name, meter] : m.cost_meters()) {
+    meter->seconds_per_unit = value(name + ".seconds_per_unit");
+    meter->samples = static_cast<long>(value(name + ".samples"));
+  }
 }
 
 void ImplicitLinearSolver::apply(const TpetraVector& x, TpetraVector& y) const {

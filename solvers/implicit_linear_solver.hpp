@@ -12,6 +12,7 @@
 #include <Teuchos_ParameterList.hpp>
 #include <Tpetra_Map.hpp>
 #include <Tpetra_Vector.hpp>
+#include <map>
 #include <memory>
 
 namespace ipg {
@@ -46,6 +47,9 @@ public:
   void update_product();
   // Solves H x = b to relative tolerance `tolerance` (x holds the initial guess).
   LinearSolveResult solve(const TpetraVector& b, TpetraVector& x, double tolerance);
+  // The running GMRES mean and the measured costs choose_product decides by.
+  std::map<std::string, double> carried_state() const;
+  void restore_carried_state(const std::map<std::string, double>& state);
   // y = H x with this step's product.
   void apply(const TpetraVector& x, TpetraVector& y) const;
 

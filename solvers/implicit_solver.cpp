@@ -362,6 +362,10 @@ public:
 
   std::string name() const override { return "implicit"; }
   double cfl_dt() const override { return state_.cfl_dt(); }
+  std::map<std::string, double> carried_state() const override { return linear_->carried_state(); }
+  void restore_carried_state(const std::map<std::string, double>& state) override {
+    linear_->restore_carried_state(state);
+  }
 
   StepOutcome step(double t, double dt) override {
     StepOutcome outcome;

@@ -7,13 +7,18 @@
 #include "solvers/integrator_factory.hpp"
 #include "solvers/model_input.hpp"
 #include "solvers/simulation_state.hpp"
+#include "solvers/state_checkpoint.hpp"
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
+#include <type_traits>
 
 namespace ipg {
 namespace {
@@ -43,7 +48,7 @@ void write_step_csv(const std::string& path, const std::vector<StepRecord>& reco
                      "rejected_before,residual_ratio,wall_seconds,unknowns\n";
   char line[256];
   for (const StepRecord& r : records) {
-    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.3e,%.6f,%lld\n", r.step, r.time, r.dt, r.bmf,
+    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.9e,%.6f,%lld\n", r.step, r.time, r.dt, r.bmf,
                   r.newton_iterations, r.linear_iterations, r.backtracks, r.rejected_before, r.residual_ratio,
                   r.wall_seconds, r.unknowns);
     text += line;
@@ -71,6 +76,10 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   j["diverged"] = s.diverged;
   j["timed_out"] = s.timed_out;
   if (!s.failure.empty()) j["failure"] = s.failure;
+  if (s.resumed_from_frame >= 0) j["resumed_from_frame"] = s.resumed_from_frame;
+  j["checkpoints_written"] = s.checkpoints_written;
+  j["output_failed"] = s.output_failed;
+  if (s.output_failed) j["output_failure"] = s.output_failure;
   return j;
 }
 
@@ -167,11 +176,165 @@ void write_state_frame(const SimulationState& state, const std::string& out_dir,
   }
 }
 
+namespace {
+
+// What the time loop carries from step to step besides the particles.
+struct StepControl {
+  double t = 0, dt = 0;
+  int easy_steps = 0, halvings = 0, rejected_since_accept = 0;
+};
+
+// StepRecord's fields, by name, for checkpoints.
+template <class Record, class Visit> void for_each_record_field(Record& r, const Visit& visit) {
+  visit("step", r.step);
+  visit("time", r.time);
+  visit("dt", r.dt);
+  visit("bmf", r.bmf);
+  visit("newton_iterations", r.newton_iterations);
+  visit("linear_iterations", r.linear_iterations);
+  visit("backtracks", r.backtracks);
+  visit("rejected_before", r.rejected_before);
+  visit("residual_ratio", r.residual_ratio);
+  visit("wall_seconds", r.wall_seconds);
+  visit("unknowns", r.unknowns);
+}
+
+Checkpoint make_checkpoint(const SimulationState& state, const TimeIntegrator& integrator,
+                           const std::string& signature, int frame, const StepControl& control,
+                           const RunSummary& summary, double wall_seconds) {
+  Checkpoint c;
+  c.frame = frame;
+  c.signature = signature;
+  save_particle_state(state, c);
+  c.scalars = {{"time", control.t},
+               {"dt", control.dt},
+               {"easy_steps", control.easy_steps},
+               {"halvings", control.halvings},
+               {"rejected_since_accept", control.rejected_since_accept},
+               {"steps", summary.steps},
+               {"rejected_steps", summary.rejected_steps},
+               {"min_dt", summary.min_dt},
+               {"frames_written", summary.frames_written},
+               {"total_newton", static_cast<double>(summary.total_newton)},
+               {"total_linear", static_cast<double>(summary.total_linear)},
+               {"total_unknowns", static_cast<double>(summary.total_unknowns)},
+               {"wall_seconds", wall_seconds}};
+  for (const auto& [name, value] : integrator.carried_state())
+    c.scalars["integrator." + name] = value;
+  for (const StepRecord& r : summary.records)
+    for_each_record_field(r, [&](const char* name, auto value) {
+      c.real_arrays[std::string("record.") + name].push_back(static_cast<double>(value));
+    });
+  return c;
+}
+
+double scalar(const Checkpoint& c, const std::string& name) {
+  const auto it = c.scalars.find(name);
+  if (it == c.scalars.end()) throw std::runtime_error("checkpoint lacks '" + name + "'");
+  return it->second;
+}
+
+// Restores what make_checkpoint saved; returns the wall seconds the run had taken.
+double restore_checkpoint(const Checkpoint& c, SimulationState& state, TimeIntegrator& integrator,
+                          StepControl& control, RunSummary& summary) {
+  restore_particle_state(c, state);
+  control.t = scalar(c, "time");
+  control.dt = scalar(c, "dt");
+  control.easy_steps = static_cast<int>(scalar(c, "easy_steps"));
+  control.halvings = static_cast<int>(scalar(c, "halvings"));
+  control.rejected_since_accept = static_cast<int>(scalar(c, "rejected_since_accept"));
+  summary.steps = static_cast<int>(scalar(c, "steps"));
+  summary.rejected_steps = static_cast<int>(scalar(c, "rejected_steps"));
+  summary.min_dt = scalar(c, "min_dt");
+  summary.frames_written = static_cast<int>(scalar(c, "frames_written"));
+  summary.total_newton = static_cast<long long>(scalar(c, "total_newton"));
+  summary.total_linear = static_cast<long long>(scalar(c, "total_linear"));
+  summary.total_unknowns = static_cast<long long>(scalar(c, "total_unknowns"));
+  std::map<std::string, double> carried;
+  const std::string prefix = "integrator.";
+  for (const auto& [name, value] : c.scalars)
+    if (name.compare(0, prefix.size(), prefix) == 0) carried[name.substr(prefix.size())] = value;
+  integrator.restore_carried_state(carried);
+  const auto steps = c.real_arrays.find("record.step");
+  const std::size_t records = steps == c.real_arrays.end() ? 0 : steps->second.size();
+  summary.records.assign(records, StepRecord{});
+  StepRecord probe;
+  for_each_record_field(probe, [&](const char* name, auto) {
+    const auto it = c.real_arrays.find(std::string("record.") + name);
+    if (records > 0 && (it == c.real_arrays.end() || it->second.size() != records))
+      throw std::runtime_error(std::string("checkpoint's step records lack '") + name + "'");
+  });
+  for (std::size_t i = 0; i < records; ++i)
+    for_each_record_field(summary.records[i], [&](const char* name, auto& field) {
+      field = static_cast<std::remove_reference_t<decltype(field)>>(
+          c.real_arrays.at(std::string("record.") + name)[i]);
+    });
+  summary.resumed_from_frame = c.frame;
+  return scalar(c, "wall_seconds");
+}
+
+// The newest checkpoint in out_dir that reads back intact; torn or corrupt ones are
+// skipped with a message. Throws when the newest intact one belongs to another run.
+std::optional<Checkpoint> newest_checkpoint(const std::string& out_dir, const std::string& signature) {
+  for (const std::string& path : checkpoint_files(out_dir)) {
+    Checkpoint c;
+    try {
+      c = read_checkpoint(path);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "[ipg] skipping checkpoint %s: %s\n", path.c_str(), e.what());
+      continue;
+    }
+    if (c.signature != signature)
+      throw std::runtime_error("checkpoint '" + path + "' belongs to another run (" + c.signature +
+                               "), not this one (" + signature + "); use another --out directory");
+    return c;
+  }
+  return std::nullopt;
+}
+
+// Temporaries a killed run left in out_dir (never complete files): removed.
+int remove_stale_temporaries(const std::string& out_dir) {
+  int removed = 0;
+  std::error_code ec;
+  for (auto it = std::filesystem::recursive_directory_iterator(out_dir, ec);
+       !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec)) {
+    const auto& path = it->path();
+    if (it->is_regular_file(ec) && path.extension() == ".tmp" && std::filesystem::remove(path, ec)) ++removed;
+  }
+  return removed;
+}
+
+// Keeps the newest two checkpoints: one to resume from, one in case that one is lost.
+void prune_checkpoints(const std::string& out_dir) {
+  const std::vector<std::string> files = checkpoint_files(out_dir);
+  std::error_code ignored;
+  for (std::size_t i = 2; i < files.size(); ++i)
+    std::filesystem::remove(files[i], ignored);
+}
+
+// Fails early, before any work, when out_dir cannot hold files.
+void require_writable_directory(const std::string& out_dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) throw std::runtime_error("cannot create output directory '" + out_dir + "': " + ec.message());
+  const std::string probe = out_dir + "/.ipg_write_probe";
+  std::FILE* file = std::fopen(probe.c_str(), "wb");
+  if (!file)
+    throw std::runtime_error("cannot write to output directory '" + out_dir + "': " + std::strerror(errno));
+  std::fclose(file);
+  std::filesystem::remove(probe, ec);
+}
+
+} // namespace
+
 RunSummary run_simulation(const SceneDescription& scene, const RunOptions& options) {
   const auto wall_start = std::chrono::steady_clock::now();
+  double wall_before = 0; // a resumed run's earlier wall time
   auto elapsed = [&] {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+    return wall_before + std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   };
+  const bool has_out_dir = !options.out_dir.empty();
+  if (has_out_dir) require_writable_directory(options.out_dir);
   SimulationState state(scene, options.progress);
   if (options.initialise) options.initialise(state);
   std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
@@ -182,13 +345,35 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   summary.particle_count = state.particles.count;
   summary.cfl_dt = integrator->cfl_dt();
   const double mass_total = total_mass(state.particles);
-  const bool has_out_dir = !options.out_dir.empty();
+  bool checkpointing = has_out_dir && scene.output.checkpoint_every > 0;
+  const std::string signature = checkpointing || options.resume ? run_signature(state, summary.integrator) : "";
+  StepControl control;
+  control.dt = scene.substep_dt;
+  int first_frame = 1;
+  if (options.resume && has_out_dir) {
+    const int removed = remove_stale_temporaries(options.out_dir);
+    if (removed > 0 && options.progress)
+      std::fprintf(stderr, "[ipg] removed %d unfinished temporary file(s) in %s\n", removed,
+                   options.out_dir.c_str());
+    if (const std::optional<Checkpoint> c = newest_checkpoint(options.out_dir, signature)) {
+      wall_before = restore_checkpoint(*c, state, *integrator, control, summary);
+      first_frame = c->frame + 1;
+      if (options.progress)
+        std::fprintf(stderr, "[ipg] resuming from frame %d (t = %.6g s, step %d)\n", c->frame, control.t,
+                     summary.steps);
+    } else if (options.progress) {
+      std::fprintf(stderr, "[ipg] no intact checkpoint in %s: starting from frame 0\n", options.out_dir.c_str());
+    }
+  }
+  const bool resumed = summary.resumed_from_frame >= 0;
+
   std::unique_ptr<FrameWriter> writer;
   std::unique_ptr<ModelFrameWriter> model_writer;
   std::unique_ptr<FrameRenderer> renderer;
-  if (has_out_dir) std::filesystem::create_directories(options.out_dir);
-  if (has_out_dir && scene.output.write_frames)
+  if (has_out_dir && scene.output.write_frames) {
     writer = std::make_unique<FrameWriter>(options.out_dir, scene.output.write_xdmf);
+    if (resumed) writer->adopt_existing(summary.resumed_from_frame);
+  }
   const bool rendering = has_out_dir && scene.output.render_img;
   if (has_out_dir && state.model && (scene.output.write_ply || rendering))
     model_writer =
@@ -200,23 +385,47 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   outputs.model = model_writer.get();
   outputs.write_ply = scene.output.write_ply;
   outputs.renderer = renderer.get();
-  const bool writing = writer || model_writer || renderer || (has_out_dir && scene.output.render_png);
-  if (writing) {
-    write_state_frame(state, options.out_dir, 0, 0.0, outputs);
-    ++summary.frames_written;
+  bool writing = writer || model_writer || renderer || (has_out_dir && scene.output.render_png);
+  // Frame outputs, then the checkpoint (so a checkpoint's frame is always complete).
+  // A failed write stops the run, or with on_write_error "continue" only the output.
+  auto write_frame = [&](int frame) {
+    try {
+      if (writing) {
+        write_state_frame(state, options.out_dir, frame, control.t, outputs);
+        ++summary.frames_written;
+      }
+      if (checkpointing && frame > 0 && frame % scene.output.checkpoint_every == 0) {
+        write_checkpoint(options.out_dir,
+                         make_checkpoint(state, *integrator, signature, frame, control, summary, elapsed()));
+        ++summary.checkpoints_written;
+        prune_checkpoints(options.out_dir);
+      }
+    } catch (const std::exception& e) {
+      summary.output_failed = true;
+      summary.output_failure = "frame " + std::to_string(frame) + " could not be written: " + e.what();
+      if (options.progress) std::fprintf(stderr, "[ipg] %s\n", summary.output_failure.c_str());
+      if (scene.output.on_write_error != "continue") return false;
+      writing = checkpointing = false;
+      if (options.progress) std::fprintf(stderr, "[ipg] continuing without output (on_write_error: continue)\n");
+    }
+    return true;
+  };
+  bool stop = false;
+  if (!resumed) {
+    stop = !write_frame(0);
+    if (options.on_frame) options.on_frame(state, 0, 0.0);
   }
-  if (options.on_frame) options.on_frame(state, 0, 0.0);
   if (options.progress)
     std::fprintf(stderr, "[ipg] %s: %d particles, %s integrator, dt %.3g s (CFL estimate %.3g s), %d frames\n",
                  scene.name.c_str(), state.particles.count, summary.integrator.c_str(), scene.substep_dt,
                  integrator->cfl_dt(), scene.frame_num);
 
-  const ImplicitSettings& control = scene.implicit;
-  double dt = scene.substep_dt, t = 0;
-  int easy_steps = 0, halvings = 0, rejected_since_accept = 0;
+  const ImplicitSettings& settings = scene.implicit;
+  double& t = control.t;
   double last_report = -1;
   const double t_final = scene.frame_num * scene.frame_dt;
-  for (int frame = 1; frame <= scene.frame_num && !summary.diverged && !summary.timed_out; ++frame) {
+  const double t_start = t, wall_at_start = elapsed();
+  for (int frame = first_frame; frame <= scene.frame_num && !stop; ++frame) {
     const double t_frame = frame * scene.frame_dt;
     while (t < t_frame - 1e-9 * scene.frame_dt) {
       if (options.wall_limit_seconds > 0 && elapsed() > options.wall_limit_seconds) {
@@ -224,29 +433,28 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
         summary.failure = "stopped at the wall-time limit of " + std::to_string(options.wall_limit_seconds) + " s";
         break;
       }
-      const double step_dt = std::min(dt, t_frame - t);
+      const double step_dt = std::min(control.dt, t_frame - t);
       const auto step_start = std::chrono::steady_clock::now();
       StepOutcome outcome = integrator->step(t, step_dt);
       if (!outcome.converged) {
-        const bool can_retry = summary.integrator != "explicit" && halvings < control.max_step_halvings;
+        const bool can_retry = summary.integrator != "explicit" && control.halvings < settings.max_step_halvings;
         if (!can_retry) {
           summary.failure = "step at t = " + std::to_string(t) + " s failed: " + outcome.failure;
           if (summary.integrator != "explicit")
-            summary.failure += " (after " + std::to_string(halvings) + " step halvings)";
+            summary.failure += " (after " + std::to_string(control.halvings) + " step halvings)";
           summary.diverged = true;
           break;
-        } else {
-          ++summary.rejected_steps;
-          ++rejected_since_accept;
-          ++halvings;
-          dt = 0.5 * step_dt;
-          summary.min_dt = std::min(summary.min_dt, dt);
-          easy_steps = 0;
-          if (options.progress)
-            std::fprintf(stderr, "[ipg] step rejected at t = %.6g s (%s); retrying with dt = %.3g s\n", t,
-                         outcome.failure.c_str(), dt);
-          continue;
         }
+        ++summary.rejected_steps;
+        ++control.rejected_since_accept;
+        ++control.halvings;
+        control.dt = 0.5 * step_dt;
+        summary.min_dt = std::min(summary.min_dt, control.dt);
+        control.easy_steps = 0;
+        if (options.progress)
+          std::fprintf(stderr, "[ipg] step rejected at t = %.6g s (%s); retrying with dt = %.3g s\n", t,
+                       outcome.failure.c_str(), control.dt);
+        continue;
       }
       t += step_dt;
       ++summary.steps;
@@ -259,25 +467,26 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
       record.linear_iterations = outcome.linear_iterations;
       record.unknowns = outcome.unknowns;
       record.backtracks = outcome.line_search_backtracks;
-      record.rejected_before = rejected_since_accept;
+      record.rejected_before = control.rejected_since_accept;
       record.residual_ratio = outcome.residual_ratio;
       record.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - step_start).count();
       summary.records.push_back(record);
       summary.total_newton += outcome.newton_iterations;
       summary.total_linear += outcome.linear_iterations;
       summary.total_unknowns += outcome.unknowns;
-      rejected_since_accept = 0;
+      control.rejected_since_accept = 0;
       if (options.on_step) options.on_step(state, t);
       // Grow a reduced step back after a run of easy steps.
-      if (dt < scene.substep_dt && ++easy_steps >= control.easy_steps_to_grow) {
-        dt = std::min(scene.substep_dt, 2.0 * dt);
-        halvings = std::max(0, halvings - 1);
-        easy_steps = 0;
+      if (control.dt < scene.substep_dt && ++control.easy_steps >= settings.easy_steps_to_grow) {
+        control.dt = std::min(scene.substep_dt, 2.0 * control.dt);
+        control.halvings = std::max(0, control.halvings - 1);
+        control.easy_steps = 0;
       }
       const double now = elapsed();
       if (options.progress && now - last_report >= 2.0) {
         last_report = now;
-        const double eta = t > 0 ? now * (t_final - t) / t : 0.0;
+        const double rate = (t - t_start) / std::max(now - wall_at_start, 1e-9);
+        const double eta = rate > 0 ? (t_final - t) / rate : 0.0;
         std::fprintf(stderr, "[ipg] frame %d/%d  step %d  t = %.4f s  dt = %.3g s  %.1f steps/s  ETA %s\n", frame,
                      scene.frame_num, summary.steps, t, step_dt, summary.steps / std::max(now, 1e-9),
                      format_seconds(eta).c_str());
@@ -285,29 +494,33 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
     }
     if (summary.diverged || summary.timed_out) break;
     if (options.on_frame) options.on_frame(state, frame, t);
-    if (writing) {
-      auto timer = integrator->timers().scope("output");
-      write_state_frame(state, options.out_dir, frame, t, outputs);
-      ++summary.frames_written;
-    }
+    auto timer = integrator->timers().scope("output");
+    stop = !write_frame(frame);
   }
   summary.simulated_time = t;
   summary.wall_seconds = elapsed();
   summary.phase_seconds = integrator->timers().seconds();
-  if (!options.out_dir.empty()) {
-    std::filesystem::create_directories(options.out_dir);
-    write_step_csv(options.out_dir + "/steps.csv", summary.records);
-    write_json_atomically(options.out_dir + "/summary.json", summary_json(scene, summary));
+  if (has_out_dir) {
+    try {
+      write_step_csv(options.out_dir + "/steps.csv", summary.records);
+      write_json_atomically(options.out_dir + "/summary.json", summary_json(scene, summary));
+    } catch (const std::exception& e) {
+      if (!summary.output_failed) {
+        summary.output_failed = true;
+        summary.output_failure = std::string("the run summary could not be written: ") + e.what();
+      }
+    }
   }
   if (options.progress) {
+    const bool stopped = summary.diverged || summary.timed_out || summary.output_failed;
     std::fprintf(stderr, "[ipg] %s after %d steps (%d rejected), t = %.4f s, %.2f s wall\n",
-                 summary.diverged || summary.timed_out ? "STOPPED" : "done", summary.steps, summary.rejected_steps,
-                 t, summary.wall_seconds);
+                 stopped ? "STOPPED" : "done", summary.steps, summary.rejected_steps, t, summary.wall_seconds);
     if (!summary.failure.empty()) std::fprintf(stderr, "[ipg] %s\n", summary.failure.c_str());
+    if (summary.output_failed) std::fprintf(stderr, "[ipg] output: %s\n", summary.output_failure.c_str());
     if (renderer)
       std::fprintf(stderr, "[ipg] rendered %d images in %.2f s\n", summary.frames_written, renderer->seconds());
   }
-  if (renderer && scene.output.compile_video) {
+  if (renderer && scene.output.compile_video && !summary.output_failed) {
     renderer->compile_video(scene.frame_dt);
     if (options.progress) std::fprintf(stderr, "[ipg] video: %s/video.mp4\n", options.out_dir.c_str());
   }

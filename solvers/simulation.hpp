@@ -24,6 +24,9 @@ struct RunOptions {
   std::function<void(const SimulationState&, int frame, double t)> on_frame;
   // Stop (summary.timed_out) once a run has taken this many wall seconds; 0: no limit.
   double wall_limit_seconds = 0;
+  // Continue from the newest intact checkpoint in out_dir (from frame 0 when there is
+  // none); the frames it writes are those of the uninterrupted run.
+  bool resume = false;
 };
 
 struct StepRecord {
@@ -40,6 +43,10 @@ struct RunSummary {
   double base_dt = 0, min_dt = 0, simulated_time = 0, wall_seconds = 0;
   double cfl_dt = 0; // the explicit CFL step estimate of the initial state
   int steps = 0, rejected_steps = 0, frames_written = 0;
+  int resumed_from_frame = -1; // the checkpoint's frame, when the run resumed
+  int checkpoints_written = 0;
+  bool output_failed = false; // an output could not be written (output_failure says why)
+  std::string output_failure;
   bool diverged = false;  // a step failed for good: the run stopped early
   bool timed_out = false; // stopped at RunOptions::wall_limit_seconds
   std::string failure;

@@ -57,6 +57,11 @@ public:
   virtual StepOutcome step(double t, double dt) = 0;
   // The explicit CFL step estimate for the current state.
   virtual double cfl_dt() const = 0;
+  // What the integrator carries from step to step besides the particles (cost models,
+  // running means that steer its choices), for checkpoints: a resumed run restores it
+  // before its first step and then chooses as the uninterrupted run did.
+  virtual std::map<std::string, double> carried_state() const { return {}; }
+  virtual void restore_carried_state(const std::map<std::string, double>&) {}
   PhaseTimers& timers() { return timers_; }
 
 protected:

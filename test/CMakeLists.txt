@@ -55,6 +55,37 @@ set_tests_properties(cli_memory_estimate PROPERTIES
                      PASS_REGULAR_EXPRESSION "scene error: particles: a run of up to 8e\\+06 particles needs about [0-9.]+ GB of memory, but 0.268 GB are available"
                      LABELS cli)
 
+# Runs that survive (issue 13): kill -9 at random moments and while frame and
+# checkpoint files are being written, then --resume; a torn checkpoint skipped; a
+# full disk (a file-size limit) stops the run with a message and no partial file; an
+# output directory that cannot be created is refused before any work.
+add_executable(compare_frames compare_frames.cpp)
+target_link_libraries(compare_frames PRIVATE ipg_core ipg_warnings)
+set(IPG_RESUME_SCENE ${CMAKE_CURRENT_SOURCE_DIR}/data/resume_jelly.json)
+add_test(NAME cli_kill_resume_explicit
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/kill_resume.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
+                 ${CMAKE_CURRENT_BINARY_DIR}/kill_resume_explicit 9)
+set_tests_properties(cli_kill_resume_explicit PROPERTIES PASS_REGULAR_EXPRESSION "all 9 frames identical" LABELS cli)
+add_test(NAME cli_kill_resume_implicit
+         COMMAND ${CMAKE_COMMAND} -E env COMPARE_FRAMES=$<TARGET_FILE:compare_frames> TOLERANCE=1e-9
+                 bash ${CMAKE_CURRENT_SOURCE_DIR}/kill_resume.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
+                 ${CMAKE_CURRENT_BINARY_DIR}/kill_resume_implicit 6 --integrator implicit --dt 0.01)
+set_tests_properties(cli_kill_resume_implicit PROPERTIES PASS_REGULAR_EXPRESSION "all 9 frames within 1e-9" LABELS cli)
+add_test(NAME cli_resume_skips_torn_checkpoint
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/resume_skips_corrupt.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
+                 ${CMAKE_CURRENT_BINARY_DIR}/resume_corrupt)
+set_tests_properties(cli_resume_skips_torn_checkpoint PROPERTIES PASS_REGULAR_EXPRESSION "all 7 frames identical"
+                     LABELS cli)
+add_test(NAME cli_disk_full
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/disk_full.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
+                 ${CMAKE_CURRENT_BINARY_DIR}/disk_full)
+set_tests_properties(cli_disk_full PROPERTIES PASS_REGULAR_EXPRESSION "disk full: stopped with a message" LABELS cli)
+add_test(NAME cli_unwritable_out
+         COMMAND ipg-sim ${IPG_RESUME_SCENE} --out ${CMAKE_CURRENT_SOURCE_DIR}/data/resume_jelly.json/out)
+set_tests_properties(cli_unwritable_out PROPERTIES
+                     PASS_REGULAR_EXPRESSION "error: cannot create output directory .*resume_jelly.json/out.*Not a directory"
+                     LABELS cli)
+
 # The default scene runs end to end and writes its frames.
 add_test(NAME cli_jelly_drop_short COMMAND jelly_drop --frames 3 --quiet --out ${CMAKE_CURRENT_BINARY_DIR}/jelly_short)
 set_tests_properties(cli_jelly_drop_short PROPERTIES PASS_REGULAR_EXPRESSION "ok: [0-9]+ steps, 4 frames" LABELS cli)

@@ -1,4 +1,5 @@
 // Output writers: HDF5 frames + XDMF index, atomic JSON summaries, PNG previews.
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -13,6 +14,7 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include "core/checkpoint.hpp"
 #include "core/frame_writer.hpp"
 #include "core/png_writer.hpp"
 #include "core/splat_preview.hpp"
@@ -366,4 +368,106 @@ TEST(SplatPreview, DrawsParticleAtItsProjectedPosition) {
   EXPECT_LT(pixel(1.5, 0.5, 0), 60);
   EXPECT_EQ(pixel(1.0, 1.0, 0), 255); // empty space is white
   EXPECT_EQ(pixel(1.0, 1.0, 2), 255);
+}
+
+namespace {
+ipg::Checkpoint sample_checkpoint(int frame) {
+  ipg::Checkpoint c;
+  c.frame = frame;
+  c.signature = "scene|explicit|dt 0.001";
+  c.scalars = {{"time", 0.1 * frame}, {"dt", 1e-3}, {"steps", 100.0 * frame}};
+  c.real_arrays["x"] = {0.5, -1.25, 3.0e-300, 7.0};
+  c.real_arrays["empty"] = {};
+  c.integer_arrays["id"] = {3, 0, 2, 1};
+  return c;
+}
+
+void expect_equal(const ipg::Checkpoint& a, const ipg::Checkpoint& b) {
+  EXPECT_EQ(a.frame, b.frame);
+  EXPECT_EQ(a.signature, b.signature);
+  EXPECT_EQ(a.scalars, b.scalars);
+  EXPECT_EQ(a.real_arrays, b.real_arrays);
+  EXPECT_EQ(a.integer_arrays, b.integer_arrays);
+}
+} // namespace
+
+TEST_F(IoTest, CheckpointReadsBackBitForBit) {
+  const ipg::Checkpoint written = sample_checkpoint(3);
+  const std::string path = ipg::write_checkpoint(root_.string(), written);
+  EXPECT_EQ(fs::path(path).filename(), "checkpoint_000003.h5");
+  expect_equal(ipg::read_checkpoint(path), written);
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+}
+
+TEST_F(IoTest, CheckpointFilesAreListedNewestFirstAndTemporariesIgnored) {
+  for (int frame : {1, 12, 4})
+    ipg::write_checkpoint(root_.string(), sample_checkpoint(frame));
+  std::ofstream(root_ / "checkpoints" / "checkpoint_000020.h5.tmp") << "torn";
+  std::ofstream(root_ / "checkpoints" / "notes.txt") << "x";
+  const std::vector<std::string> files = ipg::checkpoint_files(root_.string());
+  ASSERT_EQ(files.size(), 3u);
+  EXPECT_EQ(fs::path(files[0]).filename(), "checkpoint_000012.h5");
+  EXPECT_EQ(fs::path(files[2]).filename(), "checkpoint_000001.h5");
+}
+
+TEST_F(IoTest, TruncatedCheckpointIsRefusedNamingTheFile) {
+  const std::string path = ipg::write_checkpoint(root_.string(), sample_checkpoint(2));
+  fs::resize_file(path, fs::file_size(path) / 2);
+  try {
+    ipg::read_checkpoint(path);
+    FAIL() << "a truncated checkpoint was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+  }
+}
+
+TEST_F(IoTest, CheckpointWithAFlippedValueFailsItsChecksum) {
+  const ipg::Checkpoint written = sample_checkpoint(5);
+  const std::string path = ipg::write_checkpoint(root_.string(), written);
+  // Find the stored 7.0 (little-endian IEEE) and flip one bit of its mantissa: HDF5
+  // still reads the file, only the checksum can tell.
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const double seven = 7.0;
+  const std::string pattern(reinterpret_cast<const char*>(&seven), sizeof seven);
+  const std::size_t at = bytes.find(pattern);
+  ASSERT_NE(at, std::string::npos);
+  bytes[at] ^= 1;
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+  try {
+    ipg::read_checkpoint(path);
+    FAIL() << "a corrupted checkpoint was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("checksum"), std::string::npos) << e.what();
+  }
+  // The checksum covers every name and value: any single change moves it.
+  ipg::Checkpoint changed = written;
+  changed.real_arrays["x"][0] = std::nextafter(0.5, 1.0);
+  EXPECT_NE(ipg::checkpoint_checksum(changed), ipg::checkpoint_checksum(written));
+  changed = written;
+  changed.scalars["dt"] = 2e-3;
+  EXPECT_NE(ipg::checkpoint_checksum(changed), ipg::checkpoint_checksum(written));
+}
+
+TEST_F(IoTest, SameFrameIsTheSameBytes) {
+  const std::vector<double> x = {1, 2, 3}, v = {0, 0, 0}, f = {1, 0, 0, 0, 1, 0, 0, 0, 1}, one = {1};
+  const std::vector<int> material = {0};
+  ipg::FrameData frame;
+  frame.count = 1;
+  frame.x = x.data();
+  frame.v = v.data();
+  frame.F = frame.cov = f.data();
+  frame.mass = frame.volume = one.data();
+  frame.material = material.data();
+  auto bytes_of = [&](const fs::path& dir) {
+    ipg::FrameWriter(dir.string(), false).write(frame);
+    std::ifstream in(dir / "frames" / "frame_000000.h5", std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  const std::string first = bytes_of(root_ / "a");
+  sleep(1); // modification times, were they stored, would now differ
+  EXPECT_EQ(first, bytes_of(root_ / "b"));
 }

@@ -1,0 +1,39 @@
+#pragma once
+// Checkpoints: the complete state a run needs to continue from a frame, one HDF5 file
+// per checkpointed frame (out_dir/checkpoints/checkpoint_NNNNNN.h5). Plain C++ and
+// the serial HDF5 C API, like the frame files.
+//
+// A checkpoint is written under a ".tmp" name, flushed to disk and renamed into place
+// only once complete, and carries a checksum over everything it holds: a torn or
+// corrupted file is recognised on reading (an HDF5 error or a checksum mismatch) and
+// never loaded.
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace ipg {
+
+struct Checkpoint {
+  int frame = 0;                                          // the frame whose end state this is
+  std::string signature;                                  // what run it belongs to; a resume must match it exactly
+  std::map<std::string, double> scalars;                  // time, step control, counters
+  std::map<std::string, std::vector<double>> real_arrays; // particle state, step records
+  std::map<std::string, std::vector<int>> integer_arrays; // particle ids
+};
+
+// Writes out_dir/checkpoints/checkpoint_NNNNNN.h5 (durably, see above) and returns its
+// path. Throws std::runtime_error naming the file on failure; no file is left then.
+std::string write_checkpoint(const std::string& out_dir, const Checkpoint& checkpoint);
+
+// Reads one checkpoint file. Throws std::runtime_error naming the file when it is
+// missing, unreadable, torn, or its checksum does not match its contents.
+Checkpoint read_checkpoint(const std::string& path);
+
+// The checkpoint files in out_dir/checkpoints, newest frame first.
+std::vector<std::string> checkpoint_files(const std::string& out_dir);
+
+// The checksum stored with a checkpoint: FNV-1a (64 bit) over every name and value.
+std::uint64_t checkpoint_checksum(const Checkpoint& checkpoint);
+
+} // namespace ipg
