@@ -50,6 +50,12 @@ bool Grid::end_marking() {
         ++offset;
       },
       count);
+  // Node ids are ints: refuse a block set whose nodes they cannot number (a dense grid
+  // beyond n = 1290, or a body spread over that many blocks) before anything is sized.
+  if (static_cast<long long>(count) * kBlockNodes > INT_MAX)
+    throw std::length_error("grid: " + std::to_string(count) + " active blocks hold " +
+                            std::to_string(static_cast<long long>(count) * kBlockNodes) +
+                            " nodes, more than node indices (32-bit) can number");
   if (count > capacity) {
     slot_block = DeviceView<int*>("grid.slot_block", grown_capacity(count));
     list = slot_block;

@@ -178,9 +178,13 @@ bool classify_dofs(const Grid& grid, const GridFields& fields, ImplicitGrid& ig,
       "ipg::classify_dofs", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int node) {
         const double m = mass(node);
         if (m <= mass_floor) {
+          // No displacement either: a node below the floor still sits in its
+          // particles' stencils (with round-off weights), and a du left from an earlier
+          // step would make this step depend on that history.
           for (int d = 0; d < 3; ++d) {
             dof(node, d) = kInactiveDof;
             slip(node, d) = 0;
+            du(node, d) = 0;
           }
           contact_kind(node) = 0;
           return;

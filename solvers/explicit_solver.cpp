@@ -105,6 +105,14 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     outcome.failure = "explicit step produced non-finite velocities (dt = " + std::to_string(dt) +
                       " s exceeds the stable step; initial CFL estimate " + std::to_string(initial_cfl_dt_) +
                       " s)";
+  } else if (vmax * dt > s.grid.h) {
+    // Explicit MPM needs |v| dt < h (a particle stays within its stencil's reach);
+    // past it the state is exploding even while it is still finite.
+    outcome.converged = false;
+    outcome.failure = "explicit step exploded: the fastest particle (|v| = " + std::to_string(vmax) +
+                      " m/s) moved " + std::to_string(vmax * dt / s.grid.h) +
+                      " cells in one step of dt = " + std::to_string(dt) + " s (initial CFL estimate " +
+                      std::to_string(initial_cfl_dt_) + " s)";
   }
   return outcome;
 }

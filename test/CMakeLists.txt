@@ -59,18 +59,20 @@ set_tests_properties(cli_memory_estimate PROPERTIES
 # checkpoint files are being written, then --resume; a torn checkpoint skipped; a
 # full disk (a file-size limit) stops the run with a message and no partial file; an
 # output directory that cannot be created is refused before any work.
-add_executable(compare_frames compare_frames.cpp)
-target_link_libraries(compare_frames PRIVATE ipg_core ipg_warnings)
 set(IPG_RESUME_SCENE ${CMAKE_CURRENT_SOURCE_DIR}/data/resume_jelly.json)
 add_test(NAME cli_kill_resume_explicit
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/kill_resume.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
                  ${CMAKE_CURRENT_BINARY_DIR}/kill_resume_explicit 9)
 set_tests_properties(cli_kill_resume_explicit PROPERTIES PASS_REGULAR_EXPRESSION "all 9 frames identical" LABELS cli)
 add_test(NAME cli_kill_resume_implicit
-         COMMAND ${CMAKE_COMMAND} -E env COMPARE_FRAMES=$<TARGET_FILE:compare_frames> TOLERANCE=1e-9
-                 bash ${CMAKE_CURRENT_SOURCE_DIR}/kill_resume.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/kill_resume.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
                  ${CMAKE_CURRENT_BINARY_DIR}/kill_resume_implicit 6 --integrator implicit --dt 0.01)
-set_tests_properties(cli_kill_resume_implicit PROPERTIES PASS_REGULAR_EXPRESSION "all 9 frames within 1e-9" LABELS cli)
+set_tests_properties(cli_kill_resume_implicit PROPERTIES PASS_REGULAR_EXPRESSION "all 9 frames identical" LABELS cli)
+add_test(NAME cli_resume_every_frame_implicit
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/resume_every_frame.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
+                 ${CMAKE_CURRENT_BINARY_DIR}/resume_every_frame --integrator implicit --dt 0.01)
+set_tests_properties(cli_resume_every_frame_implicit PROPERTIES PASS_REGULAR_EXPRESSION "identical every time"
+                     LABELS cli)
 add_test(NAME cli_resume_skips_torn_checkpoint
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/resume_skips_corrupt.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
                  ${CMAKE_CURRENT_BINARY_DIR}/resume_corrupt)

@@ -6,10 +6,7 @@
 # repetition is killed a second time during its resume.
 #
 #   kill_resume.sh IPG_SIM SCENE.json WORK_DIR REPETITIONS [ipg-sim flags...]
-#
-# With COMPARE_FRAMES=path/to/compare_frames and TOLERANCE=t in the environment the
-# resumed frames are compared numerically (relative difference <= t) instead of byte
-# for byte (the implicit solver's resumed frames agree to round-off, see README).
+
 set -euo pipefail
 sim=$1 scene=$2 work=$3 repetitions=$4
 shift 4
@@ -46,22 +43,15 @@ random_delay() { # uniform in [0.1, 0.9] x the reference run's time
 }
 
 # Every frame file under its final name in DIR is complete: it equals the
-# reference's (or, compared numerically, reads back whole).
+# reference's.
 check_intact() {
   local dir=$1 f
   for f in "$dir"/frames/frame_*.h5; do
     [ -e "$f" ] || continue
-    if [ -n "${TOLERANCE:-}" ]; then
-      [ "$(stat -c %s "$f")" = "$(stat -c %s "$work/reference/frames/$(basename "$f")")" ] || {
-        echo "FAIL: $f has another size than the uninterrupted run's"
-        exit 1
-      }
-    else
-      cmp -s "$f" "$work/reference/frames/$(basename "$f")" || {
-        echo "FAIL: $f differs from the uninterrupted run's"
-        exit 1
-      }
-    fi
+    cmp -s "$f" "$work/reference/frames/$(basename "$f")" || {
+      echo "FAIL: $f differs from the uninterrupted run's"
+      exit 1
+    }
   done
 }
 
@@ -90,24 +80,16 @@ for ((rep = 1; rep <= repetitions; ++rep)); do
     cat "$dir.log"
     exit 1
   }
-  if [ -n "${TOLERANCE:-}" ]; then
-    "$COMPARE_FRAMES" "$work/reference" "$dir" "$TOLERANCE" >"$dir.compare" || {
-      echo "FAIL: repetition $rep: $(cat "$dir.compare")"
+  for f in "$work"/reference/frames/*.h5; do
+    cmp -s "$f" "$dir/frames/$(basename "$f")" || {
+      echo "FAIL: repetition $rep: $(basename "$f") differs after --resume"
       exit 1
     }
-    echo "repetition $rep: $(cat "$dir.compare")"
-  else
-    for f in "$work"/reference/frames/*.h5; do
-      cmp -s "$f" "$dir/frames/$(basename "$f")" || {
-        echo "FAIL: repetition $rep: $(basename "$f") differs after --resume"
-        exit 1
-      }
-    done
-    cmp -s <(cut -d, -f1-9,11 "$work/reference/steps.csv") <(cut -d, -f1-9,11 "$dir/steps.csv") || {
-      echo "FAIL: repetition $rep: steps.csv differs after --resume"
-      exit 1
-    }
-  fi
+  done
+  cmp -s <(cut -d, -f1-9,11 "$work/reference/steps.csv") <(cut -d, -f1-9,11 "$dir/steps.csv") || {
+    echo "FAIL: repetition $rep: steps.csv differs after --resume"
+    exit 1
+  }
   if find "$dir" -name '*.tmp' | grep -q .; then
     echo "FAIL: repetition $rep left temporary files"
     exit 1
@@ -117,5 +99,4 @@ done
 echo "kill-resume: $repetitions repetitions ($killed_writing_frame killed while writing a frame," \
   "$killed_writing_checkpoint while writing a checkpoint, $killed_random at a random moment," \
   "$killed_twice killed again while resuming, $missed ran out before the kill):" \
-  "all $frames frames $(if [ -n "${TOLERANCE:-}" ]; then echo "within $TOLERANCE of"; else echo "identical to"; fi)" \
-  "the uninterrupted run's"
+  "all $frames frames identical to the uninterrupted run's"

@@ -98,18 +98,49 @@ TEST(Explicit, DivergenceIsReportedNotHidden) {
   bool failed = false;
   std::vector<double> before, after;
   int steps = 0;
+  // Three good small steps first, so that the state to restore is not the initial one.
+  double t = 0;
+  StepOutcome outcome;
   for (; steps < 200 && !failed; ++steps) {
     before = test_support::host_positions(state.particles);
-    failed = !solver.step(steps * 1e-2, 1e-2).converged;
+    const double dt = steps < 3 ? 1e-5 : 1e-2;
+    outcome = solver.step(t, dt);
+    failed = !outcome.converged;
+    t += dt;
   }
   EXPECT_TRUE(failed);
+  EXPECT_NE(outcome.failure.find("explicit step"), std::string::npos) << outcome.failure;
   // The failed step leaves the particles as they were before it: finite, the last good state.
   after = test_support::host_positions(state.particles);
   EXPECT_EQ(after, before) << "after " << steps << " steps";
   auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
   for (std::size_t i = 0; i < v.size(); ++i)
     ASSERT_TRUE(std::isfinite(v.data()[i]));
-  EXPECT_GT(steps, 1); // it blew up after some good steps, not at once
+  EXPECT_GT(steps, 3); // it blew up after the good steps, not at once
+}
+
+TEST(Explicit, ExplodingButFiniteStateFailsTheStep) {
+  // A body that would cross more than a cell in one step: finite, but past what
+  // explicit MPM can represent. The step fails with the reason and keeps the state.
+  SceneDescription scene = test_support::cube_scene(1e4, 1e-3);
+  SimulationState state(scene);
+  const double dt = 1e-3;
+  auto v = Kokkos::create_mirror_view(state.particles.v);
+  auto set_speed = [&](double speed) { // the whole body: APIC would average out one particle
+    for (int p = 0; p < state.particles.count; ++p)
+      v(p, 0) = speed;
+    Kokkos::deep_copy(state.particles.v, v);
+  };
+  set_speed(3.0 * state.grid.h / dt);
+  const std::vector<double> before = test_support::host_positions(state.particles);
+  ExplicitSolver solver(state);
+  const StepOutcome outcome = solver.step(0.0, dt);
+  EXPECT_FALSE(outcome.converged);
+  EXPECT_NE(outcome.failure.find("exploded"), std::string::npos) << outcome.failure;
+  EXPECT_EQ(test_support::host_positions(state.particles), before);
+  // The same body at half a cell per step is a valid step.
+  set_speed(0.5 * state.grid.h / dt);
+  EXPECT_TRUE(solver.step(0.0, dt).converged);
 }
 
 TEST(Explicit, AutoSubstepKeepsStiffBodyStable) {

@@ -7,6 +7,7 @@
 #include "solvers/simulation.hpp"
 #include "test/test_helpers.hpp"
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <filesystem>
 #include <gtest/gtest.h>
@@ -278,4 +279,12 @@ TEST(SparseGridRun, HugeGridWithSmallBodyRunsInBothIntegrators) {
     auto z = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
     EXPECT_LT(z(0, 2), 0.0); // it fell
   }
+}
+
+TEST(SparseGridLimits, BlockSetTooLargeForIntNodeIdsIsRefused) {
+  // n = 1300: 326^3 blocks, 2.2e9 nodes when all are active, past INT_MAX.
+  Grid grid(1300, 2.0);
+  EXPECT_THROW(grid.activate_all(), std::length_error);
+  // n = 1024 dense is 1.1e9 nodes: numbered (nothing but the layout is allocated here).
+  EXPECT_LT(static_cast<long long>(Grid(1024, 2.0).block_count()) * Grid::kBlockNodes, INT_MAX);
 }
