@@ -24,31 +24,6 @@ constexpr const char* kScalars = "scalars";
 constexpr const char* kReals = "real_arrays";
 constexpr const char* kIntegers = "integer_arrays";
 
-class Fnv1a {
-public:
-  void add(const void* data, std::size_t bytes) {
-    const auto* p = static_cast<const unsigned char*>(data);
-    for (std::size_t i = 0; i < bytes; ++i) {
-      hash_ ^= p[i];
-      hash_ *= 0x100000001b3ull;
-    }
-  }
-  void add(const std::string& text) {
-    const std::uint64_t size = text.size();
-    add(&size, sizeof size);
-    add(text.data(), text.size());
-  }
-  template <class T> void add(const std::vector<T>& values) {
-    const std::uint64_t size = values.size();
-    add(&size, sizeof size);
-    add(values.data(), values.size() * sizeof(T));
-  }
-  std::uint64_t value() const { return hash_; }
-
-private:
-  std::uint64_t hash_ = 0xcbf29ce484222325ull;
-};
-
 void write_string_attribute(hid_t object, const std::string& path, const char* name, const std::string& value) {
   Handle type(check_id(H5Tcopy(H5T_C_S1), "copy string type", path), H5Tclose);
   check_status(H5Tset_size(type.get(), std::max<std::size_t>(1, value.size())), "size string type", path);

@@ -7,6 +7,7 @@
 // only once complete, and carries a checksum over everything it holds: a torn or
 // corrupted file is recognised on reading (an HDF5 error or a checksum mismatch) and
 // never loaded.
+#include <cstddef>
 #include <cstdint>
 #include <map>
 #include <string>
@@ -32,6 +33,32 @@ Checkpoint read_checkpoint(const std::string& path);
 
 // The checkpoint files in out_dir/checkpoints, newest frame first.
 std::vector<std::string> checkpoint_files(const std::string& out_dir);
+
+// FNV-1a, 64 bit: the checkpoint checksum, and the run signature's particle hash.
+class Fnv1a {
+public:
+  void add(const void* data, std::size_t bytes) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (std::size_t i = 0; i < bytes; ++i) {
+      hash_ ^= p[i];
+      hash_ *= 0x100000001b3ull;
+    }
+  }
+  void add(const std::string& text) {
+    const std::uint64_t size = text.size();
+    add(&size, sizeof size);
+    add(text.data(), text.size());
+  }
+  template <class T> void add(const std::vector<T>& values) {
+    const std::uint64_t size = values.size();
+    add(&size, sizeof size);
+    add(values.data(), values.size() * sizeof(T));
+  }
+  std::uint64_t value() const { return hash_; }
+
+private:
+  std::uint64_t hash_ = 0xcbf29ce484222325ull;
+};
 
 // The checksum stored with a checkpoint: FNV-1a (64 bit) over every name and value.
 std::uint64_t checkpoint_checksum(const Checkpoint& checkpoint);

@@ -362,9 +362,16 @@ public:
 
   std::string name() const override { return "implicit"; }
   double cfl_dt() const override { return state_.cfl_dt(); }
-  std::map<std::string, double> carried_state() const override { return linear_->carried_state(); }
+  std::map<std::string, double> carried_state() const override {
+    std::map<std::string, double> state = linear_->carried_state();
+    state["acceleration_initialised"] = problem_.acceleration_initialised() ? 1.0 : 0.0;
+    return state;
+  }
   void restore_carried_state(const std::map<std::string, double>& state) override {
     linear_->restore_carried_state(state);
+    const auto it = state.find("acceleration_initialised");
+    if (it == state.end()) throw std::runtime_error("checkpoint lacks the implicit solver's acceleration state");
+    problem_.set_acceleration_initialised(it->second != 0.0);
   }
 
   StepOutcome step(double t, double dt) override {

@@ -55,6 +55,11 @@ public:
   // G2P with the converged increment (recomputes F_trial at x first).
   void commit(const ConstFreeVector& x);
 
+  // With carried accelerations: whether a^0 has been computed (checkpointed, so that
+  // a resumed run keeps the carried a instead of starting Newmark afresh).
+  bool acceleration_initialised() const { return acceleration_initialised_; }
+  void set_acceleration_initialised(bool done) { acceleration_initialised_ = done; }
+
 private:
   SimulationState& state_;
   PhaseTimers& timers_;

@@ -37,24 +37,10 @@ std::vector<int> host_ids(const Particles& p) {
   return std::vector<int>(id.data(), id.data() + id.size());
 }
 
-class Hash {
-public:
-  void add(const void* data, std::size_t bytes) {
-    const auto* b = static_cast<const unsigned char*>(data);
-    for (std::size_t i = 0; i < bytes; ++i) {
-      hash_ ^= b[i];
-      hash_ *= 0x100000001b3ull;
-    }
-  }
-  template <class View> void add_view(const View& view) {
-    const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
-    add(host.data(), host.size() * sizeof(typename View::value_type));
-  }
-  unsigned long long value() const { return hash_; }
-
-private:
-  unsigned long long hash_ = 0xcbf29ce484222325ull;
-};
+template <class View> void add_view(Fnv1a& hash, const View& view) {
+  const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
+  hash.add(host.data(), host.size() * sizeof(typename View::value_type));
+}
 
 } // namespace
 
@@ -73,18 +59,17 @@ void restore_particle_state(const Checkpoint& c, SimulationState& state) {
 
 std::string run_signature(const SimulationState& state, const std::string& integrator) {
   const Particles& p = state.particles;
-  Hash hash;
-  hash.add_view(p.mass);
-  hash.add_view(p.x);
-  hash.add_view(p.mu);
-  hash.add_view(p.lambda);
-  hash.add_view(p.material);
-  hash.add_view(p.id);
+  Fnv1a hash;
+  for (const auto& view : {p.mass, p.mu, p.lambda})
+    add_view(hash, view);
+  add_view(hash, p.x);
+  add_view(hash, p.material);
+  add_view(hash, p.id);
   const SceneDescription& s = state.scene;
   char text[512];
   std::snprintf(text, sizeof text, "%s|%s|dt %.17g|frame_dt %.17g|n_grid %d|grid_lim %.17g|particles %d|%016llx",
                 s.name.c_str(), integrator.c_str(), s.substep_dt, s.frame_dt, s.n_grid, s.grid_lim, p.count,
-                hash.value());
+                static_cast<unsigned long long>(hash.value()));
   return text;
 }
 

@@ -73,6 +73,12 @@ add_test(NAME cli_resume_every_frame_implicit
                  ${CMAKE_CURRENT_BINARY_DIR}/resume_every_frame --integrator implicit --dt 0.01)
 set_tests_properties(cli_resume_every_frame_implicit PROPERTIES PASS_REGULAR_EXPRESSION "identical every time"
                      LABELS cli)
+# The carried acceleration (a on the particles, and whether a^0 was computed) too.
+add_test(NAME cli_resume_every_frame_carried_acceleration
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/resume_every_frame.sh $<TARGET_FILE:ipg-sim>
+                 ${CMAKE_CURRENT_SOURCE_DIR}/data/resume_jelly_carried.json ${CMAKE_CURRENT_BINARY_DIR}/resume_carried)
+set_tests_properties(cli_resume_every_frame_carried_acceleration PROPERTIES
+                     PASS_REGULAR_EXPRESSION "identical every time" LABELS cli)
 add_test(NAME cli_resume_skips_torn_checkpoint
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/resume_skips_corrupt.sh $<TARGET_FILE:ipg-sim> ${IPG_RESUME_SCENE}
                  ${CMAKE_CURRENT_BINARY_DIR}/resume_corrupt)
