@@ -52,26 +52,6 @@ std::string read_string_attribute(hid_t object, const std::string& path, const c
   return value;
 }
 
-template <class Scalar>
-void write_scalar_attribute(hid_t object, const std::string& path, const char* name, hid_t file_type,
-                            hid_t memory_type, Scalar value) {
-  Handle space(check_id(H5Screate(H5S_SCALAR), "create dataspace", path), H5Sclose);
-  Handle attribute(check_id(H5Acreate2(object, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT),
-                            std::string("create attribute '") + name + "'", path),
-                   H5Aclose);
-  check_status(H5Awrite(attribute.get(), memory_type, &value), std::string("write attribute '") + name + "'",
-               path);
-}
-
-template <class Scalar>
-Scalar read_scalar_attribute(hid_t object, const std::string& path, const char* name, hid_t memory_type) {
-  Handle attribute(
-      check_id(H5Aopen(object, name, H5P_DEFAULT), std::string("open attribute '") + name + "'", path), H5Aclose);
-  Scalar value{};
-  check_status(H5Aread(attribute.get(), memory_type, &value), std::string("read attribute '") + name + "'", path);
-  return value;
-}
-
 Handle create_group(hid_t file, const std::string& path, const char* name) {
   return Handle(check_id(H5Gcreate2(file, name, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                          std::string("create group '") + name + "'", path),
@@ -106,13 +86,13 @@ std::vector<T> read_vector(hid_t group, const std::string& path, const std::stri
 }
 
 void fill_file(hid_t file, const std::string& path, const Checkpoint& c) {
-  write_scalar_attribute(file, path, "frame", H5T_STD_I32LE, H5T_NATIVE_INT, c.frame);
+  hdf5::write_scalar_attribute(file, path, "frame", H5T_STD_I32LE, H5T_NATIVE_INT, c.frame);
   write_string_attribute(file, path, "signature", c.signature);
-  write_scalar_attribute(file, path, "checksum", H5T_STD_U64LE, H5T_NATIVE_UINT64, checkpoint_checksum(c));
+  hdf5::write_scalar_attribute(file, path, "checksum", H5T_STD_U64LE, H5T_NATIVE_UINT64, checkpoint_checksum(c));
   {
     Handle group = create_group(file, path, kScalars);
     for (const auto& [name, value] : c.scalars)
-      write_scalar_attribute(group.get(), path, name.c_str(), H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, value);
+      hdf5::write_scalar_attribute(group.get(), path, name.c_str(), H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, value);
     check_status(group.close(), "close group", path);
   }
   {
@@ -159,10 +139,7 @@ std::uint64_t checkpoint_checksum(const Checkpoint& c) {
 
 std::string write_checkpoint(const std::string& out_dir, const Checkpoint& checkpoint) {
   if (checkpoint.frame < 0) throw std::invalid_argument("checkpoint: frame must be >= 0");
-  const fs::path dir = fs::path(out_dir) / "checkpoints";
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw std::runtime_error("cannot create directory '" + dir.string() + "': " + ec.message());
+  const fs::path dir = fs::path(out_dir) / "checkpoints"; // created by write_file_atomically
   char name[40];
   std::snprintf(name, sizeof name, "checkpoint_%06d.h5", checkpoint.frame);
   const std::string path = (dir / name).string();
@@ -179,9 +156,9 @@ Checkpoint read_checkpoint(const std::string& path) {
   hdf5::SilenceErrorPrinting silence;
   Handle file(check_id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "open file", path), H5Fclose);
   Checkpoint c;
-  c.frame = read_scalar_attribute<int>(file.get(), path, "frame", H5T_NATIVE_INT);
+  c.frame = hdf5::read_scalar_attribute<int>(file.get(), path, "frame", H5T_NATIVE_INT);
   c.signature = read_string_attribute(file.get(), path, "signature");
-  const auto stored = read_scalar_attribute<std::uint64_t>(file.get(), path, "checksum", H5T_NATIVE_UINT64);
+  const auto stored = hdf5::read_scalar_attribute<std::uint64_t>(file.get(), path, "checksum", H5T_NATIVE_UINT64);
   {
     Handle group(check_id(H5Gopen2(file.get(), kScalars, H5P_DEFAULT), "open group 'scalars'", path), H5Gclose);
     std::vector<std::string> names;
@@ -189,7 +166,7 @@ Checkpoint read_checkpoint(const std::string& path) {
     check_status(H5Aiterate2(group.get(), H5_INDEX_NAME, H5_ITER_INC, &index, collect_attribute_name, &names),
                  "list scalars", path);
     for (const std::string& name : names)
-      c.scalars[name] = read_scalar_attribute<double>(group.get(), path, name.c_str(), H5T_NATIVE_DOUBLE);
+      c.scalars[name] = hdf5::read_scalar_attribute<double>(group.get(), path, name.c_str(), H5T_NATIVE_DOUBLE);
   }
   {
     Handle group(check_id(H5Gopen2(file.get(), kReals, H5P_DEFAULT), "open group 'real_arrays'", path), H5Gclose);

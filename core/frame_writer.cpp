@@ -26,20 +26,10 @@ using hdf5::Handle;
 using hdf5::quoted;
 using hdf5::write_dataset;
 
-void write_time_attribute(hid_t file, const std::string& file_path, double time) {
-  const std::string attribute = "attribute 'time'";
-  Handle space(check_id(H5Screate(H5S_SCALAR), "create dataspace for " + attribute, file_path), H5Sclose);
-  Handle handle(check_id(H5Acreate2(file, "time", H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT),
-                         "create " + attribute, file_path),
-                H5Aclose);
-  check_status(H5Awrite(handle.get(), H5T_NATIVE_DOUBLE, &time), "write " + attribute, file_path);
-  check_status(handle.close(), "close " + attribute, file_path);
-}
-
 std::string frame_image(const std::string& file_path, const FrameData& frame) {
   return hdf5::file_image(file_path, [&](hid_t file) {
     const hsize_t n = frame.count;
-    write_time_attribute(file, file_path, frame.time);
+    hdf5::write_scalar_attribute(file, file_path, "time", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, frame.time);
     // Explicit little-endian file types keep files identical across hosts.
     write_dataset(file, file_path, "x", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3}, frame.x);
     write_dataset(file, file_path, "v", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3}, frame.v);
@@ -163,13 +153,6 @@ void FrameWriter::rewrite_xdmf() const {
 
 namespace {
 
-double read_time_attribute(hid_t file, const std::string& file_path) {
-  Handle attribute(check_id(H5Aopen(file, "time", H5P_DEFAULT), "open attribute 'time'", file_path), H5Aclose);
-  double time = 0.0;
-  check_status(H5Aread(attribute.get(), H5T_NATIVE_DOUBLE, &time), "read attribute 'time'", file_path);
-  return time;
-}
-
 // Particle count, taken from x's leading dimension; every other dataset must agree.
 hsize_t particle_count(hid_t file, const std::string& file_path) {
   Handle dataset(check_id(H5Dopen2(file, "x", H5P_DEFAULT), "open dataset 'x'", file_path), H5Dclose);
@@ -189,8 +172,9 @@ void FrameWriter::adopt_existing(int last_index) {
     std::error_code ec;
     if (!fs::exists(path, ec)) continue;
     Handle file(check_id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "open file", path), H5Fclose);
-    frames_[index] = FrameRecord{file_name, read_time_attribute(file.get(), path),
-                                 static_cast<std::size_t>(particle_count(file.get(), path))};
+    frames_[index] =
+        FrameRecord{file_name, hdf5::read_scalar_attribute<double>(file.get(), path, "time", H5T_NATIVE_DOUBLE),
+                    static_cast<std::size_t>(particle_count(file.get(), path))};
   }
   files_.clear();
   for (const auto& [index, record] : frames_)
@@ -201,7 +185,7 @@ FrameRead read_frame(const std::string& path) {
   hdf5::SilenceErrorPrinting silence;
   Handle file(check_id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "open file", path), H5Fclose);
   FrameRead frame;
-  frame.time = read_time_attribute(file.get(), path);
+  frame.time = hdf5::read_scalar_attribute<double>(file.get(), path, "time", H5T_NATIVE_DOUBLE);
   const hsize_t n = particle_count(file.get(), path);
   frame.x = hdf5::read_dataset<double>(file.get(), path, "x", H5T_NATIVE_DOUBLE, {n, 3});
   frame.v = hdf5::read_dataset<double>(file.get(), path, "v", H5T_NATIVE_DOUBLE, {n, 3});

@@ -69,6 +69,27 @@ template <typename T>
 std::vector<T> read_dataset(hid_t file, const std::string& file_path, const char* name, hid_t memory_type,
                             const std::vector<hsize_t>& expected_dims);
 
+// A scalar attribute `name` on a file, group or dataset.
+template <typename T>
+void write_scalar_attribute(hid_t object, const std::string& file_path, const char* name, hid_t file_type,
+                            hid_t memory_type, T value) {
+  const std::string attribute = std::string("attribute '") + name + "'";
+  Handle space(check_id(H5Screate(H5S_SCALAR), "create dataspace for " + attribute, file_path), H5Sclose);
+  Handle handle(check_id(H5Acreate2(object, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                         "create " + attribute, file_path),
+                H5Aclose);
+  check_status(H5Awrite(handle.get(), memory_type, &value), "write " + attribute, file_path);
+  check_status(handle.close(), "close " + attribute, file_path);
+}
+template <typename T>
+T read_scalar_attribute(hid_t object, const std::string& file_path, const char* name, hid_t memory_type) {
+  const std::string attribute = std::string("attribute '") + name + "'";
+  Handle handle(check_id(H5Aopen(object, name, H5P_DEFAULT), "open " + attribute, file_path), H5Aclose);
+  T value{};
+  check_status(H5Aread(handle.get(), memory_type, &value), "read " + attribute, file_path);
+  return value;
+}
+
 std::string quoted(const std::string& name);
 std::string shape_text(const std::vector<hsize_t>& dims);
 

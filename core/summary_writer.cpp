@@ -34,8 +34,8 @@ bool sync_path(const fs::path& path, bool directory) {
   return ok;
 }
 
-} // namespace
-
+// Moves a fully written temporary into place durably: fsync, rename, fsync of the
+// directory; on failure the temporary is removed.
 void commit_file(const std::string& tmp_path, const std::string& final_path) {
   if (!sync_path(tmp_path, false)) {
     const std::string reason = std::strerror(errno);
@@ -53,6 +53,8 @@ void commit_file(const std::string& tmp_path, const std::string& final_path) {
   const fs::path parent = fs::path(final_path).has_parent_path() ? fs::path(final_path).parent_path() : ".";
   sync_path(parent, true);
 }
+
+} // namespace
 
 void write_file_atomically(const std::string& path, const std::string& contents) {
   const fs::path target(path);

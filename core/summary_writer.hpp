@@ -1,17 +1,14 @@
 #pragma once
 // Small whole-file outputs (run summaries, XDMF indexes, PNGs) written so that a crash
 // mid-write never leaves a truncated file under the final name: contents go to
-// `path + ".tmp"` first and are renamed into place only once fully written.
+// `path + ".tmp"` first, flushed to disk (fsync) and renamed into place only once
+// fully written; the directory is flushed after the rename, so the file survives a
+// power loss.
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 namespace ipg {
-
-// Moves a fully written temporary into place so that it survives a power loss: the
-// file is flushed to disk (fsync) before the rename, the directory after it. Throws
-// std::runtime_error naming the file on failure and removes the temporary then.
-void commit_file(const std::string& tmp_path, const std::string& final_path);
 
 // Writes `contents` (any bytes) to `path` via a temporary file and rename. Creates the
 // parent directory if missing. Throws std::runtime_error naming the file on failure;
