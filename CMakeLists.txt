@@ -68,14 +68,14 @@ target_include_directories(ipg_core SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(ipg_core PUBLIC ipg_trilinos ${HDF5_C_LIBRARIES} nlohmann_json::nlohmann_json
                       ZLIB::ZLIB PRIVATE ipg_warnings)
 
-add_library(ipg_kernels kernels/transfers.cpp kernels/implicit_kernels.cpp kernels/grid_hierarchy.cpp
+add_library(ipg_kernels kernels/transfers.cpp kernels/implicit_kernels.cpp kernels/grid_hierarchy.cpp kernels/particle_exchange.cpp
   kernels/particle_filling.cpp kernels/splat_renderer.cpp)
 target_link_libraries(ipg_kernels PUBLIC ipg_core PRIVATE ipg_warnings)
 
 add_library(ipg_solvers
   solvers/boundary_runtime.cpp solvers/simulation_state.cpp solvers/explicit_solver.cpp
   solvers/simulation.cpp solvers/integrator_factory.cpp solvers/newmark_problem.cpp solvers/model_input.cpp
-  solvers/frame_renderer.cpp solvers/parameter_file.cpp solvers/state_checkpoint.cpp
+  solvers/frame_renderer.cpp solvers/parameter_file.cpp solvers/state_checkpoint.cpp solvers/domain_decomposition.cpp
   # The translation units that compile Tpetra/Belos/Ifpack2/MueLu/NOX templates:
   solvers/implicit_linear_solver.cpp solvers/multigrid_preconditioner.cpp solvers/implicit_solver.cpp)
 target_link_libraries(ipg_solvers PUBLIC ipg_kernels PRIVATE ipg_warnings)

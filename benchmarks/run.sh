@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The benchmark harness. One command per experiment, or all of them:
-#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|spectrum|model|scaling|render|report]...
+#   benchmarks/run.sh [all|reference|stability|pareto|stiffness|multigrid|density|spectrum|model|scaling|mpi|render|report]...
 # Results (CSV), the markdown summary and PNG plots go to benchmarks/results (or
 # $IPG_BENCH_OUT). QUICK=1 runs every experiment at a token size (a smoke test).
 # Runs use $THREADS OpenMP threads (default 2); TIMEOUT caps each stability run [s].
@@ -193,6 +193,39 @@ scaling() {
   mv "$stream.tmp" "$stream"
 }
 
+mpi() {
+  # Strong scaling over MPI ranks x threads on the explicit 1e6-particle cube (the
+  # scaling benchmark's), interleaved, medians. Ranks are bound one per core (with
+  # --bind-to none every rank's OpenMP would pin its thread to the first core); one
+  # rank runs without mpiexec, as a user would.
+  log "mpi: ranks x threads, explicit, 1e6 particles (median of $REPEATS)"
+  local n=1e6 steps=4 repeats="$REPEATS"
+  quick && n=1e5 && steps=10 && repeats=1
+  mkdir -p "$OUT/mpi"
+  local csv="$OUT/mpi/mpi_scaling.csv" raw="$OUT/mpi/raw.csv"
+  : >"$raw"
+  for _ in $(seq "$repeats"); do
+    for config in "1 1" "1 2" "2 1"; do
+      read -r ranks threads <<<"$config"
+      if ((ranks == 1)); then
+        "$BIN/scaling" "$n" "$steps" --mpi --kokkos-threads="$threads" >>"$raw"
+      else
+        OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+          mpiexec --bind-to core --map-by core -np "$ranks" "$BIN/scaling" "$n" "$steps" --mpi \
+          --kokkos-threads="$threads" >>"$raw"
+      fi
+    done
+  done
+  echo "integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres,n_grid,grid,active_nodes,peak_rss_mb,ranks,migrated_particles_per_step,communicated_bytes_per_step" >"$csv.tmp"
+  # The median row by seconds per step of each (ranks, threads).
+  for config in "1 1" "1 2" "2 1"; do
+    read -r ranks threads <<<"$config"
+    awk -F, -v r="$ranks" -v t="$threads" '$14 == r && $3 == t' "$raw" | sort -t, -k6 -g |
+      awk -v k="$repeats" 'NR == int((k + 1) / 2)' | tee -a "$csv.tmp"
+  done
+  mv "$csv.tmp" "$csv"
+}
+
 model() {
   # 3DGS models: PLY load/save and particle_filling throughput (1e6 Gaussians), and the
   # ficus scene file unchanged on a generated >= 1e5-Gaussian plant, explicit against
@@ -242,9 +275,9 @@ report() {
 [[ $# -eq 0 ]] && set -- all
 for experiment in "$@"; do
   case "$experiment" in
-  all) reference && stability && pareto && stiffness && multigrid && density && spectrum && model && scaling && render && report ;;
-  reference | stability | pareto | stiffness | multigrid | density | spectrum | model | scaling | render | report) "$experiment" ;;
-  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density spectrum model scaling render report)" >&2
+  all) reference && stability && pareto && stiffness && multigrid && density && spectrum && model && scaling && mpi && render && report ;;
+  reference | stability | pareto | stiffness | multigrid | density | spectrum | model | scaling | mpi | render | report) "$experiment" ;;
+  *) echo "unknown experiment '$experiment' (all reference stability pareto stiffness multigrid density spectrum model scaling mpi render report)" >&2
     exit 2 ;;
   esac
 done

@@ -8,7 +8,10 @@
 // particle_steps_per_second particle-products per second).
 //   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic|scatter_view]
 //           [--n-grid N] [--grid sparse|dense] [--kernel residual|jacobian_product|assembly]
-//           [--order sorted|filled|shuffled|shuffled_sorted] --kokkos-threads=T
+//           [--order sorted|filled|shuffled|shuffled_sorted] [--mpi] --kokkos-threads=T
+// Under mpiexec the run is spread over the ranks (explicit only) and rank 0 prints the
+// row for all of them (particles and active nodes summed, peak memory summed); --mpi
+// appends the columns ranks,migrated_particles_per_step,communicated_bytes_per_step.
 // --n-grid keeps the cell size and the body and enlarges the domain around them;
 // --order: sorted (the default: grid-block order), filled (the filling's order, not
 // sorted), shuffled (random, as a 3DGS model's may be, not sorted), shuffled_sorted
@@ -145,7 +148,7 @@ int main(int argc, char** argv) {
       rest.push_back(argv[i]);
   const bench::Flags flags(
       static_cast<int>(rest.size()), rest.data(),
-      {"integrator", "dt", "scatter", "n-grid", "grid", "kernel", "order"},
+      {"integrator", "dt", "scatter", "n-grid", "grid", "kernel", "order", "mpi"},
       "PARTICLES [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter "
       "coloured|atomic|scatter_view] [--n-grid N] [--grid sparse|dense] [--kernel "
       "residual|jacobian_product|assembly] [--order sorted|filled|shuffled|shuffled_sorted] [--kokkos-threads=T]");
@@ -182,16 +185,34 @@ int main(int argc, char** argv) {
     std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
     const double dt = scene.substep_dt;
     integrator->step(0.0, dt); // warm-up: first touch of the grid, solver set-up
+    const DomainDecomposition::Traffic traffic_before =
+        state.domain ? state.domain->traffic() : DomainDecomposition::Traffic{};
+    auto over_ranks = [&](double local) { return state.domain ? state.domain->sum(local) : local; };
     auto print_row = [&](const std::string& name, double seconds_per_step, long long newton, long long gmres) {
-      std::printf("%s,%d,%d,%d,%g,%.6e,%.6e,%lld,%lld,%d,%s,%d,%.1f\n", name.c_str(), state.particles.count,
-                  ExecSpace::concurrency(), steps, dt, seconds_per_step, state.particles.count / seconds_per_step,
-                  newton, gmres, scene.n_grid, grid.c_str(), state.grid.node_count(), peak_rss_mb());
+      const double particles = static_cast<double>(state.global_particle_count);
+      const double nodes = over_ranks(state.grid.node_count()), memory = over_ranks(peak_rss_mb());
+      double migrated = 0, bytes = 0;
+      if (state.domain) {
+        const DomainDecomposition::Traffic t = state.domain->traffic();
+        migrated =
+            over_ranks(static_cast<double>(t.migrated_particles - traffic_before.migrated_particles)) / steps;
+        bytes = over_ranks(static_cast<double>(t.migration_bytes - traffic_before.migration_bytes +
+                                               t.shared_node_bytes - traffic_before.shared_node_bytes)) /
+                steps;
+      }
+      if (!state.is_root()) return;
+      std::printf("%s,%.0f,%d,%d,%g,%.6e,%.6e,%lld,%lld,%d,%s,%.0f,%.1f", name.c_str(), particles,
+                  ExecSpace::concurrency(), steps, dt, seconds_per_step, particles / seconds_per_step, newton,
+                  gmres, scene.n_grid, grid.c_str(), nodes, memory);
+      if (flags.has("mpi")) std::printf(",%d,%.1f,%.0f", state.domain ? state.domain->size() : 1, migrated, bytes);
+      std::printf("\n");
     };
     if (!kernel.empty()) {
       print_row(kernel, time_kernel(state, kernel, steps, dt), 0, 0);
       return 0;
     }
     long long newton = 0, gmres = 0;
+    if (state.domain) MPI_Barrier(state.domain->comm());
     const auto start = std::chrono::steady_clock::now();
     for (int n = 1; n <= steps; ++n) {
       const StepOutcome outcome = integrator->step(n * dt, dt);
@@ -203,6 +224,7 @@ int main(int argc, char** argv) {
       gmres += outcome.linear_iterations;
     }
     Kokkos::fence();
+    if (state.domain) MPI_Barrier(state.domain->comm());
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     print_row(integrator->name(), seconds / steps, newton, gmres);
     if (std::getenv("IPG_SCALING_PHASES")) // per-step phase times, to stderr

@@ -11,6 +11,7 @@ void Particles::allocate(int n, int n_colour) {
   C = decltype(C)("particles.C", n);
   F = decltype(F)("particles.F", n);
   plastic = decltype(plastic)();
+  has_plastic_state = false;
   volume0 = decltype(volume0)("particles.volume0", n);
   mass = decltype(mass)("particles.mass", n);
   mu = decltype(mu)("particles.mu", n);
@@ -30,12 +31,19 @@ void Particles::allocate(int n, int n_colour) {
 
 void Particles::allocate_plastic_state() {
   plastic = decltype(plastic)("particles.plastic", count);
+  has_plastic_state = true;
 }
 
 namespace {
-template <class View> void permute_view(View& view, const DeviceView<int*>& order) {
-  if (view.extent(0) == 0) return; // not allocated (plastic state of an elastic scene)
-  View out(view.label(), view.layout());
+template <class View> void permute_view(View& view, const DeviceView<int*>& order, int count) {
+  if (view.extent(0) != static_cast<std::size_t>(count))
+    return; // not allocated (an elastic scene's plastic state)
+  const auto alloc = Kokkos::view_alloc(Kokkos::WithoutInitializing, view.label());
+  View out;
+  if constexpr (View::rank_dynamic == 2)
+    out = View(alloc, order.extent(0), view.extent(1));
+  else
+    out = View(alloc, order.extent(0));
   auto in = view;
   Kokkos::parallel_for(
       "ipg::permute_particles", Kokkos::RangePolicy<ExecSpace>(0, order.extent(0)), KOKKOS_LAMBDA(const int q) {
@@ -56,24 +64,8 @@ template <class View> void permute_view(View& view, const DeviceView<int*>& orde
 } // namespace
 
 void Particles::permute(const DeviceView<int*>& order) {
-  permute_view(x, order);
-  permute_view(v, order);
-  permute_view(a, order);
-  permute_view(C, order);
-  permute_view(F, order);
-  permute_view(plastic, order);
-  permute_view(volume0, order);
-  permute_view(mass, order);
-  permute_view(mu, order);
-  permute_view(lambda, order);
-  permute_view(material, order);
-  permute_view(cov0, order);
-  permute_view(opacity, order);
-  permute_view(colour, order);
-  permute_view(external_force, order);
-  permute_view(prescribed, order);
-  permute_view(prescribed_velocity, order);
-  permute_view(id, order);
+  for_each_particle_array([&](const char*, auto& view) { permute_view(view, order, count); }, *this);
+  count = static_cast<int>(order.extent(0));
 }
 
 } // namespace ipg

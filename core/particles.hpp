@@ -17,6 +17,7 @@ struct Particles {
   DeviceView<double* [3][3]> F;   // elastic deformation gradient
   // Plastic state (kernels/plasticity.hpp); allocated only when a material has a return map.
   DeviceView<double*> plastic;
+  bool has_plastic_state = false; // plastic is allocated (it may have no rows on a rank)
   DeviceView<double*> volume0, mass;
   DeviceView<double*> mu, lambda; // Lame parameters (regions may override per particle)
   DeviceView<int*> material;
@@ -33,9 +34,34 @@ struct Particles {
 
   void allocate(int n, int n_colour = 3);
   void allocate_plastic_state(); // zeroed
-  // Reorders every per-particle array (id too): particle q becomes the old particle order(q).
+  // Reorders every per-particle array (id too): particle q becomes the old particle
+  // order(q); order may pick a subset (count becomes order's length).
   void permute(const DeviceView<int*>& order);
 };
+
+// Calls visit(name, a.f, b.f, ...) for every per-particle array f of the given particle
+// sets, so that code moving whole particles (permutation, migration, gathering) cannot
+// miss one. "plastic" exists only where has_plastic_state.
+template <class Visit, class... Sets> void for_each_particle_array(const Visit& visit, Sets&... sets) {
+  visit("x", sets.x...);
+  visit("v", sets.v...);
+  visit("a", sets.a...);
+  visit("C", sets.C...);
+  visit("F", sets.F...);
+  visit("plastic", sets.plastic...);
+  visit("volume0", sets.volume0...);
+  visit("mass", sets.mass...);
+  visit("mu", sets.mu...);
+  visit("lambda", sets.lambda...);
+  visit("material", sets.material...);
+  visit("cov0", sets.cov0...);
+  visit("opacity", sets.opacity...);
+  visit("colour", sets.colour...);
+  visit("external_force", sets.external_force...);
+  visit("prescribed", sets.prescribed...);
+  visit("prescribed_velocity", sets.prescribed_velocity...);
+  visit("id", sets.id...);
+}
 
 // Particles [begin, end) share one material (particles are built material by
 // material), so kernels are dispatched once per material, outside the particle loop.

@@ -158,8 +158,14 @@ int run_driver(SceneDescription scene, const DriverArguments& args) {
   // A file-size limit (ulimit -f) then fails the write with EFBIG, which the run
   // reports like a full disk, instead of killing the process mid-file.
   std::signal(SIGXFSZ, SIG_IGN);
+  // Under mpirun every rank runs this; rank 0 speaks (errors reach every rank alike).
+  const bool speaks = Tpetra::getDefaultComm()->getRank() == 0;
+  if (!speaks) std::freopen("/dev/null", "w", stdout);
+  auto report = [&](const char* kind, const char* what) {
+    if (speaks) std::fprintf(stderr, "%s%s\n", kind, what);
+  };
   for (const std::string& warning : args.warnings)
-    std::fprintf(stderr, "warning: %s\n", warning.c_str());
+    report("warning: ", warning.c_str());
   try {
     apply_overrides(scene, args);
     RunOptions options;
@@ -167,7 +173,7 @@ int run_driver(SceneDescription scene, const DriverArguments& args) {
     options.progress = !args.quiet;
     options.resume = args.resume;
     const RunSummary summary = run_simulation(scene, options);
-    if (summary.output_failed) std::fprintf(stderr, "error: %s\n", summary.output_failure.c_str());
+    if (summary.output_failed) report("error: ", summary.output_failure.c_str());
     if (summary.resumed_from_frame >= 0) std::printf("resumed from frame %d\n", summary.resumed_from_frame);
     std::printf("%s: %d steps, %d frames in %s (summary.json, steps.csv%s%s%s)\n",
                 summary.diverged || summary.output_failed ? "FAILED" : "ok", summary.steps, summary.frames_written,
@@ -177,13 +183,13 @@ int run_driver(SceneDescription scene, const DriverArguments& args) {
                                         : "");
     return summary.diverged || summary.output_failed ? 1 : 0;
   } catch (const SceneError& e) {
-    std::fprintf(stderr, "scene error: %s\n", e.what());
+    report("scene error: ", e.what());
     return 2;
   } catch (const PlyError& e) {
-    std::fprintf(stderr, "model error: %s\n", e.what());
+    report("model error: ", e.what());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
+    report("error: ", e.what());
     return 1;
   }
 }

@@ -6,7 +6,7 @@
 namespace ipg {
 namespace {
 
-DeviceView<int*> select_in_box(const Particles& particles, const BoundaryCondition& bc, bool all) {
+std::vector<int> select_in_box(const Particles& particles, const BoundaryCondition& bc, bool all) {
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
   std::vector<int> chosen;
   for (int p = 0; p < particles.count; ++p) {
@@ -15,16 +15,11 @@ DeviceView<int*> select_in_box(const Particles& particles, const BoundaryConditi
       inside = inside && std::abs(x(p, d) - bc.point[d]) <= bc.size[d];
     if (inside) chosen.push_back(p);
   }
-  DeviceView<int*> list("boundary.selection", chosen.size());
-  auto host = Kokkos::create_mirror_view(list);
-  for (std::size_t i = 0; i < chosen.size(); ++i)
-    host(i) = chosen[i];
-  Kokkos::deep_copy(list, host);
-  return list;
+  return chosen;
 }
 
-DeviceView<int*> to_device(const std::vector<int>& values, const std::string& label) {
-  DeviceView<int*> list(label, values.size());
+template <class T> DeviceView<T*> to_device(const std::vector<T>& values, const std::string& label) {
+  DeviceView<T*> list(label, values.size());
   auto host = Kokkos::create_mirror_view(list);
   for (std::size_t i = 0; i < values.size(); ++i)
     host(i) = values[i];
@@ -32,8 +27,19 @@ DeviceView<int*> to_device(const std::vector<int>& values, const std::string& la
   return list;
 }
 
+// The ids of particles `chosen` (indices), ascending.
+std::vector<int> ids_of(const Particles& particles, const std::vector<int>& chosen) {
+  const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.id);
+  std::vector<int> ids;
+  ids.reserve(chosen.size());
+  for (int p : chosen)
+    ids.push_back(id(p));
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
 // The particles initially inside the cylinder of an enforce_particle_velocity_rotation.
-DeviceView<int*> select_in_cylinder(const Particles& particles, const BoundaryCondition& bc) {
+std::vector<int> select_in_cylinder(const Particles& particles, const BoundaryCondition& bc) {
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
   std::vector<int> chosen;
   for (int p = 0; p < particles.count; ++p) {
@@ -47,7 +53,7 @@ DeviceView<int*> select_in_cylinder(const Particles& particles, const BoundaryCo
       radial2 += (r[d] - along * bc.normal[d]) * (r[d] - along * bc.normal[d]);
     if (std::abs(along) <= bc.half_height && radial2 <= bc.radius * bc.radius) chosen.push_back(p);
   }
-  return to_device(chosen, "boundary.cylinder");
+  return chosen;
 }
 
 bool in_window(const BoundaryCondition& bc, double t) {
@@ -61,13 +67,13 @@ BoundaryRuntime::BoundaryRuntime(const SceneDescription& scene, const Particles&
   for (const BoundaryCondition& bc : scene.boundary_conditions) {
     switch (bc.kind) {
     case BoundaryKind::ParticleImpulse:
-      impulses_.push_back({bc, select_in_box(particles, bc, !bc.has_box)});
+      impulses_.push_back({bc, ids_of(particles, select_in_box(particles, bc, !bc.has_box)), {}});
       break;
     case BoundaryKind::EnforceParticleTranslation:
-      translations_.push_back({bc, select_in_box(particles, bc, false)});
+      translations_.push_back({bc, ids_of(particles, select_in_box(particles, bc, false)), {}});
       break;
     case BoundaryKind::EnforceParticleVelocityRotation:
-      rotations_.push_back({bc, select_in_cylinder(particles, bc)});
+      rotations_.push_back({bc, ids_of(particles, select_in_cylinder(particles, bc)), {}});
       break;
     case BoundaryKind::ReleaseParticlesSequentially: {
       // Layer i (0 = the one at start_position) spans distances from end_position
@@ -78,22 +84,15 @@ BoundaryRuntime::BoundaryRuntime(const SceneDescription& scene, const Particles&
         if (bc.normal[d] != 0) axis = d;
       const double span = std::abs(bc.start_position - bc.end_position), width = span / bc.num_layers;
       auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
-      std::vector<int> held;
-      std::vector<double> times;
+      const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.id);
+      Release release{bc, {}, {}, {}};
       for (int p = 0; p < particles.count; ++p) {
         const double distance = std::abs(x(p, axis) - bc.end_position);
         if (distance > span) continue;
         const int layer =
             std::min(bc.num_layers - 1, std::max(0, bc.num_layers - 1 - static_cast<int>(distance / width)));
-        held.push_back(p);
-        times.push_back(bc.start_time + (bc.end_time - bc.start_time) * (layer + 1) / bc.num_layers);
+        release.time_of_id[id(p)] = bc.start_time + (bc.end_time - bc.start_time) * (layer + 1) / bc.num_layers;
       }
-      Release release{bc, to_device(held, "boundary.release"),
-                      DeviceView<double*>("boundary.release_time", times.size())};
-      auto host = Kokkos::create_mirror_view(release.release_time);
-      for (std::size_t i = 0; i < times.size(); ++i)
-        host(i) = times[i];
-      Kokkos::deep_copy(release.release_time, host);
       releases_.push_back(release);
       break;
     }
@@ -103,6 +102,29 @@ BoundaryRuntime::BoundaryRuntime(const SceneDescription& scene, const Particles&
   }
   active_list_ = GridBoundaryList("boundary.active", grid_conditions_.size());
   active_mask_.assign(grid_conditions_.size(), false);
+  select_local(particles);
+}
+
+void BoundaryRuntime::select_local(const Particles& particles) {
+  const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.id);
+  for (std::vector<Selection>* kind : {&impulses_, &translations_, &rotations_})
+    for (Selection& s : *kind) {
+      std::vector<int> local;
+      for (int p = 0; p < particles.count; ++p)
+        if (std::binary_search(s.ids.begin(), s.ids.end(), id(p))) local.push_back(p);
+      s.particles = to_device(local, "boundary.selection");
+    }
+  for (Release& r : releases_) {
+    std::vector<int> local;
+    std::vector<double> times;
+    for (int p = 0; p < particles.count; ++p)
+      if (const auto it = r.time_of_id.find(id(p)); it != r.time_of_id.end()) {
+        local.push_back(p);
+        times.push_back(it->second);
+      }
+    r.particles = to_device(local, "boundary.release");
+    r.release_time = to_device(times, "boundary.release_time");
+  }
 }
 
 BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& particles, double t, double dt) {

@@ -7,6 +7,7 @@
 #include "core/particles.hpp"
 #include "core/scene.hpp"
 #include "kernels/transfers.hpp"
+#include <map>
 #include <vector>
 
 namespace ipg {
@@ -14,6 +15,9 @@ namespace ipg {
 class BoundaryRuntime {
 public:
   BoundaryRuntime(const SceneDescription& scene, const Particles& particles);
+  // Finds the selected particles among `particles` again (by id) after they were
+  // reordered or moved between ranks; the constructor selects from every particle.
+  void select_local(const Particles& particles);
 
   // Pre-P2G particle operations for the step [t, t + dt): impulse forces and
   // prescribed velocities. Returns which particle-level conditions are active.
@@ -35,13 +39,15 @@ public:
 private:
   struct Selection {
     BoundaryCondition condition;
-    DeviceView<int*> particles; // indices of the selected particles
+    std::vector<int> ids;       // of the selected particles, ascending
+    DeviceView<int*> particles; // their indices here
   };
   std::vector<BoundaryCondition> grid_conditions_;
   // release_particles_sequentially: the particles it holds and each one's release time.
   struct Release {
     BoundaryCondition condition;
-    DeviceView<int*> particles;
+    std::map<int, double> time_of_id; // the held particles' ids and release times
+    DeviceView<int*> particles;       // their indices here
     DeviceView<double*> release_time;
   };
   std::vector<Selection> impulses_, translations_, rotations_;

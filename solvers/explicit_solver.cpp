@@ -13,6 +13,10 @@ StepOutcome ExplicitSolver::step(double t, double dt) {
   }
   StepOutcome total;
   const double sub = dt / pieces;
+  if (state_.domain) {
+    auto timer = timers_.scope("migration");
+    state_.distribute();
+  }
   save_state();
   for (int i = 0; i < pieces; ++i) {
     StepOutcome one = single_step(t + i * sub, sub);
@@ -79,6 +83,15 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options, bins);
     Kokkos::fence();
   }
+  if (s.domain) {
+    auto timer = timers_.scope("shared_nodes");
+    GridFields& f = s.fields;
+    if (particle_state.prescribed)
+      s.domain->sum_shared_nodes(s.grid, {f.mass, f.prescribed_mass},
+                                 {f.momentum, f.force, f.prescribed_momentum});
+    else
+      s.domain->sum_shared_nodes(s.grid, {f.mass}, {f.momentum, f.force});
+  }
   {
     auto timer = timers_.scope("grid_update");
     int boundary_count = 0;
@@ -99,7 +112,12 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     outcome.clamped_mass = clamp_particles_to_grid(s.grid, s.particles);
     Kokkos::fence();
   }
-  const double vmax = max_particle_speed(s.particles);
+  // Every rank decides alike: the sums and maxima are over all ranks.
+  double vmax = max_particle_speed(s.particles);
+  if (s.domain) {
+    outcome.clamped_mass = s.domain->sum(outcome.clamped_mass);
+    vmax = s.domain->all(std::isfinite(vmax)) ? s.domain->max(vmax) : std::nan("");
+  }
   if (!std::isfinite(vmax)) {
     outcome.converged = false;
     outcome.failure = "explicit step produced non-finite velocities (dt = " + std::to_string(dt) +

@@ -19,6 +19,7 @@
 #include <NOX_StatusTest_MaxIters.H>
 #include <NOX_StatusTest_NormF.H>
 #include <NOX_StatusTest_Stagnation.H>
+#include <Teuchos_DefaultMpiComm.hpp>
 #include <Tpetra_Core.hpp>
 #include <cmath>
 
@@ -353,10 +354,12 @@ public:
   explicit ImplicitSolver(SimulationState& state)
       : state_(state), settings_(state.scene.implicit), problem_(state, timers_),
         overrides_(read_parameter_file(settings_.parameter_file)) {
-    comm_ = Tpetra::getDefaultComm();
-    if (comm_->getSize() > 1)
-      throw std::runtime_error("implicit solver: runs on one MPI rank only for now (got " +
-                               std::to_string(comm_->getSize()) + ")");
+    if (state.domain)
+      throw std::runtime_error("the implicit integrator runs on one MPI rank only for now (this run has " +
+                               std::to_string(state.domain->size()) +
+                               "); use one rank, or the explicit integrator on several");
+    // A state on one rank of several (MPI_COMM_SELF) solves on that rank alone.
+    comm_ = Teuchos::rcp(new Teuchos::MpiComm<int>(MPI_COMM_SELF));
     linear_ = std::make_unique<ImplicitLinearSolver>(problem_, settings_, comm_, timers_, overrides_);
   }
 

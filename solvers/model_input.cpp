@@ -111,7 +111,7 @@ ModelFrameWriter::ModelFrameWriter(std::shared_ptr<const ModelInput> input, cons
 }
 
 void ModelFrameWriter::write(const SimulationState& state, int frame_index) {
-  update(state, frame_index);
+  update(state.particles, frame_index);
   write_ply(frame_index);
 }
 
@@ -122,17 +122,17 @@ void ModelFrameWriter::write_ply(int frame_index) const {
   write_gaussian_ply(directory_ + name, output_, format_);
 }
 
-void ModelFrameWriter::update(const SimulationState& state, int frame_index) {
+void ModelFrameWriter::update(const Particles& particles, int frame_index) {
   const ModelInput& input = *input_;
   const PreparedModel& prepared = input.prepared;
   const GaussianModel& model = prepared.model;
-  const Particles& particles = state.particles;
   const std::size_t simulated = prepared.position.size();
   if (static_cast<std::size_t>(particles.count) != input.simulated_count())
     throw std::logic_error("ModelFrameWriter: the state's particles are not this model's");
   if (frame_index > 0) {
     auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.x);
     auto f = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.F);
+    auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.id);
     const std::vector<int>& seed_of = input.particle_seed;
     const int degree = model.sh_degree;
     const std::size_t rest_count = model.rest_per_gaussian();
@@ -140,7 +140,7 @@ void ModelFrameWriter::update(const SimulationState& state, int frame_index) {
     Kokkos::parallel_for(
         "ipg::model_frame", Kokkos::RangePolicy<Kokkos::DefaultHostExecutionSpace>(0, particles.count),
         [&](const int p) {
-          const std::size_t seed = static_cast<std::size_t>(seed_of[p]);
+          const std::size_t seed = static_cast<std::size_t>(seed_of[id(p)]);
           const bool filled = seed >= simulated;
           if (filled && !input.filled_visible) return;
           // Where this particle is written and whose rest shape and appearance it carries

@@ -24,7 +24,7 @@ struct ModelInput {
   std::vector<int> filled_nearest;
   bool filled_visible = false; // particle_filling.visualize: filled particles are written too
   double load_seconds = 0, filling_seconds = 0;
-  // Particle p of the run came from seed particle_seed[p] (simulated Gaussians in
+  // The particle with id i came from seed particle_seed[i] (simulated Gaussians in
   // order, then filled ones); set by model_particle_set.
   std::vector<int> particle_seed;
 
@@ -54,8 +54,9 @@ public:
   ModelFrameWriter(std::shared_ptr<const ModelInput> input, const std::string& out_dir, PlyFormat format);
   // update, then write_ply.
   void write(const SimulationState& state, int frame_index);
-  // The moved model of this state (frame 0: the input itself), for the PLY and the render.
-  void update(const SimulationState& state, int frame_index);
+  // The moved model for these particles (every one of the run, in any order; frame 0:
+  // the input itself), for the PLY and the render.
+  void update(const Particles& particles, int frame_index);
   const GaussianModel& model() const { return output_; }
   void write_ply(int frame_index) const;
 

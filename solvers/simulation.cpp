@@ -23,13 +23,47 @@
 namespace ipg {
 namespace {
 
-double total_mass(const Particles& particles) {
-  auto mass = particles.mass;
+double total_mass(const SimulationState& state) {
+  auto mass = state.particles.mass;
   double sum = 0;
   Kokkos::parallel_reduce(
-      "ipg::total_mass", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      "ipg::total_mass", Kokkos::RangePolicy<ExecSpace>(0, state.particles.count),
       KOKKOS_LAMBDA(const int p, double& s) { s += mass(p); }, sum);
-  return sum;
+  return state.domain ? state.domain->sum(sum) : sum;
+}
+
+// The ranks of MPI_COMM_WORLD, which a run is spread over (1 without MPI).
+int world_size() {
+  int ready = 0, size = 1;
+  MPI_Initialized(&ready);
+  if (ready) MPI_Comm_size(MPI_COMM_WORLD, &size);
+  return size;
+}
+bool world_root() {
+  int rank = 0;
+  if (world_size() > 1) MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  return rank == 0;
+}
+
+// Runs `work` on rank 0 only (the rank that prints and writes); its error, if any, is
+// thrown on every rank, so that all stop together.
+template <class Work> void on_root(const Work& work) {
+  std::string error;
+  if (world_root()) {
+    try {
+      work();
+    } catch (const std::exception& e) {
+      error = e.what();
+      if (error.empty()) error = "unknown error";
+    }
+  }
+  if (world_size() > 1) {
+    int length = static_cast<int>(error.size());
+    MPI_Bcast(&length, 1, MPI_INT, 0, MPI_COMM_WORLD);
+    error.resize(length);
+    MPI_Bcast(error.data(), length, MPI_CHAR, 0, MPI_COMM_WORLD);
+  }
+  if (!error.empty()) throw std::runtime_error(error);
 }
 
 std::string format_seconds(double s) {
@@ -79,6 +113,13 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   if (s.resumed_from_frame >= 0) j["resumed_from_frame"] = s.resumed_from_frame;
   j["checkpoints_written"] = s.checkpoints_written;
   j["output_failed"] = s.output_failed;
+  if (s.ranks > 1)
+    j["mpi"] = {{"ranks", s.ranks},
+                {"migrated_particles", s.migrated_particles},
+                {"migration_bytes", s.migration_bytes},
+                {"shared_node_bytes", s.shared_node_bytes},
+                {"repartitions", s.repartitions},
+                {"particle_imbalance", s.final_imbalance}};
   if (s.output_failed) j["output_failure"] = s.output_failure;
   return j;
 }
@@ -113,10 +154,10 @@ template <class Matrices> std::vector<double> deformed_covariances(const Matrice
 
 } // namespace
 
-void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
-                       const FrameOutputs& outputs) {
+void write_state_frame(const SimulationState& state, const Particles& p, const std::string& out_dir, int index,
+                       double time, const FrameOutputs& outputs) {
   if (outputs.model) {
-    outputs.model->update(state, index);
+    outputs.model->update(p, index);
     if (outputs.write_ply) outputs.model->write_ply(index);
   }
   if (outputs.renderer && outputs.model) outputs.renderer->render(outputs.model->model(), index);
@@ -124,7 +165,6 @@ void write_state_frame(const SimulationState& state, const std::string& out_dir,
   // The particles' own Gaussians, for the preview and for a render without a model.
   const bool particle_render = outputs.renderer && !outputs.model;
   if (!frames && !state.scene.output.render_png && !particle_render) return;
-  const Particles& p = state.particles;
   const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
   const auto x = in_input_order(p.x, id);
   const auto v = in_input_order(p.v, id);
@@ -199,13 +239,13 @@ template <class Record, class Visit> void for_each_record_field(Record& r, const
   visit("unknowns", r.unknowns);
 }
 
-Checkpoint make_checkpoint(const SimulationState& state, const TimeIntegrator& integrator,
+Checkpoint make_checkpoint(const Particles& in_input_order, const TimeIntegrator& integrator,
                            const std::string& signature, int frame, const StepControl& control,
                            const RunSummary& summary, double wall_seconds) {
   Checkpoint c;
   c.frame = frame;
   c.signature = signature;
-  save_particle_state(state, c);
+  save_particle_state(in_input_order, c);
   c.scalars = {{"time", control.t},
                {"dt", control.dt},
                {"easy_steps", control.easy_steps},
@@ -275,13 +315,14 @@ double restore_checkpoint(const Checkpoint& c, SimulationState& state, TimeInteg
 
 // The newest checkpoint in out_dir that reads back intact; torn or corrupt ones are
 // skipped with a message. Throws when the newest intact one belongs to another run.
-std::optional<Checkpoint> newest_checkpoint(const std::string& out_dir, const std::string& signature) {
+std::optional<Checkpoint> newest_checkpoint(const std::string& out_dir, const std::string& signature,
+                                            bool verbose) {
   for (const std::string& path : checkpoint_files(out_dir)) {
     Checkpoint c;
     try {
       c = read_checkpoint(path);
     } catch (const std::exception& e) {
-      std::fprintf(stderr, "[ipg] skipping checkpoint %s: %s\n", path.c_str(), e.what());
+      if (verbose) std::fprintf(stderr, "[ipg] skipping checkpoint %s: %s\n", path.c_str(), e.what());
       continue;
     }
     if (c.signature != signature)
@@ -334,34 +375,41 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
     return wall_before + std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   };
   const bool has_out_dir = !options.out_dir.empty();
-  if (has_out_dir) require_writable_directory(options.out_dir);
-  SimulationState state(scene, options.progress);
+  if (has_out_dir) on_root([&] { require_writable_directory(options.out_dir); });
+  // On several MPI ranks each simulates its slab; rank 0 prints and writes.
+  const bool root = world_root();
+  const bool progress = options.progress && root;
+  SimulationState state(scene, progress);
   if (options.initialise) options.initialise(state);
   std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
   RunSummary summary;
   summary.integrator = integrator->name();
   summary.base_dt = scene.substep_dt;
   summary.min_dt = scene.substep_dt;
-  summary.particle_count = state.particles.count;
+  summary.particle_count = static_cast<int>(state.global_particle_count);
   summary.cfl_dt = integrator->cfl_dt();
-  const double mass_total = total_mass(state.particles);
+  const double mass_total = total_mass(state);
   bool checkpointing = has_out_dir && scene.output.checkpoint_every > 0;
   const std::string signature = checkpointing || options.resume ? run_signature(state, summary.integrator) : "";
   StepControl control;
   control.dt = scene.substep_dt;
   int first_frame = 1;
   if (options.resume && has_out_dir) {
-    const int removed = remove_stale_temporaries(options.out_dir);
-    if (removed > 0 && options.progress)
-      std::fprintf(stderr, "[ipg] removed %d unfinished temporary file(s) in %s\n", removed,
-                   options.out_dir.c_str());
-    if (const std::optional<Checkpoint> c = newest_checkpoint(options.out_dir, signature)) {
+    on_root([&] {
+      const int removed = remove_stale_temporaries(options.out_dir);
+      if (removed > 0 && progress)
+        std::fprintf(stderr, "[ipg] removed %d unfinished temporary file(s) in %s\n", removed,
+                     options.out_dir.c_str());
+    });
+    // Every rank reads the checkpoint and takes its own particles' rows (whatever the
+    // number of ranks that wrote it); the first step moves them to their owners.
+    if (const std::optional<Checkpoint> c = newest_checkpoint(options.out_dir, signature, progress)) {
       wall_before = restore_checkpoint(*c, state, *integrator, control, summary);
       first_frame = c->frame + 1;
-      if (options.progress)
+      if (progress)
         std::fprintf(stderr, "[ipg] resuming from frame %d (t = %.6g s, step %d)\n", c->frame, control.t,
                      summary.steps);
-    } else if (options.progress) {
+    } else if (progress) {
       std::fprintf(stderr, "[ipg] no intact checkpoint in %s: starting from frame 0\n", options.out_dir.c_str());
     }
   }
@@ -370,44 +418,67 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   std::unique_ptr<FrameWriter> writer;
   std::unique_ptr<ModelFrameWriter> model_writer;
   std::unique_ptr<FrameRenderer> renderer;
-  if (has_out_dir && scene.output.write_frames) {
-    writer = std::make_unique<FrameWriter>(options.out_dir, scene.output.write_xdmf);
-    if (resumed) writer->adopt_existing(summary.resumed_from_frame);
-  }
   const bool rendering = has_out_dir && scene.output.render_img;
-  if (has_out_dir && state.model && (scene.output.write_ply || rendering))
-    model_writer =
-        std::make_unique<ModelFrameWriter>(state.model, options.out_dir, ply_format(scene.output.ply_format));
-  if (rendering)
-    renderer = std::make_unique<FrameRenderer>(scene, state.model.get(), options.out_dir, options.progress);
+  const bool model_output = has_out_dir && state.model && (scene.output.write_ply || rendering);
+  on_root([&] {
+    if (has_out_dir && scene.output.write_frames) {
+      writer = std::make_unique<FrameWriter>(options.out_dir, scene.output.write_xdmf);
+      if (resumed) writer->adopt_existing(summary.resumed_from_frame);
+    }
+    if (model_output)
+      model_writer =
+          std::make_unique<ModelFrameWriter>(state.model, options.out_dir, ply_format(scene.output.ply_format));
+    if (rendering) renderer = std::make_unique<FrameRenderer>(scene, state.model.get(), options.out_dir, progress);
+  });
   FrameOutputs outputs;
   outputs.frames = writer.get();
   outputs.model = model_writer.get();
   outputs.write_ply = scene.output.write_ply;
   outputs.renderer = renderer.get();
-  bool writing = writer || model_writer || renderer || (has_out_dir && scene.output.render_png);
+  // The same on every rank (rank 0 alone holds the writers).
+  bool writing = (has_out_dir && scene.output.write_frames) || model_output || rendering ||
+                 (has_out_dir && scene.output.render_png);
   // Frame outputs, then the checkpoint (so a checkpoint's frame is always complete).
   // A failed write stops the run, or with on_write_error "continue" only the output.
+  // On several ranks the particles are gathered to rank 0, which writes.
   auto write_frame = [&](int frame) {
-    try {
-      if (writing) {
-        write_state_frame(state, options.out_dir, frame, control.t, outputs);
-        ++summary.frames_written;
+    const bool checkpoint_due = checkpointing && frame > 0 && frame % scene.output.checkpoint_every == 0;
+    if (!writing && !checkpoint_due) return true;
+    const bool gather = state.domain || checkpoint_due;
+    const Particles gathered = gather ? state.particles_in_input_order() : Particles{};
+    const Particles& all = gather ? gathered : state.particles;
+    int status = 0; // 0: written, 1: stop the run, 2: go on without output
+    int frame_written = 0;
+    if (root) {
+      try {
+        if (writing) {
+          write_state_frame(state, all, options.out_dir, frame, control.t, outputs);
+          frame_written = 1;
+        }
+        if (checkpoint_due) {
+          write_checkpoint(options.out_dir,
+                           make_checkpoint(all, *integrator, signature, frame, control, summary, elapsed()));
+          prune_checkpoints(options.out_dir);
+        }
+      } catch (const std::exception& e) {
+        summary.output_failure = "frame " + std::to_string(frame) + " could not be written: " + e.what();
+        if (progress) std::fprintf(stderr, "[ipg] %s\n", summary.output_failure.c_str());
+        status = scene.output.on_write_error == "continue" ? 2 : 1;
       }
-      if (checkpointing && frame > 0 && frame % scene.output.checkpoint_every == 0) {
-        write_checkpoint(options.out_dir,
-                         make_checkpoint(state, *integrator, signature, frame, control, summary, elapsed()));
-        ++summary.checkpoints_written;
-        prune_checkpoints(options.out_dir);
-      }
-    } catch (const std::exception& e) {
-      summary.output_failed = true;
-      summary.output_failure = "frame " + std::to_string(frame) + " could not be written: " + e.what();
-      if (options.progress) std::fprintf(stderr, "[ipg] %s\n", summary.output_failure.c_str());
-      if (scene.output.on_write_error != "continue") return false;
-      writing = checkpointing = false;
-      if (options.progress) std::fprintf(stderr, "[ipg] continuing without output (on_write_error: continue)\n");
     }
+    if (state.domain) {
+      status = static_cast<int>(state.domain->max(status));
+      frame_written = static_cast<int>(state.domain->max(frame_written));
+    }
+    summary.frames_written += frame_written;
+    if (status == 0) {
+      if (checkpoint_due) ++summary.checkpoints_written;
+      return true;
+    }
+    summary.output_failed = true;
+    if (status == 1) return false;
+    writing = checkpointing = false;
+    if (progress) std::fprintf(stderr, "[ipg] continuing without output (on_write_error: continue)\n");
     return true;
   };
   bool stop = false;
@@ -415,10 +486,15 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
     stop = !write_frame(0);
     if (options.on_frame) options.on_frame(state, 0, 0.0);
   }
-  if (options.progress)
+  const double cfl_now = integrator->cfl_dt();
+  if (progress) {
     std::fprintf(stderr, "[ipg] %s: %d particles, %s integrator, dt %.3g s (CFL estimate %.3g s), %d frames\n",
-                 scene.name.c_str(), state.particles.count, summary.integrator.c_str(), scene.substep_dt,
-                 integrator->cfl_dt(), scene.frame_num);
+                 scene.name.c_str(), summary.particle_count, summary.integrator.c_str(), scene.substep_dt, cfl_now,
+                 scene.frame_num);
+    if (state.domain)
+      std::fprintf(stderr, "[ipg] %d MPI ranks, slabs of block columns along x, %d particles on rank 0\n",
+                   state.domain->size(), state.particles.count);
+  }
 
   const ImplicitSettings& settings = scene.implicit;
   double& t = control.t;
@@ -428,7 +504,8 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   for (int frame = first_frame; frame <= scene.frame_num && !stop; ++frame) {
     const double t_frame = frame * scene.frame_dt;
     while (t < t_frame - 1e-9 * scene.frame_dt) {
-      if (options.wall_limit_seconds > 0 && elapsed() > options.wall_limit_seconds) {
+      if (options.wall_limit_seconds > 0 &&
+          (state.domain ? state.domain->max(elapsed()) : elapsed()) > options.wall_limit_seconds) {
         summary.timed_out = true;
         summary.failure = "stopped at the wall-time limit of " + std::to_string(options.wall_limit_seconds) + " s";
         break;
@@ -451,7 +528,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
         control.dt = 0.5 * step_dt;
         summary.min_dt = std::min(summary.min_dt, control.dt);
         control.easy_steps = 0;
-        if (options.progress)
+        if (progress)
           std::fprintf(stderr, "[ipg] step rejected at t = %.6g s (%s); retrying with dt = %.3g s\n", t,
                        outcome.failure.c_str(), control.dt);
         continue;
@@ -483,7 +560,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
         control.easy_steps = 0;
       }
       const double now = elapsed();
-      if (options.progress && now - last_report >= 2.0) {
+      if (progress && now - last_report >= 2.0) {
         last_report = now;
         const double rate = (t - t_start) / std::max(now - wall_at_start, 1e-9);
         const double eta = rate > 0 ? (t_final - t) / rate : 0.0;
@@ -500,7 +577,17 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   summary.simulated_time = t;
   summary.wall_seconds = elapsed();
   summary.phase_seconds = integrator->timers().seconds();
-  if (has_out_dir) {
+  if (state.domain) {
+    const DomainDecomposition& d = *state.domain;
+    const DomainDecomposition::Traffic traffic = d.traffic();
+    summary.ranks = d.size();
+    summary.migrated_particles = d.sum(traffic.migrated_particles);
+    summary.migration_bytes = d.sum(traffic.migration_bytes);
+    summary.shared_node_bytes = d.sum(traffic.shared_node_bytes);
+    summary.repartitions = traffic.repartitions;
+    summary.final_imbalance = d.imbalance();
+  }
+  if (has_out_dir && root) {
     try {
       write_step_csv(options.out_dir + "/steps.csv", summary.records);
       write_json_atomically(options.out_dir + "/summary.json", summary_json(scene, summary));
@@ -511,7 +598,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
       }
     }
   }
-  if (options.progress) {
+  if (progress) {
     const bool stopped = summary.diverged || summary.timed_out || summary.output_failed;
     std::fprintf(stderr, "[ipg] %s after %d steps (%d rejected), t = %.4f s, %.2f s wall\n",
                  stopped ? "STOPPED" : "done", summary.steps, summary.rejected_steps, t, summary.wall_seconds);
@@ -522,7 +609,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   }
   if (renderer && scene.output.compile_video && !summary.output_failed) {
     renderer->compile_video(scene.frame_dt);
-    if (options.progress) std::fprintf(stderr, "[ipg] video: %s/video.mp4\n", options.out_dir.c_str());
+    if (progress) std::fprintf(stderr, "[ipg] video: %s/video.mp4\n", options.out_dir.c_str());
   }
   return summary;
 }

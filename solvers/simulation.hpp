@@ -2,6 +2,7 @@
 // The time loop: steps an integrator frame by frame with step control (a rejected
 // step is halved and retried, and grown back after easy steps), writes frames,
 // per-step telemetry and summary.json, and shows progress with an ETA.
+#include "core/particles.hpp"
 #include "core/scene.hpp"
 #include "solvers/time_integrator.hpp"
 #include <functional>
@@ -19,7 +20,8 @@ struct RunOptions {
   // Called once before the first step, before the integrator sees the state (a
   // benchmark sets an initial velocity field here).
   std::function<void(SimulationState&)> initialise;
-  // Called after every accepted step, and at every frame time (frame 0 included).
+  // Called after every accepted step, and at every frame time (frame 0 included); on
+  // several MPI ranks each rank sees its own particles.
   std::function<void(const SimulationState&, double t)> on_step;
   std::function<void(const SimulationState&, int frame, double t)> on_frame;
   // Stop (summary.timed_out) once a run has taken this many wall seconds; 0: no limit.
@@ -54,6 +56,11 @@ struct RunSummary {
   std::vector<StepRecord> records;
   long long total_newton = 0, total_linear = 0, total_unknowns = 0; // unknowns: summed over steps
   int particle_count = 0;
+  // Over MPI ranks: what crossed between them (bytes sent, summed over ranks and steps),
+  // and max |count - mean| / mean of the ranks' particle counts at the last step.
+  int ranks = 1, repartitions = 0;
+  long long migrated_particles = 0, migration_bytes = 0, shared_node_bytes = 0;
+  double final_imbalance = 0;
 };
 
 // Mean free DOFs per step of an implicit run; 0 for explicit runs or no steps.
@@ -71,9 +78,10 @@ struct FrameOutputs {
   class FrameRenderer* renderer = nullptr; // images/frame_NNNNNN.png
 };
 
-// Writes frame `index` of the state to out_dir: HDF5, the moved 3DGS model as PLY,
-// the splat render, and the side-view preview when asked.
-void write_state_frame(const SimulationState& state, const std::string& out_dir, int index, double time,
-                       const FrameOutputs& outputs);
+// Writes frame `index` of the state to out_dir from `particles` (all of the run's, in
+// any order; written in input order): HDF5, the moved 3DGS model as PLY, the splat
+// render, and the side-view preview when asked.
+void write_state_frame(const SimulationState& state, const Particles& particles, const std::string& out_dir,
+                       int index, double time, const FrameOutputs& outputs);
 
 } // namespace ipg

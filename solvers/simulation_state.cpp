@@ -3,7 +3,7 @@
 
 namespace ipg {
 
-SimulationState::SimulationState(const SceneDescription& description, bool verbose)
+SimulationState::SimulationState(const SceneDescription& description, bool verbose, MPI_Comm comm)
     : scene(description), grid(description.n_grid, description.grid_lim) {
   validate_scene(scene);
   ParticleSet set;
@@ -16,8 +16,39 @@ SimulationState::SimulationState(const SceneDescription& description, bool verbo
   particles = set.particles;
   materials = set.materials;
   if (scene.sort_particles) sort_particles();
+  global_particle_count = particles.count;
   boundaries = std::make_unique<BoundaryRuntime>(scene, particles);
+  int mpi_ready = 0, ranks = 1;
+  MPI_Initialized(&mpi_ready);
+  if (mpi_ready) MPI_Comm_size(comm, &ranks);
+  if (ranks > 1) {
+    // Every rank built every particle (the same way); each keeps its slab's.
+    domain = std::make_unique<DomainDecomposition>(comm, grid, particles);
+    domain->keep_owned(grid, particles, materials);
+    boundaries->select_local(particles);
+  }
   gravity = vec3(scene.gravity[0], scene.gravity[1], scene.gravity[2]);
+}
+
+void SimulationState::distribute() {
+  if (domain && domain->migrate(grid, particles, materials)) boundaries->select_local(particles);
+}
+
+Particles SimulationState::particles_in_input_order() const {
+  if (domain) return domain->gather(particles);
+  Particles copy = particles;
+  DeviceView<int*> order(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::input_order"), particles.count);
+  auto id = particles.id;
+  Kokkos::parallel_for(
+      "ipg::input_order", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p) { order(id(p)) = p; });
+  copy.permute(order);
+  return copy;
+}
+
+double SimulationState::max_particle_speed() const {
+  const double local = ipg::max_particle_speed(particles);
+  return domain ? domain->max(local) : local;
 }
 
 double SimulationState::max_wave_speed() const {
@@ -28,7 +59,7 @@ double SimulationState::max_wave_speed() const {
 }
 
 double SimulationState::cfl_dt() const {
-  return scene.cfl_number * grid.h / (max_wave_speed() + max_particle_speed(particles));
+  return scene.cfl_number * grid.h / (max_wave_speed() + max_particle_speed());
 }
 
 } // namespace ipg
@@ -38,13 +69,7 @@ namespace ipg {
 void SimulationState::sort_particles() {
   fit_grid_to_particles(grid, scene.shape_function, particles);
   bin_particles(grid, particles, materials, bins); // material ranges stay where they are
-  particles.permute(bins.order);
-  if (model) {
-    auto order = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins.order);
-    const std::vector<int> seed = model->particle_seed;
-    for (int q = 0; q < particles.count; ++q)
-      model->particle_seed[q] = seed[order(q)];
-  }
+  particles.permute(bins.order);                   // the model's particle_seed stays indexed by id
 }
 
 const ParticleBins* SimulationState::fit_grid() {

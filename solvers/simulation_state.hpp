@@ -6,6 +6,7 @@
 #include "core/scene.hpp"
 #include "kernels/transfers.hpp"
 #include "solvers/boundary_runtime.hpp"
+#include "solvers/domain_decomposition.hpp"
 #include "solvers/model_input.hpp"
 #include <memory>
 
@@ -21,10 +22,24 @@ struct SimulationState {
   ParticleBins bins;                 // for the coloured P2G; rebuilt at each step's positions
   std::shared_ptr<ModelInput> model; // the 3DGS model the particles came from, if any
   Vec3 gravity{{0, 0, 0}};
+  // On more than one MPI rank: the slabs, and particles holds this rank's particles only.
+  std::unique_ptr<DomainDecomposition> domain;
+  long long global_particle_count = 0;
 
   // The particles come from the scene's 3DGS model when it has one (printing what the
-  // preprocessing did when `verbose`), else from its shapes.
-  explicit SimulationState(const SceneDescription& description, bool verbose = false);
+  // preprocessing did when `verbose`), else from its shapes. On a communicator of
+  // several ranks (MPI_COMM_WORLD unless given) each keeps the particles of its slab.
+  explicit SimulationState(const SceneDescription& description, bool verbose = false,
+                           MPI_Comm comm = MPI_COMM_WORLD);
+  bool is_root() const { return !domain || domain->is_root(); }
+  // Moves particles to the ranks owning their cells (every step starts with it; nothing
+  // on one rank) and finds the boundary conditions' particles among them again.
+  void distribute();
+  // The particles in input order, on rank 0 (collective; other ranks get an empty set).
+  // On one rank it is a copy.
+  Particles particles_in_input_order() const;
+  // Over all ranks.
+  double max_particle_speed() const;
   // sqrt((lambda + 2 mu) / rho) maximised over materials.
   double max_wave_speed() const;
   // CFL-limited explicit step: cfl * h / (c + |v|_max).

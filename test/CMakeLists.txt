@@ -15,6 +15,7 @@ ipg_gtest(test_boundaries)
 ipg_gtest(test_materials)
 ipg_gtest(test_transfers)
 ipg_gtest(test_sparse_grid)
+ipg_gtest(test_particle_exchange)
 ipg_gtest(test_explicit)
 ipg_gtest(test_implicit)
 ipg_gtest(test_multigrid)
@@ -222,3 +223,27 @@ if(NOT IPG_SANITIZE)
                          ENVIRONMENT "IPG_BUILD_DIR=${CMAKE_BINARY_DIR}")
   endforeach()
 endif()
+
+# Runs spread over MPI ranks (issue 14), label mpi: the same trajectories on 1, 2 and 4
+# ranks (4 share this machine's 2 cores: correctness, not speed), migration, collective
+# step decisions, and resume across rank counts. Open MPI refuses root without the
+# two variables; CI runs as root.
+add_executable(test_mpi test_mpi.cpp)
+target_link_libraries(test_mpi PRIVATE ipg_test_main ipg_warnings)
+add_executable(compare_frames compare_frames.cpp)
+target_link_libraries(compare_frames PRIVATE ipg_core ipg_warnings)
+set(IPG_MPI_ENVIRONMENT OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1
+    OMP_PROC_BIND=false)
+foreach(ranks 1 2 4)
+  add_test(NAME test_mpi_${ranks}
+           COMMAND ${MPIEXEC_EXECUTABLE} --oversubscribe --bind-to none ${MPIEXEC_NUMPROC_FLAG} ${ranks}
+                   $<TARGET_FILE:test_mpi>)
+  set_tests_properties(test_mpi_${ranks} PROPERTIES ENVIRONMENT "${IPG_MPI_ENVIRONMENT}" LABELS mpi
+                       PROCESSORS 2 TIMEOUT 300)
+endforeach()
+add_test(NAME cli_mpi_runs
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_runs.sh ${MPIEXEC_EXECUTABLE} $<TARGET_FILE:ipg-sim>
+                 $<TARGET_FILE:compare_frames> ${CMAKE_CURRENT_SOURCE_DIR}/data/mpi_crossing.json
+                 ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
+set_tests_properties(cli_mpi_runs PROPERTIES PASS_REGULAR_EXPRESSION "mpi runs agree" LABELS mpi PROCESSORS 2
+                     TIMEOUT 600)

@@ -243,7 +243,7 @@ TEST(SplatRenderer, RestFrameOfASimulatedModelRendersAsTheModel) {
   for (int s = 0; s < 5; ++s)
     ASSERT_TRUE(integrator->step(s * 1e-4, 1e-4).converged);
   ModelFrameWriter moved(state.model, dir.string(), PlyFormat::BinaryLittleEndian);
-  moved.update(state, 1);
+  moved.update(state.particles, 1);
   const GaussianModel input = read_gaussian_ply(ply);
   const SyntheticBounds bounds = synthetic_bounds(SyntheticShape::Plant);
   const Vec3d centre{0.5 * (bounds.lower[0] + bounds.upper[0]), 0.5 * (bounds.lower[1] + bounds.upper[1]),
@@ -273,7 +273,7 @@ TEST(SplatRenderer, RestFrameOfASimulatedModelRendersAsTheModel) {
     for (int d = 0; d < 3; ++d)
       f(p, d, d) = 1.25;
   Kokkos::deep_copy(state.particles.F, f);
-  moved.update(state, 2);
+  moved.update(state.particles, 2);
   const double widened = psnr_against_reference(moved.model());
   std::printf("against the model: rest frame PSNR %.1f dB, Gaussians 25 %% wider %.1f dB\n", rest, widened);
   EXPECT_GE(rest, 40.0);

@@ -1,0 +1,173 @@
+#include "kernels/particle_exchange.hpp"
+#include "core/math3.hpp"
+#include <stdexcept>
+#include <string>
+
+namespace ipg {
+namespace {
+
+// Doubles per particle of one array (a row of a LayoutRight view is contiguous).
+template <class View> int element_width(const View& view) {
+  int width = 1;
+  for (unsigned r = 1; r < View::rank; ++r)
+    width *= static_cast<int>(view.extent(r));
+  return width;
+}
+
+bool present(const char* name, const Particles& particles) {
+  return std::string(name) != "plastic" || particles.has_plastic_state;
+}
+
+} // namespace
+
+int particle_row_width(const Particles& particles) {
+  int width = 0;
+  for_each_particle_array(
+      [&](const char* name, const auto& view) {
+        if (present(name, particles)) width += element_width(view);
+      },
+      particles);
+  return width;
+}
+
+void pack_particle_rows(const Particles& particles, const DeviceView<int*>& rows,
+                        const DeviceView<double*>& buffer) {
+  const int row_width = particle_row_width(particles);
+  int offset = 0;
+  for_each_particle_array(
+      [&](const char* name, const auto& view) {
+        if (!present(name, particles)) return;
+        const int width = element_width(view), at = offset;
+        const auto* data = view.data();
+        Kokkos::parallel_for(
+            "ipg::pack_particles", Kokkos::RangePolicy<ExecSpace>(0, rows.extent(0)), KOKKOS_LAMBDA(const int i) {
+              const std::size_t from = static_cast<std::size_t>(rows(i)) * width;
+              for (int e = 0; e < width; ++e)
+                buffer(static_cast<std::size_t>(i) * row_width + at + e) = static_cast<double>(data[from + e]);
+            });
+        offset += width;
+      },
+      particles);
+}
+
+Particles unpack_particle_rows(const DeviceView<double*>& buffer, int count, const Particles& like) {
+  Particles out;
+  out.allocate(count, like.colour_coefficients);
+  if (like.has_plastic_state) out.allocate_plastic_state();
+  const int row_width = particle_row_width(out);
+  int offset = 0;
+  for_each_particle_array(
+      [&](const char* name, auto& view) {
+        if (!present(name, out)) return;
+        using Value = typename std::decay_t<decltype(view)>::value_type;
+        const int width = element_width(view), at = offset;
+        Value* data = view.data();
+        Kokkos::parallel_for(
+            "ipg::unpack_particles", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
+              for (int e = 0; e < width; ++e)
+                data[static_cast<std::size_t>(i) * width + e] =
+                    static_cast<Value>(buffer(static_cast<std::size_t>(i) * row_width + at + e));
+            });
+        offset += width;
+      },
+      out);
+  return out;
+}
+
+Particles pick_particles(const Particles& a, const Particles& b, const DeviceView<int*>& order) {
+  if (a.colour_coefficients != b.colour_coefficients || a.has_plastic_state != b.has_plastic_state)
+    throw std::logic_error("pick_particles: the two sets are laid out differently");
+  Particles out;
+  out.allocate(static_cast<int>(order.extent(0)), a.colour_coefficients);
+  if (a.has_plastic_state) out.allocate_plastic_state();
+  const int split = a.count;
+  for_each_particle_array(
+      [&](const char* name, auto& to, const auto& first, const auto& second) {
+        if (!present(name, out)) return;
+        const int width = element_width(to);
+        auto* data = to.data();
+        const auto* head = first.data();
+        const auto* tail = second.data();
+        Kokkos::parallel_for(
+            "ipg::pick_particles", Kokkos::RangePolicy<ExecSpace>(0, out.count), KOKKOS_LAMBDA(const int q) {
+              const int from = order(q);
+              const auto* row = from < split ? head + static_cast<std::size_t>(from) * width
+                                             : tail + static_cast<std::size_t>(from - split) * width;
+              for (int e = 0; e < width; ++e)
+                data[static_cast<std::size_t>(q) * width + e] = row[e];
+            });
+      },
+      out, a, b);
+  return out;
+}
+
+void particle_columns(const Grid& grid, const Particles& particles, DeviceView<int*>& column) {
+  if (column.extent(0) < static_cast<std::size_t>(particles.count))
+    column = DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::particle_columns"),
+                              particles.count);
+  auto x = particles.x;
+  auto out = column;
+  const double inv_h = grid.inv_h;
+  const int last_cell = grid.n - 1;
+  Kokkos::parallel_for(
+      "ipg::particle_columns", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
+        const double scaled = x(p, 0) * inv_h;
+        // A non-finite position goes to the last column; the step reports it.
+        const int cell = scaled >= 0 && scaled < last_cell ? static_cast<int>(scaled)
+                         : scaled >= 0                     ? last_cell
+                                                           : 0;
+        out(p) = cell / Grid::kBlock;
+      });
+}
+
+std::vector<long long> particles_per_column(const Grid& grid, const Particles& particles) {
+  DeviceView<int*> column;
+  particle_columns(grid, particles, column);
+  DeviceView<long long*> counts("ipg::column_counts", grid.blocks_per_axis);
+  Kokkos::parallel_for(
+      "ipg::count_columns", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p) { Kokkos::atomic_add(&counts(column(p)), 1LL); });
+  const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), counts);
+  return std::vector<long long>(host.data(), host.data() + host.extent(0));
+}
+
+DeviceView<int*> group_by_material(const DeviceView<int*>& material_of, const DeviceView<int*>& keep,
+                                   std::vector<MaterialRange>& materials) {
+  const auto material = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), material_of);
+  const auto kept = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), keep);
+  int largest = 0;
+  for (const MaterialRange& range : materials)
+    largest = std::max(largest, range.material);
+  std::vector<int> range_of(largest + 1, -1);
+  for (std::size_t r = 0; r < materials.size(); ++r) {
+    if (range_of[materials[r].material] >= 0)
+      throw std::logic_error("group_by_material: material " + std::to_string(materials[r].material) +
+                             " has two particle ranges");
+    range_of[materials[r].material] = static_cast<int>(r);
+  }
+  std::vector<std::vector<int>> rows(materials.size());
+  if (material.extent(0) < kept.extent(0)) throw std::logic_error("group_by_material: fewer materials than flags");
+  for (std::size_t q = 0; q < kept.extent(0); ++q) {
+    if (!kept(q)) continue;
+    const int m = material(q);
+    if (m < 0 || m > largest || range_of[m] < 0)
+      throw std::logic_error("group_by_material: particle of unknown material " + std::to_string(m));
+    rows[range_of[m]].push_back(static_cast<int>(q));
+  }
+  std::size_t total = 0;
+  for (const auto& r : rows)
+    total += r.size();
+  DeviceView<int*> order(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::material_order"), total);
+  auto host = Kokkos::create_mirror_view(order);
+  int next = 0;
+  for (std::size_t r = 0; r < materials.size(); ++r) {
+    materials[r].begin = next;
+    for (int q : rows[r])
+      host(next++) = q;
+    materials[r].end = next;
+  }
+  Kokkos::deep_copy(order, host);
+  return order;
+}
+
+} // namespace ipg

@@ -1,0 +1,38 @@
+#pragma once
+// Whole particles as rows of doubles, for moving them between MPI ranks: every
+// per-particle array in for_each_particle_array's order (ints and floats are exact in a
+// double), and the per-particle queries a domain decomposition needs.
+#include "core/grid.hpp"
+#include "core/particles.hpp"
+#include <vector>
+
+namespace ipg {
+
+// Doubles per particle row: the colour coefficients and the plastic state included
+// where the set has them.
+int particle_row_width(const Particles& particles);
+
+// Writes particles rows(0 .. rows.extent(0) - 1), one row each, into buffer (row i at
+// i * particle_row_width).
+void pack_particle_rows(const Particles& particles, const DeviceView<int*>& rows,
+                        const DeviceView<double*>& buffer);
+// A set of `count` particles read from rows written by pack_particle_rows of a set laid
+// out like `like` (colour coefficients, plastic state).
+Particles unpack_particle_rows(const DeviceView<double*>& buffer, int count, const Particles& like);
+
+// Particles picked from a followed by b (laid out alike), in one pass: row q is a's
+// particle order(q) when order(q) < a.count, else b's particle order(q) - a.count.
+Particles pick_particles(const Particles& a, const Particles& b, const DeviceView<int*>& order);
+
+// The block column along x of each particle's cell (clamped into the grid).
+void particle_columns(const Grid& grid, const Particles& particles, DeviceView<int*>& column);
+// Particles per block column along x.
+std::vector<long long> particles_per_column(const Grid& grid, const Particles& particles);
+
+// The indices q with keep(q) != 0 grouped by their material's range (material(q) is the
+// material index), in index order within a range, and the new ranges' bounds: an order
+// for Particles::permute or pick_particles.
+DeviceView<int*> group_by_material(const DeviceView<int*>& material, const DeviceView<int*>& keep,
+                                   std::vector<MaterialRange>& materials);
+
+} // namespace ipg

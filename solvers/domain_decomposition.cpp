@@ -1,0 +1,379 @@
+#include "solvers/domain_decomposition.hpp"
+#include "kernels/particle_exchange.hpp"
+#include <Teuchos_DefaultMpiComm.hpp>
+#include <Tpetra_Export.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <stdexcept>
+
+namespace ipg {
+namespace {
+
+using NodeMap = Tpetra::Map<>;
+using NodeValues = Tpetra::MultiVector<double>;
+using NodeExport = Tpetra::Export<>;
+using GlobalNode = NodeMap::global_ordinal_type;
+
+constexpr double kImbalanceToRepartition = 0.2; // the 20 % drift
+constexpr int kStepsBetweenBalanceAttempts = 10;
+
+// MPI counts and displacements are int: refuse what would overflow them.
+int mpi_count(long long n, const char* what) {
+  if (n > std::numeric_limits<int>::max())
+    throw std::runtime_error(std::string("domain decomposition: ") + what + " of " + std::to_string(n) +
+                             " values exceeds MPI's int counts");
+  return static_cast<int>(n);
+}
+
+std::vector<int> displacements(const std::vector<int>& counts) {
+  std::vector<int> at(counts.size() + 1, 0);
+  for (std::size_t r = 0; r < counts.size(); ++r)
+    at[r + 1] = mpi_count(static_cast<long long>(at[r]) + counts[r], "a message");
+  return at;
+}
+
+} // namespace
+
+// The nodes of the current layout that another rank may also hold (those in the two
+// block columns at each slab edge), their overlapping map, the one-to-one map Tpetra
+// picks owners with, and the Export between them.
+struct DomainDecomposition::SharedNodes {
+  long long layout_version = -1;
+  DeviceView<int*> nodes; // local node ids
+  Teuchos::RCP<const NodeMap> overlap, owned;
+  Teuchos::RCP<const NodeExport> exporter;
+  Teuchos::RCP<NodeValues> overlap_values, owned_values;
+};
+
+DomainDecomposition::DomainDecomposition(MPI_Comm comm, const Grid& grid, const Particles& all_particles)
+    : comm_(comm), shared_(std::make_unique<SharedNodes>()) {
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &size_);
+  cut_slabs(particles_per_column(grid, all_particles));
+}
+
+DomainDecomposition::~DomainDecomposition() = default;
+
+int DomainDecomposition::owner_of_column(int column) const {
+  const auto it = std::upper_bound(first_column_.begin(), first_column_.end(), column);
+  return std::clamp(static_cast<int>(it - first_column_.begin()) - 1, 0, size_ - 1);
+}
+
+void DomainDecomposition::cut_slabs(const std::vector<long long>& per_column) {
+  const int columns = static_cast<int>(per_column.size());
+  const long long total = std::accumulate(per_column.begin(), per_column.end(), 0LL);
+  first_column_.assign(size_ + 1, columns);
+  first_column_[0] = 0;
+  // Slab r ends at the column edge whose particle count before it is nearest r / size
+  // of the total.
+  long long before = 0;
+  int column = 0;
+  for (int r = 1; r < size_; ++r) {
+    const double target = static_cast<double>(total) * r / size_;
+    while (column < columns && before + per_column[column] <= target)
+      before += per_column[column++];
+    int edge = column;
+    if (column < columns && std::abs(before + per_column[column] - target) < std::abs(before - target)) {
+      before += per_column[column++];
+      edge = column;
+    }
+    first_column_[r] = std::max(edge, first_column_[r - 1]);
+  }
+  fill_column_owners();
+}
+
+void DomainDecomposition::fill_column_owners() {
+  const int columns = first_column_[size_];
+  if (static_cast<int>(column_owner_.extent(0)) != columns)
+    column_owner_ = DeviceView<int*>("domain.column_owner", columns);
+  auto host = Kokkos::create_mirror_view(column_owner_);
+  for (int c = 0; c < columns; ++c)
+    host(c) = owner_of_column(c);
+  Kokkos::deep_copy(column_owner_, host);
+}
+
+std::vector<long long> DomainDecomposition::per_rank_counts(int local_count) const {
+  long long mine = local_count;
+  std::vector<long long> counts(size_);
+  MPI_Allgather(&mine, 1, MPI_LONG_LONG, counts.data(), 1, MPI_LONG_LONG, comm_);
+  return counts;
+}
+
+double DomainDecomposition::imbalance_of(const std::vector<long long>& per_rank) const {
+  const double mean = std::accumulate(per_rank.begin(), per_rank.end(), 0.0) / size_;
+  double worst = 0;
+  for (long long c : per_rank)
+    worst = std::max(worst, std::abs(static_cast<double>(c) - mean));
+  return mean > 0 ? worst / mean : 0.0;
+}
+
+void DomainDecomposition::keep_owned(const Grid& grid, Particles& particles,
+                                     std::vector<MaterialRange>& materials) {
+  if (size_ == 1) return;
+  particle_columns(grid, particles, column_);
+  DeviceView<int*> keep("domain.keep", particles.count);
+  auto column = column_, owner = column_owner_;
+  const int me = rank_;
+  Kokkos::parallel_for(
+      "ipg::keep_owned", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p) { keep(p) = owner(column(p)) == me; });
+  particles.permute(group_by_material(particles.material, keep, materials));
+  imbalance_ = imbalance_of(per_rank_counts(particles.count));
+}
+
+bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials) {
+  if (size_ == 1) return false;
+  // Re-cut the slabs when the counts drifted (not at every step: with few columns per
+  // rank a better cut may not exist).
+  imbalance_ = imbalance_of(per_rank_counts(particles.count));
+  if (imbalance_ > kImbalanceToRepartition && ++steps_since_balance_attempt_ >= kStepsBetweenBalanceAttempts) {
+    steps_since_balance_attempt_ = 0;
+    std::vector<long long> per_column = particles_per_column(grid, particles);
+    MPI_Allreduce(MPI_IN_PLACE, per_column.data(), static_cast<int>(per_column.size()), MPI_LONG_LONG, MPI_SUM,
+                  comm_);
+    const std::vector<int> previous = first_column_;
+    cut_slabs(per_column);
+    std::vector<long long> predicted(size_, 0);
+    for (std::size_t c = 0; c < per_column.size(); ++c)
+      predicted[owner_of_column(static_cast<int>(c))] += per_column[c];
+    if (imbalance_of(predicted) < imbalance_) {
+      ++traffic_.repartitions;
+    } else {
+      first_column_ = previous; // no better cut exists
+      fill_column_owners();
+    }
+  }
+
+  // Where each particle goes, and how many to each rank.
+  particle_columns(grid, particles, column_);
+  const int n = particles.count;
+  DeviceView<int*> destination(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.destination"), n);
+  {
+    auto column = column_, owner = column_owner_;
+    Kokkos::parallel_for(
+        "ipg::particle_destinations", Kokkos::RangePolicy<ExecSpace>(0, n),
+        KOKKOS_LAMBDA(const int p) { destination(p) = owner(column(p)); });
+  }
+  const auto host_destination = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), destination);
+  std::vector<int> send_particles(size_, 0), receive_particles(size_, 0);
+  for (int p = 0; p < n; ++p)
+    if (host_destination(p) != rank_) ++send_particles[host_destination(p)];
+  MPI_Alltoall(send_particles.data(), 1, MPI_INT, receive_particles.data(), 1, MPI_INT, comm_);
+  const int leaving = std::accumulate(send_particles.begin(), send_particles.end(), 0);
+  const int arriving = std::accumulate(receive_particles.begin(), receive_particles.end(), 0);
+  // The exchange is collective: skipped only when no rank sends anything.
+  int moving = leaving + arriving;
+  MPI_Allreduce(MPI_IN_PLACE, &moving, 1, MPI_INT, MPI_MAX, comm_);
+  if (moving == 0) return false;
+
+  // The leavers' rows, grouped by destination (in index order within one).
+  const int width = particle_row_width(particles);
+  const std::vector<int> send_at = displacements(send_particles);
+  DeviceView<int*> rows(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.leaving"), leaving);
+  {
+    auto host_rows = Kokkos::create_mirror_view(rows);
+    std::vector<int> next(send_at.begin(), send_at.end() - 1);
+    for (int p = 0; p < n; ++p)
+      if (host_destination(p) != rank_) host_rows(next[host_destination(p)]++) = p;
+    Kokkos::deep_copy(rows, host_rows);
+  }
+  DeviceView<double*> send_buffer(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.send"),
+                                  static_cast<std::size_t>(leaving) * width);
+  pack_particle_rows(particles, rows, send_buffer);
+  Kokkos::fence();
+  std::vector<int> send_values(size_), receive_values(size_);
+  for (int r = 0; r < size_; ++r) {
+    send_values[r] = mpi_count(static_cast<long long>(send_particles[r]) * width, "a migration message");
+    receive_values[r] = mpi_count(static_cast<long long>(receive_particles[r]) * width, "a migration message");
+  }
+  const std::vector<int> send_value_at = displacements(send_values),
+                         receive_value_at = displacements(receive_values);
+  DeviceView<double*> receive_buffer(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.receive"),
+                                     static_cast<std::size_t>(arriving) * width);
+  MPI_Alltoallv(send_buffer.data(), send_values.data(), send_value_at.data(), MPI_DOUBLE, receive_buffer.data(),
+                receive_values.data(), receive_value_at.data(), MPI_DOUBLE, comm_);
+  if (leaving == 0 && arriving == 0) return false;
+  traffic_.migrated_particles += leaving;
+  traffic_.migration_bytes += static_cast<long long>(leaving) * width * static_cast<long long>(sizeof(double));
+
+  // Stayers and arrivals, grouped by material again, in one pass.
+  const Particles arrived = unpack_particle_rows(receive_buffer, arriving, particles);
+  const int total = n + arriving;
+  DeviceView<int*> keep(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.keep"), total);
+  DeviceView<int*> material(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.material"), total);
+  {
+    const int me = rank_;
+    auto mine = particles.material, theirs = arrived.material;
+    Kokkos::parallel_for(
+        "ipg::keep_staying", Kokkos::RangePolicy<ExecSpace>(0, total), KOKKOS_LAMBDA(const int q) {
+          keep(q) = q >= n || destination(q) == me;
+          material(q) = q < n ? mine(q) : theirs(q - n);
+        });
+  }
+  particles = pick_particles(particles, arrived, group_by_material(material, keep, materials));
+  return true;
+}
+
+void DomainDecomposition::sum_shared_nodes(const Grid& grid, const std::vector<DeviceView<double*>>& scalars,
+                                           const std::vector<DeviceView<double* [3]>>& vectors) {
+  if (size_ == 1) return;
+  SharedNodes& s = *shared_;
+  // Maps are collective: rebuild on every rank when any rank's layout changed.
+  int changed = grid.layout_version != s.layout_version ? 1 : 0;
+  MPI_Allreduce(MPI_IN_PLACE, &changed, 1, MPI_INT, MPI_MAX, comm_);
+  const std::size_t columns = scalars.size() + 3 * vectors.size();
+  if (changed) {
+    ++traffic_.exchange_rebuilds;
+    s.layout_version = grid.layout_version;
+    // Nodes in columns lo - 1, lo, hi - 1, hi of slab [lo, hi) can be in another rank's
+    // particles' stencils (a stencil reaches one column either way).
+    const int lo = first_column_[rank_], hi = first_column_[rank_ + 1];
+    const auto coords = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid.node_coords);
+    std::vector<int> nodes;
+    std::vector<GlobalNode> global;
+    const GlobalNode side = grid.n + 1;
+    for (int node = 0; node < grid.node_count(); ++node) {
+      const int column = coords(node, 0) / Grid::kBlock;
+      if (column > lo && column < hi - 1) continue;
+      nodes.push_back(node);
+      global.push_back((coords(node, 0) * side + coords(node, 1)) * side + coords(node, 2));
+    }
+    s.nodes = DeviceView<int*>("domain.shared_nodes", nodes.size());
+    auto host = Kokkos::create_mirror_view(s.nodes);
+    std::copy(nodes.begin(), nodes.end(), host.data());
+    Kokkos::deep_copy(s.nodes, host);
+    const auto comm = Teuchos::rcp(new Teuchos::MpiComm<int>(comm_));
+    s.overlap = Teuchos::rcp(new NodeMap(Teuchos::OrdinalTraits<Tpetra::global_size_t>::invalid(),
+                                         Teuchos::ArrayView<const GlobalNode>(global), 0, comm));
+    s.owned = Tpetra::createOneToOne(s.overlap);
+    s.exporter = Teuchos::rcp(new NodeExport(s.overlap, s.owned));
+    s.overlap_values = s.owned_values = Teuchos::null;
+  }
+  if (s.overlap_values.is_null() || s.overlap_values->getNumVectors() != columns) {
+    s.overlap_values = Teuchos::rcp(new NodeValues(s.overlap, columns));
+    s.owned_values = Teuchos::rcp(new NodeValues(s.owned, columns));
+  }
+  auto nodes = s.nodes;
+  const int count = static_cast<int>(nodes.extent(0));
+  {
+    auto values = s.overlap_values->getLocalViewDevice(Tpetra::Access::OverwriteAll);
+    int column = 0;
+    for (const auto& field : scalars) {
+      const int c = column++;
+      Kokkos::parallel_for(
+          "ipg::pack_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count),
+          KOKKOS_LAMBDA(const int i) { values(i, c) = field(nodes(i)); });
+    }
+    for (const auto& field : vectors) {
+      const int c = column;
+      column += 3;
+      Kokkos::parallel_for(
+          "ipg::pack_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
+            for (int d = 0; d < 3; ++d)
+              values(i, c + d) = field(nodes(i), d);
+          });
+    }
+  }
+  s.owned_values->putScalar(0.0);
+  s.owned_values->doExport(*s.overlap_values, *s.exporter, Tpetra::ADD);
+  s.overlap_values->doImport(*s.owned_values, *s.exporter, Tpetra::REPLACE);
+  {
+    auto values = s.overlap_values->getLocalViewDevice(Tpetra::Access::ReadOnly);
+    int column = 0;
+    for (const auto& field : scalars) {
+      const int c = column++;
+      Kokkos::parallel_for(
+          "ipg::unpack_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count),
+          KOKKOS_LAMBDA(const int i) { field(nodes(i)) = values(i, c); });
+    }
+    for (const auto& field : vectors) {
+      const int c = column;
+      column += 3;
+      Kokkos::parallel_for(
+          "ipg::unpack_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
+            for (int d = 0; d < 3; ++d)
+              field(nodes(i), d) = values(i, c + d);
+          });
+    }
+  }
+  Kokkos::fence();
+  // Sent: the rows this rank does not own go to their owner, and come back.
+  const long long remote = count - static_cast<long long>(s.owned->getNodeNumElements());
+  traffic_.shared_node_sums += count;
+  traffic_.shared_node_bytes += 2 * std::max(0LL, remote) * static_cast<long long>(columns * sizeof(double));
+}
+
+double DomainDecomposition::max(double value) const {
+  if (size_ > 1) MPI_Allreduce(MPI_IN_PLACE, &value, 1, MPI_DOUBLE, MPI_MAX, comm_);
+  return value;
+}
+double DomainDecomposition::sum(double value) const {
+  if (size_ > 1) MPI_Allreduce(MPI_IN_PLACE, &value, 1, MPI_DOUBLE, MPI_SUM, comm_);
+  return value;
+}
+long long DomainDecomposition::sum(long long value) const {
+  if (size_ > 1) MPI_Allreduce(MPI_IN_PLACE, &value, 1, MPI_LONG_LONG, MPI_SUM, comm_);
+  return value;
+}
+bool DomainDecomposition::all(bool value) const {
+  int v = value ? 1 : 0;
+  if (size_ > 1) MPI_Allreduce(MPI_IN_PLACE, &v, 1, MPI_INT, MPI_MIN, comm_);
+  return v != 0;
+}
+std::uint64_t DomainDecomposition::wrapping_sum(std::uint64_t value) const {
+  if (size_ > 1) MPI_Allreduce(MPI_IN_PLACE, &value, 1, MPI_UINT64_T, MPI_SUM, comm_);
+  return value;
+}
+std::string DomainDecomposition::broadcast(const std::string& value) const {
+  if (size_ == 1) return value;
+  int length = static_cast<int>(value.size());
+  MPI_Bcast(&length, 1, MPI_INT, 0, comm_);
+  std::string out = rank_ == 0 ? value : std::string(length, '\0');
+  MPI_Bcast(out.data(), length, MPI_CHAR, 0, comm_);
+  return out;
+}
+
+DomainDecomposition::Traffic DomainDecomposition::traffic() const {
+  return traffic_;
+}
+
+Particles DomainDecomposition::gather(const Particles& local) const {
+  const int width = particle_row_width(local);
+  DeviceView<int*> rows(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.gather_rows"), local.count);
+  Kokkos::parallel_for(
+      "ipg::all_rows", Kokkos::RangePolicy<ExecSpace>(0, local.count),
+      KOKKOS_LAMBDA(const int p) { rows(p) = p; });
+  DeviceView<double*> send(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.gather_send"),
+                           static_cast<std::size_t>(local.count) * width);
+  pack_particle_rows(local, rows, send);
+  Kokkos::fence();
+  int mine = mpi_count(static_cast<long long>(local.count) * width, "a gathered rank's particles");
+  std::vector<int> values(size_, 0);
+  MPI_Gather(&mine, 1, MPI_INT, values.data(), 1, MPI_INT, 0, comm_);
+  const std::vector<int> at = displacements(rank_ == 0 ? values : std::vector<int>(size_, 0));
+  DeviceView<double*> received(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.gather_receive"),
+                               rank_ == 0 ? static_cast<std::size_t>(at[size_]) : 0);
+  MPI_Gatherv(send.data(), mine, MPI_DOUBLE, received.data(), values.data(), at.data(), MPI_DOUBLE, 0, comm_);
+  const int total = rank_ == 0 ? at[size_] / std::max(width, 1) : 0;
+  Particles all = unpack_particle_rows(received, total, local);
+  // Input order: row q of the result is the particle with id q.
+  const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), all.id);
+  DeviceView<int*> order(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.input_order"), total);
+  auto host_order = Kokkos::create_mirror_view(order);
+  std::vector<char> seen(total, 0);
+  for (int q = 0; q < total; ++q) {
+    if (id(q) < 0 || id(q) >= total || seen[id(q)])
+      throw std::logic_error("DomainDecomposition::gather: particle ids are not a permutation");
+    seen[id(q)] = 1;
+    host_order(id(q)) = q;
+  }
+  Kokkos::deep_copy(order, host_order);
+  all.permute(order);
+  return all;
+}
+
+} // namespace ipg

@@ -1,0 +1,85 @@
+#pragma once
+// The run spread over MPI ranks. The grid's block columns along x are cut into one slab
+// per rank, balanced by particle count; a particle lives on the rank of its cell's slab
+// and moves there (migrate) at the start of every step. A particle's stencil reaches
+// one block column either side of its own, so only nodes in the two columns at each
+// slab edge can receive contributions from two ranks: after P2G those are summed across
+// ranks (a Tpetra Export with ADD) and the sums returned to every rank holding them (the
+// reverse Import). Every rank then updates all of its nodes as one rank would.
+// With one rank nothing here runs: a run without MPI pays nothing for it.
+#include "core/grid.hpp"
+#include "core/particles.hpp"
+#include <cstdint>
+#include <memory>
+#include <mpi.h>
+#include <string>
+#include <vector>
+
+namespace ipg {
+
+class DomainDecomposition {
+public:
+  // Slabs for the particles every rank holds in full at set-up.
+  DomainDecomposition(MPI_Comm comm, const Grid& grid, const Particles& all_particles);
+  ~DomainDecomposition();
+  int rank() const { return rank_; }
+  int size() const { return size_; }
+  bool is_root() const { return rank_ == 0; }
+  MPI_Comm comm() const { return comm_; }
+
+  // Slab r is block columns [first_column(r), first_column(r + 1)).
+  int first_column(int r) const { return first_column_[r]; }
+  int owner_of_column(int column) const;
+
+  // Drops the particles other ranks own from a set every rank holds in full (set-up).
+  void keep_owned(const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials);
+  // Moves every particle to the rank owning its cell (collective), the receiver keeping
+  // its particles grouped by material. First re-cuts the slabs when a rank holds more
+  // than 20 % more or fewer particles than the mean and a new cut is better. Returns
+  // whether this rank's particles changed (indices then name other particles).
+  bool migrate(const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials);
+
+  // Sums the nodes that two ranks may both hold across ranks (collective, after P2G);
+  // every rank holding one gets the total.
+  void sum_shared_nodes(const Grid& grid, const std::vector<DeviceView<double*>>& scalars,
+                        const std::vector<DeviceView<double* [3]>>& vectors);
+
+  // Collective reductions.
+  double max(double value) const;
+  double sum(double value) const;
+  long long sum(long long value) const;
+  bool all(bool value) const;
+  std::uint64_t wrapping_sum(std::uint64_t value) const;
+  // Rank 0's string on every rank.
+  std::string broadcast(const std::string& value) const;
+
+  // Every particle on rank 0 in input order (particle q has id q); an empty set on the
+  // other ranks (collective).
+  Particles gather(const Particles& local) const;
+
+  // What crossed ranks so far.
+  struct Traffic {
+    long long migrated_particles = 0, migration_bytes = 0;
+    long long shared_node_sums = 0, shared_node_bytes = 0; // summed over steps and ranks' sends
+    int repartitions = 0, exchange_rebuilds = 0;
+  };
+  Traffic traffic() const;                        // this rank's share
+  double imbalance() const { return imbalance_; } // max |count - mean| / mean at the last migration
+
+private:
+  struct SharedNodes; // the Tpetra maps and exporter of the current node layout
+  MPI_Comm comm_;
+  int rank_ = 0, size_ = 1;
+  std::vector<int> first_column_;
+  DeviceView<int*> column_owner_, column_; // block column -> rank; scratch per particle
+  std::unique_ptr<SharedNodes> shared_;
+  Traffic traffic_;
+  double imbalance_ = 0;
+  int steps_since_balance_attempt_ = 0;
+  void cut_slabs(const std::vector<long long>& per_column);
+  void fill_column_owners();
+  double imbalance_of(const std::vector<long long>& per_rank) const;
+  std::vector<long long> per_rank_counts(int local_count) const;
+};
+
+} // namespace ipg

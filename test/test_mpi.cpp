@@ -1,0 +1,256 @@
+// The run spread over MPI ranks (run under mpiexec with 1, 2 and 4 ranks): the same
+// trajectories as one rank, mass and momentum kept while particles migrate, particles
+// that jump ranks, collective step decisions. The one-rank reference runs on every rank
+// on MPI_COMM_SELF, beside the distributed run on MPI_COMM_WORLD.
+#include "solvers/explicit_solver.hpp"
+#include "solvers/integrator_factory.hpp"
+#include "solvers/simulation_state.hpp"
+#include "test/test_helpers.hpp"
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <gtest/gtest.h>
+
+namespace ipg {
+namespace {
+
+int world_size() {
+  int size = 1;
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  return size;
+}
+
+// A jelly cube thrown along x through every rank's slab, under gravity, onto walls.
+SceneDescription crossing_scene() {
+  SceneDescription scene = test_support::cube_scene(2e4, 2e-4);
+  scene.n_grid = 48;
+  scene.shapes[0].center = {0.45, 1.0, 0.6};
+  scene.shapes[0].half_size = {0.2, 0.15, 0.15};
+  scene.shapes[0].velocity = {9.0, 1.0, -2.0};
+  scene.gravity = {0.0, 0.0, -9.8};
+  BoundaryCondition walls;
+  walls.kind = BoundaryKind::BoundingBox;
+  scene.boundary_conditions = {walls};
+  return scene;
+}
+
+struct Deviation {
+  double x = 0, v = 0, F = 0;
+};
+
+// max over particles of |a - b| / max |b| per array, for two sets in input order.
+Deviation deviation(const Particles& a, const Particles& b) {
+  auto relative = [](const auto& va, const auto& vb) {
+    const auto ha = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), va);
+    const auto hb = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), vb);
+    double diff = 0, scale = 0;
+    for (std::size_t i = 0; i < hb.size(); ++i) {
+      diff = std::max(diff, std::abs(ha.data()[i] - hb.data()[i]));
+      scale = std::max(scale, std::abs(hb.data()[i]));
+    }
+    return scale > 0 ? diff / scale : diff;
+  };
+  return {relative(a.x, b.x), relative(a.v, b.v), relative(a.F, b.F)};
+}
+
+void step_many(SimulationState& state, int steps) {
+  ExplicitSolver solver(state);
+  for (int n = 0; n < steps; ++n) {
+    const StepOutcome outcome = solver.step(n * state.scene.substep_dt, state.scene.substep_dt);
+    ASSERT_TRUE(outcome.converged) << outcome.failure;
+  }
+}
+
+Vec3 total_momentum(const SimulationState& state) {
+  const MomentumTotals local = particle_momentum(state.particles, state.scene.shape_function, state.grid.h);
+  Vec3 total;
+  for (int d = 0; d < 3; ++d)
+    total[d] = state.domain ? state.domain->sum(local.linear[d]) : local.linear[d];
+  return total;
+}
+
+TEST(Mpi, ExplicitTrajectoryMatchesOneRank) {
+  const SceneDescription scene = crossing_scene();
+  SimulationState reference(scene, false, MPI_COMM_SELF);
+  SimulationState spread(scene, false, MPI_COMM_WORLD);
+  ASSERT_EQ(spread.domain != nullptr, world_size() > 1);
+  step_many(reference, 100);
+  step_many(spread, 100);
+  const Particles all = spread.particles_in_input_order();
+  const Particles expected = reference.particles_in_input_order();
+  long long migrated = 0;
+  if (spread.domain) migrated = spread.domain->sum(spread.domain->traffic().migrated_particles);
+  if (spread.is_root()) {
+    ASSERT_EQ(all.count, expected.count);
+    const Deviation d = deviation(all, expected);
+    std::printf("%d ranks, 100 steps, %d particles, %lld migrations: max relative difference x %.3e, v %.3e, "
+                "F %.3e\n",
+                world_size(), all.count, migrated, d.x, d.v, d.F);
+    EXPECT_LE(d.x, 1e-10);
+    EXPECT_LE(d.v, 1e-10);
+    EXPECT_LE(d.F, 1e-10);
+    if (world_size() > 1) {
+      EXPECT_GT(migrated, 100) << "the body should have crossed slab boundaries";
+    }
+  }
+}
+
+TEST(Mpi, MassAndMomentumAreKeptWhileParticlesMigrate) {
+  SceneDescription scene = crossing_scene();
+  scene.gravity = {0.0, 0.0, 0.0};
+  scene.boundary_conditions.clear(); // free flight: momentum is conserved
+  scene.shapes[0].center = {0.4, 1.0, 1.0};
+  SimulationState state(scene, false, MPI_COMM_WORLD);
+  const long long count = state.global_particle_count;
+  auto mass_of = [&] {
+    auto mass = state.particles.mass;
+    double local = 0;
+    Kokkos::parallel_reduce(
+        "test::mass", Kokkos::RangePolicy<ExecSpace>(0, state.particles.count),
+        KOKKOS_LAMBDA(const int p, double& s) { s += mass(p); }, local);
+    return state.domain ? state.domain->sum(local) : local;
+  };
+  const double mass = mass_of();
+  const Vec3 momentum = total_momentum(state);
+  std::vector<int> first_cut;
+  for (int r = 0; state.domain && r <= state.domain->size(); ++r)
+    first_cut.push_back(state.domain->first_column(r));
+  ExplicitSolver solver(state);
+  for (int n = 0; n < 150; ++n) { // 0.03 s at 9 m/s: 0.27 m, across slabs of 0.17 m at 4 ranks
+    ASSERT_TRUE(solver.step(n * 2e-4, 2e-4).converged);
+    const long long now =
+        state.domain ? state.domain->sum(static_cast<long long>(state.particles.count)) : state.particles.count;
+    ASSERT_EQ(now, count) << "step " << n;
+    ASSERT_NEAR(mass_of(), mass, 1e-13 * mass) << "step " << n;
+    const Vec3 p = total_momentum(state);
+    for (int d = 0; d < 3; ++d)
+      ASSERT_NEAR(p[d], momentum[d], 1e-12 * mass * 9.0) << "step " << n << ", axis " << d;
+  }
+  // Every particle is still there exactly once (gather checks the ids).
+  const Particles all = state.particles_in_input_order();
+  if (state.is_root()) {
+    EXPECT_EQ(all.count, count);
+  }
+  if (!state.domain) return;
+  // The body left the first slabs: the cut followed it, and beats the first cut now.
+  const int ranks = state.domain->size();
+  const int repartitions = state.domain->traffic().repartitions;
+  if (state.is_root()) {
+    const auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), all.x);
+    std::vector<double> on_first_cut(ranks, 0.0);
+    for (int p = 0; p < all.count; ++p) {
+      const int column = static_cast<int>(x(p, 0) * state.grid.inv_h) / Grid::kBlock;
+      int r = 0;
+      while (r + 1 < ranks && column >= first_cut[r + 1])
+        ++r;
+      on_first_cut[r] += 1;
+    }
+    double worst = 0;
+    for (double c : on_first_cut)
+      worst = std::max(worst, std::abs(c - static_cast<double>(all.count) / ranks));
+    const double first_cut_imbalance = worst / (static_cast<double>(all.count) / ranks);
+    std::printf("%d ranks: %d repartitions, particle imbalance %.2f (the first cut's would be %.2f)\n", ranks,
+                repartitions, state.domain->imbalance(), first_cut_imbalance);
+    EXPECT_GT(repartitions, 0);
+    EXPECT_LT(state.domain->imbalance(), first_cut_imbalance);
+  }
+}
+
+// A particle put into the last rank's slab from the first rank's moves there in one
+// migration, with everything it carries.
+TEST(Mpi, ParticleJumpingRanksArrivesWhole) {
+  SceneDescription scene = crossing_scene();
+  scene.shapes[0].center = {1.0, 1.0, 1.0};
+  scene.shapes[0].half_size = {0.8, 0.2, 0.2}; // spans every slab
+  SimulationState state(scene, false, MPI_COMM_WORLD);
+  const Particles before = state.particles_in_input_order();
+  const double far_x = scene.grid_lim - 2.5 * state.grid.h;
+  const int target =
+      state.domain ? state.domain->owner_of_column(static_cast<int>(far_x * state.grid.inv_h) / Grid::kBlock) : 0;
+  // Rank 0 moves its first particle (lowest x) to the far side, and marks it.
+  int moved_id = -1;
+  if (state.is_root()) {
+    ASSERT_GT(state.particles.count, 0);
+    auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
+    auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
+    auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.id);
+    x(0, 0) = far_x;
+    v(0, 1) = 123.0;
+    moved_id = id(0);
+    Kokkos::deep_copy(state.particles.x, x);
+    Kokkos::deep_copy(state.particles.v, v);
+  }
+  if (state.domain) MPI_Bcast(&moved_id, 1, MPI_INT, 0, MPI_COMM_WORLD);
+  state.distribute();
+  // It is on the target rank now, and only there.
+  const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.id);
+  const bool here =
+      std::find(id.data(), id.data() + state.particles.count, moved_id) != id.data() + state.particles.count;
+  const int rank = state.domain ? state.domain->rank() : 0;
+  EXPECT_EQ(here, rank == target) << "rank " << rank;
+  // Every array of every particle arrived unchanged (ids are checked by the gather).
+  const Particles after = state.particles_in_input_order();
+  if (state.is_root()) {
+    ASSERT_EQ(after.count, before.count);
+    auto ax = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), after.x);
+    auto av = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), after.v);
+    EXPECT_EQ(ax(moved_id, 0), far_x);
+    EXPECT_EQ(av(moved_id, 1), 123.0);
+    // Restore the two edits; then the sets must be equal array by array.
+    auto bx = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), before.x);
+    auto bv = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), before.v);
+    ax(moved_id, 0) = bx(moved_id, 0);
+    av(moved_id, 1) = bv(moved_id, 1);
+    Kokkos::deep_copy(after.x, ax);
+    Kokkos::deep_copy(after.v, av);
+    for_each_particle_array(
+        [&](const char* name, const auto& a, const auto& b) {
+          if (std::string(name) == "plastic" && !after.has_plastic_state) return;
+          const auto ha = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), a);
+          const auto hb = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), b);
+          ASSERT_EQ(ha.size(), hb.size()) << name;
+          for (std::size_t i = 0; i < ha.size(); ++i)
+            ASSERT_EQ(ha.data()[i], hb.data()[i]) << name << " value " << i;
+        },
+        after, before);
+  }
+  if (state.domain && world_size() >= 3) {
+    EXPECT_GE(target, 2) << "the particle should have crossed at least one rank in between";
+  }
+}
+
+// An explicit step that explodes on one rank only is rejected on every rank.
+TEST(Mpi, AFailingStepFailsOnEveryRank) {
+  SceneDescription scene = crossing_scene();
+  scene.shapes[0].center = {1.0, 1.0, 1.0};
+  scene.shapes[0].half_size = {0.8, 0.2, 0.2};
+  SimulationState state(scene, false, MPI_COMM_WORLD);
+  const int last = state.domain ? state.domain->size() - 1 : 0;
+  const int rank = state.domain ? state.domain->rank() : 0;
+  if (rank == last) { // the particles there move 5 cells per step
+    auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
+    for (int p = 0; p < state.particles.count; ++p)
+      v(p, 2) = 5.0 * state.grid.h / scene.substep_dt;
+    Kokkos::deep_copy(state.particles.v, v);
+  }
+  ExplicitSolver solver(state);
+  const StepOutcome outcome = solver.step(0.0, scene.substep_dt);
+  EXPECT_FALSE(outcome.converged) << "rank " << rank;
+  EXPECT_NE(outcome.failure.find("exploded"), std::string::npos) << outcome.failure;
+}
+
+TEST(Mpi, ImplicitOnSeveralRanksIsRefusedWithAMessage) {
+  if (world_size() == 1) GTEST_SKIP() << "one rank: the implicit solver runs";
+  SceneDescription scene = crossing_scene();
+  scene.integrator = Integrator::Implicit;
+  SimulationState state(scene, false, MPI_COMM_WORLD);
+  try {
+    make_integrator(state);
+    FAIL() << "expected a refusal";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("one MPI rank only"), std::string::npos) << e.what();
+  }
+}
+
+} // namespace
+} // namespace ipg
