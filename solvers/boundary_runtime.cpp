@@ -127,6 +127,31 @@ void BoundaryRuntime::select_local(const Particles& particles) {
   }
 }
 
+void BoundaryRuntime::share_selections(MPI_Comm comm) {
+  auto share = [&](auto& values, MPI_Datatype type) {
+    long long size = static_cast<long long>(values.size());
+    MPI_Bcast(&size, 1, MPI_LONG_LONG, 0, comm);
+    values.resize(size);
+    MPI_Bcast(values.data(), static_cast<int>(size), type, 0, comm);
+  };
+  for (std::vector<Selection>* kind : {&impulses_, &translations_, &rotations_})
+    for (Selection& s : *kind)
+      share(s.ids, MPI_INT);
+  for (Release& r : releases_) {
+    std::vector<int> ids;
+    std::vector<double> times;
+    for (const auto& [id, time] : r.time_of_id) {
+      ids.push_back(id);
+      times.push_back(time);
+    }
+    share(ids, MPI_INT);
+    share(times, MPI_DOUBLE);
+    r.time_of_id.clear();
+    for (std::size_t i = 0; i < ids.size(); ++i)
+      r.time_of_id[ids[i]] = times[i];
+  }
+}
+
 BoundaryRuntime::ParticleState BoundaryRuntime::prepare_particles(Particles& particles, double t, double dt) {
   ParticleState state;
   // An impulse acts over a window fixed in seconds (num_dt of the scene's base steps),

@@ -8,6 +8,7 @@
 #include "core/scene.hpp"
 #include "kernels/transfers.hpp"
 #include <map>
+#include <mpi.h>
 #include <vector>
 
 namespace ipg {
@@ -18,6 +19,8 @@ public:
   // Finds the selected particles among `particles` again (by id) after they were
   // reordered or moved between ranks; the constructor selects from every particle.
   void select_local(const Particles& particles);
+  // Rank 0's selections (made from every particle) on every rank of comm.
+  void share_selections(MPI_Comm comm);
 
   // Pre-P2G particle operations for the step [t, t + dt): impulse forces and
   // prescribed velocities. Returns which particle-level conditions are active.

@@ -36,6 +36,38 @@ std::vector<int> displacements(const std::vector<int>& counts) {
   return at;
 }
 
+// Node fields at `nodes` into the columns of `values` (scalars first, then the vectors'
+// components), or back from them.
+template <class Values>
+void copy_shared_nodes(const Values& values, const DeviceView<int*>& nodes,
+                       const std::vector<DeviceView<double*>>& scalars,
+                       const std::vector<DeviceView<double* [3]>>& vectors, bool into_values) {
+  const int count = static_cast<int>(nodes.extent(0));
+  int column = 0;
+  for (const auto& field : scalars) {
+    const int c = column++;
+    Kokkos::parallel_for(
+        "ipg::copy_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
+          if (into_values)
+            values(i, c) = field(nodes(i));
+          else
+            field(nodes(i)) = values(i, c);
+        });
+  }
+  for (const auto& field : vectors) {
+    const int c = column;
+    column += 3;
+    Kokkos::parallel_for(
+        "ipg::copy_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
+          for (int d = 0; d < 3; ++d)
+            if (into_values)
+              values(i, c + d) = field(nodes(i), d);
+            else
+              field(nodes(i), d) = values(i, c + d);
+        });
+  }
+}
+
 } // namespace
 
 // The nodes of the current layout that another rank may also hold (those in the two
@@ -49,11 +81,18 @@ struct DomainDecomposition::SharedNodes {
   Teuchos::RCP<NodeValues> overlap_values, owned_values;
 };
 
-DomainDecomposition::DomainDecomposition(MPI_Comm comm, const Grid& grid, const Particles& all_particles)
+DomainDecomposition::DomainDecomposition(MPI_Comm comm, const Grid& grid, Particles& particles,
+                                         std::vector<MaterialRange>& materials)
     : comm_(comm), shared_(std::make_unique<SharedNodes>()) {
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
-  cut_slabs(particles_per_column(grid, all_particles));
+  std::vector<long long> per_column = particles_per_column(grid, particles);
+  MPI_Allreduce(MPI_IN_PLACE, per_column.data(), static_cast<int>(per_column.size()), MPI_LONG_LONG, MPI_SUM,
+                comm_);
+  cut_slabs(per_column);
+  migrate(grid, particles, materials);
+  traffic_ = Traffic{}; // the set-up's distribution is not migration
+  steps_since_balance_attempt_ = 0;
 }
 
 DomainDecomposition::~DomainDecomposition() = default;
@@ -109,20 +148,6 @@ double DomainDecomposition::imbalance_of(const std::vector<long long>& per_rank)
   for (long long c : per_rank)
     worst = std::max(worst, std::abs(static_cast<double>(c) - mean));
   return mean > 0 ? worst / mean : 0.0;
-}
-
-void DomainDecomposition::keep_owned(const Grid& grid, Particles& particles,
-                                     std::vector<MaterialRange>& materials) {
-  if (size_ == 1) return;
-  particle_columns(grid, particles, column_);
-  DeviceView<int*> keep("domain.keep", particles.count);
-  auto column = column_, owner = column_owner_;
-  const int me = rank_;
-  Kokkos::parallel_for(
-      "ipg::keep_owned", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
-      KOKKOS_LAMBDA(const int p) { keep(p) = owner(column(p)) == me; });
-  particles.permute(group_by_material(particles.material, keep, materials));
-  imbalance_ = imbalance_of(per_rank_counts(particles.count));
 }
 
 bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials) {
@@ -257,49 +282,14 @@ void DomainDecomposition::sum_shared_nodes(const Grid& grid, const std::vector<D
     s.overlap_values = Teuchos::rcp(new NodeValues(s.overlap, columns));
     s.owned_values = Teuchos::rcp(new NodeValues(s.owned, columns));
   }
-  auto nodes = s.nodes;
-  const int count = static_cast<int>(nodes.extent(0));
-  {
-    auto values = s.overlap_values->getLocalViewDevice(Tpetra::Access::OverwriteAll);
-    int column = 0;
-    for (const auto& field : scalars) {
-      const int c = column++;
-      Kokkos::parallel_for(
-          "ipg::pack_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count),
-          KOKKOS_LAMBDA(const int i) { values(i, c) = field(nodes(i)); });
-    }
-    for (const auto& field : vectors) {
-      const int c = column;
-      column += 3;
-      Kokkos::parallel_for(
-          "ipg::pack_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
-            for (int d = 0; d < 3; ++d)
-              values(i, c + d) = field(nodes(i), d);
-          });
-    }
-  }
+  const int count = static_cast<int>(s.nodes.extent(0));
+  copy_shared_nodes(s.overlap_values->getLocalViewDevice(Tpetra::Access::OverwriteAll), s.nodes, scalars, vectors,
+                    true);
   s.owned_values->putScalar(0.0);
   s.owned_values->doExport(*s.overlap_values, *s.exporter, Tpetra::ADD);
   s.overlap_values->doImport(*s.owned_values, *s.exporter, Tpetra::REPLACE);
-  {
-    auto values = s.overlap_values->getLocalViewDevice(Tpetra::Access::ReadOnly);
-    int column = 0;
-    for (const auto& field : scalars) {
-      const int c = column++;
-      Kokkos::parallel_for(
-          "ipg::unpack_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count),
-          KOKKOS_LAMBDA(const int i) { field(nodes(i)) = values(i, c); });
-    }
-    for (const auto& field : vectors) {
-      const int c = column;
-      column += 3;
-      Kokkos::parallel_for(
-          "ipg::unpack_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
-            for (int d = 0; d < 3; ++d)
-              field(nodes(i), d) = values(i, c + d);
-          });
-    }
-  }
+  copy_shared_nodes(s.overlap_values->getLocalViewDevice(Tpetra::Access::ReadWrite), s.nodes, scalars, vectors,
+                    false);
   Kokkos::fence();
   // Sent: the rows this rank does not own go to their owner, and come back.
   const long long remote = count - static_cast<long long>(s.owned->getNodeNumElements());

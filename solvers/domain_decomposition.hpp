@@ -19,8 +19,10 @@ namespace ipg {
 
 class DomainDecomposition {
 public:
-  // Slabs for the particles every rank holds in full at set-up.
-  DomainDecomposition(MPI_Comm comm, const Grid& grid, const Particles& all_particles);
+  // Slabs balanced for the particles however they are spread over the ranks (at
+  // set-up all on rank 0), then each particle sent to its owner (collective).
+  DomainDecomposition(MPI_Comm comm, const Grid& grid, Particles& particles,
+                      std::vector<MaterialRange>& materials);
   ~DomainDecomposition();
   int rank() const { return rank_; }
   int size() const { return size_; }
@@ -31,8 +33,6 @@ public:
   int first_column(int r) const { return first_column_[r]; }
   int owner_of_column(int column) const;
 
-  // Drops the particles other ranks own from a set every rank holds in full (set-up).
-  void keep_owned(const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials);
   // Moves every particle to the rank owning its cell (collective), the receiver keeping
   // its particles grouped by material. First re-cuts the slabs when a rank holds more
   // than 20 % more or fewer particles than the mean and a new cut is better. Returns

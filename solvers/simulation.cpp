@@ -419,7 +419,8 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   std::unique_ptr<ModelFrameWriter> model_writer;
   std::unique_ptr<FrameRenderer> renderer;
   const bool rendering = has_out_dir && scene.output.render_img;
-  const bool model_output = has_out_dir && state.model && (scene.output.write_ply || rendering);
+  // (Only rank 0 holds the model.)
+  const bool model_output = has_out_dir && !scene.model_path.empty() && (scene.output.write_ply || rendering);
   on_root([&] {
     if (has_out_dir && scene.output.write_frames) {
       writer = std::make_unique<FrameWriter>(options.out_dir, scene.output.write_xdmf);

@@ -1,30 +1,102 @@
 #include "solvers/simulation_state.hpp"
+#include "core/gaussian_ply.hpp"
 #include <algorithm>
+#include <exception>
+#include <type_traits>
 
 namespace ipg {
+
+namespace {
+
+// Rank 0's error (the kind and message of what it threw), thrown on every rank.
+void share_error(MPI_Comm comm, const std::exception_ptr& error) {
+  int kind = 0; // 0 none, 1 SceneError, 2 PlyError, 3 other
+  std::string message, key;
+  if (error) {
+    try {
+      std::rethrow_exception(error);
+    } catch (const SceneError& e) {
+      kind = 1;
+      key = e.key;
+      message = std::string(e.what()).substr(std::min(e.key.size() + 2, std::string(e.what()).size()));
+    } catch (const PlyError& e) {
+      kind = 2;
+      message = e.what();
+    } catch (const std::exception& e) {
+      kind = 3;
+      message = e.what();
+    }
+  }
+  int sizes[3] = {kind, static_cast<int>(message.size()), static_cast<int>(key.size())};
+  MPI_Bcast(sizes, 3, MPI_INT, 0, comm);
+  if (sizes[0] == 0) return;
+  message.resize(sizes[1]);
+  key.resize(sizes[2]);
+  MPI_Bcast(message.data(), sizes[1], MPI_CHAR, 0, comm);
+  MPI_Bcast(key.data(), sizes[2], MPI_CHAR, 0, comm);
+  if (error) std::rethrow_exception(error);
+  if (sizes[0] == 1) throw SceneError(key, message);
+  if (sizes[0] == 2) throw PlyError(message);
+  throw std::runtime_error(message);
+}
+
+// What every rank needs of rank 0's particle set before particles arrive: the count,
+// the layout (colour coefficients, plastic state) and the material ranges.
+void share_layout(MPI_Comm comm, Particles& particles, std::vector<MaterialRange>& materials, long long& count) {
+  static_assert(std::is_trivially_copyable_v<MaterialRange>);
+  int rank = 0;
+  MPI_Comm_rank(comm, &rank);
+  long long header[4] = {count, particles.colour_coefficients, particles.has_plastic_state ? 1 : 0,
+                         static_cast<long long>(materials.size())};
+  MPI_Bcast(header, 4, MPI_LONG_LONG, 0, comm);
+  count = header[0];
+  materials.resize(header[3]);
+  MPI_Bcast(materials.data(), static_cast<int>(materials.size() * sizeof(MaterialRange)), MPI_BYTE, 0, comm);
+  if (rank == 0) return;
+  particles.allocate(0, static_cast<int>(header[1]));
+  if (header[2]) particles.allocate_plastic_state();
+  for (MaterialRange& range : materials)
+    range.begin = range.end = 0;
+}
+
+} // namespace
 
 SimulationState::SimulationState(const SceneDescription& description, bool verbose, MPI_Comm comm)
     : scene(description), grid(description.n_grid, description.grid_lim) {
   validate_scene(scene);
-  ParticleSet set;
-  if (scene.model_path.empty()) {
-    set = build_particles(scene);
-  } else {
-    model = load_model_input(scene.model_path, scene, verbose);
-    set = model_particle_set(*model, scene);
-  }
-  particles = set.particles;
-  materials = set.materials;
-  if (scene.sort_particles) sort_particles();
-  global_particle_count = particles.count;
-  boundaries = std::make_unique<BoundaryRuntime>(scene, particles);
-  int mpi_ready = 0, ranks = 1;
+  int mpi_ready = 0, ranks = 1, rank = 0;
   MPI_Initialized(&mpi_ready);
-  if (mpi_ready) MPI_Comm_size(comm, &ranks);
+  if (mpi_ready) {
+    MPI_Comm_size(comm, &ranks);
+    MPI_Comm_rank(comm, &rank);
+  }
+  // On several ranks rank 0 alone builds (or loads) the particles; the decomposition
+  // then sends every rank its slab's, so no other rank holds the whole set.
+  std::exception_ptr error;
+  if (rank == 0) {
+    try {
+      ParticleSet set;
+      if (scene.model_path.empty()) {
+        set = build_particles(scene);
+      } else {
+        model = load_model_input(scene.model_path, scene, verbose);
+        set = model_particle_set(*model, scene);
+      }
+      particles = set.particles;
+      materials = set.materials;
+      if (scene.sort_particles) sort_particles();
+    } catch (...) {
+      error = std::current_exception();
+    }
+  }
+  if (ranks > 1) share_error(comm, error);
+  if (error) std::rethrow_exception(error);
+  global_particle_count = particles.count;
+  boundaries = std::make_unique<BoundaryRuntime>(scene, particles); // selects from every particle on rank 0
   if (ranks > 1) {
-    // Every rank built every particle (the same way); each keeps its slab's.
-    domain = std::make_unique<DomainDecomposition>(comm, grid, particles);
-    domain->keep_owned(grid, particles, materials);
+    share_layout(comm, particles, materials, global_particle_count);
+    boundaries->share_selections(comm);
+    domain = std::make_unique<DomainDecomposition>(comm, grid, particles, materials);
     boundaries->select_local(particles);
   }
   gravity = vec3(scene.gravity[0], scene.gravity[1], scene.gravity[2]);

@@ -28,7 +28,8 @@ struct SimulationState {
 
   // The particles come from the scene's 3DGS model when it has one (printing what the
   // preprocessing did when `verbose`), else from its shapes. On a communicator of
-  // several ranks (MPI_COMM_WORLD unless given) each keeps the particles of its slab.
+  // several ranks (MPI_COMM_WORLD unless given) rank 0 makes them (and alone holds
+  // `model`) and each rank gets the particles of its slab.
   explicit SimulationState(const SceneDescription& description, bool verbose = false,
                            MPI_Comm comm = MPI_COMM_WORLD);
   bool is_root() const { return !domain || domain->is_root(); }

@@ -247,3 +247,18 @@ add_test(NAME cli_mpi_runs
                  ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
 set_tests_properties(cli_mpi_runs PROPERTIES PASS_REGULAR_EXPRESSION "mpi runs agree" LABELS mpi PROCESSORS 2
                      TIMEOUT 600)
+# A 3DGS model on 2 ranks against cli_model_ficus_explicit's 1-rank run.
+add_test(NAME cli_mpi_model_ficus
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_model.sh ${MPIEXEC_EXECUTABLE} $<TARGET_FILE:ipg-sim>
+                 $<TARGET_FILE:compare_frames> ${IPG_SYNTHETIC_PLANT}/point_cloud/iteration_30000/point_cloud.ply
+                 ${PROJECT_SOURCE_DIR}/scenes/ficus_physgaussian.json ${CMAKE_CURRENT_BINARY_DIR}/ficus_explicit
+                 ${CMAKE_CURRENT_BINARY_DIR}/mpi_model_ficus)
+set_tests_properties(cli_mpi_model_ficus PROPERTIES FIXTURES_REQUIRED "synthetic_plant;ficus_frames" LABELS mpi
+                     PROCESSORS 2 TIMEOUT 600 PASS_REGULAR_EXPRESSION "model on 2 ranks agrees")
+# A scene too big for memory on 2 ranks: rank 0 refuses it, every rank stops with its message.
+add_test(NAME cli_mpi_memory_estimate
+         COMMAND ${CMAKE_COMMAND} -E env IPG_MEMORY_LIMIT_MB=256 ${IPG_MPI_ENVIRONMENT}
+                 ${MPIEXEC_EXECUTABLE} --oversubscribe --bind-to none ${MPIEXEC_NUMPROC_FLAG} 2
+                 $<TARGET_FILE:ipg-sim> ${CMAKE_CURRENT_SOURCE_DIR}/data/big_cube.json --out ${CMAKE_CURRENT_BINARY_DIR}/mpi_big_cube)
+set_tests_properties(cli_mpi_memory_estimate PROPERTIES LABELS mpi TIMEOUT 120
+                     PASS_REGULAR_EXPRESSION "scene error: particles: a run of up to 8e\\+06 particles needs about")
