@@ -230,6 +230,10 @@ int main(int argc, char** argv) {
     if (std::getenv("IPG_SCALING_PHASES")) // per-step phase times, to stderr
       for (const auto& [phase, total] : integrator->timers().seconds())
         std::fprintf(stderr, "phase %s %.3e s/step\n", phase.c_str(), total / (steps + 1));
+    if (std::getenv("IPG_SCALING_PHASES") && state.domain)
+      std::fprintf(stderr, "rank %d: %d particles, %d shared-node map rebuilds, %d grid layouts\n",
+                   state.domain->rank(), state.particles.count, state.domain->traffic().exchange_rebuilds,
+                   static_cast<int>(state.grid.layout_version));
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

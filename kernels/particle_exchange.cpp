@@ -101,32 +101,32 @@ Particles pick_particles(const Particles& a, const Particles& b, const DeviceVie
   return out;
 }
 
-void particle_columns(const Grid& grid, const Particles& particles, DeviceView<int*>& column) {
-  if (column.extent(0) < static_cast<std::size_t>(particles.count))
-    column = DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::particle_columns"),
-                              particles.count);
+void particle_layers(const Grid& grid, const Particles& particles, DeviceView<int*>& layer) {
+  if (layer.extent(0) < static_cast<std::size_t>(particles.count))
+    layer =
+        DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::particle_layers"), particles.count);
   auto x = particles.x;
-  auto out = column;
+  auto out = layer;
   const double inv_h = grid.inv_h;
   const int last_cell = grid.n - 1;
   Kokkos::parallel_for(
-      "ipg::particle_columns", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
+      "ipg::particle_layers", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
         const double scaled = x(p, 0) * inv_h;
-        // A non-finite position goes to the last column; the step reports it.
+        // A non-finite position goes to the first layer; the step reports it.
         const int cell = scaled >= 0 && scaled < last_cell ? static_cast<int>(scaled)
                          : scaled >= 0                     ? last_cell
                                                            : 0;
-        out(p) = cell / Grid::kBlock;
+        out(p) = cell;
       });
 }
 
-std::vector<long long> particles_per_column(const Grid& grid, const Particles& particles) {
-  DeviceView<int*> column;
-  particle_columns(grid, particles, column);
-  DeviceView<long long*> counts("ipg::column_counts", grid.blocks_per_axis);
+std::vector<long long> particles_per_layer(const Grid& grid, const Particles& particles) {
+  DeviceView<int*> layer;
+  particle_layers(grid, particles, layer);
+  DeviceView<long long*> counts("ipg::layer_counts", grid.n);
   Kokkos::parallel_for(
-      "ipg::count_columns", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
-      KOKKOS_LAMBDA(const int p) { Kokkos::atomic_add(&counts(column(p)), 1LL); });
+      "ipg::count_layers", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p) { Kokkos::atomic_add(&counts(layer(p)), 1LL); });
   const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), counts);
   return std::vector<long long>(host.data(), host.data() + host.extent(0));
 }

@@ -24,10 +24,10 @@ Particles unpack_particle_rows(const DeviceView<double*>& buffer, int count, con
 // particle order(q) when order(q) < a.count, else b's particle order(q) - a.count.
 Particles pick_particles(const Particles& a, const Particles& b, const DeviceView<int*>& order);
 
-// The block column along x of each particle's cell (clamped into the grid).
-void particle_columns(const Grid& grid, const Particles& particles, DeviceView<int*>& column);
-// Particles per block column along x.
-std::vector<long long> particles_per_column(const Grid& grid, const Particles& particles);
+// The layer of each particle's cell: its cell index along x (clamped into the grid).
+void particle_layers(const Grid& grid, const Particles& particles, DeviceView<int*>& layer);
+// Particles per layer of cells along x (grid.n of them).
+std::vector<long long> particles_per_layer(const Grid& grid, const Particles& particles);
 
 // The indices q with keep(q) != 0 grouped by their material's range (material(q) is the
 // material index), in index order within a range, and the new ranges' bounds: an order

@@ -70,9 +70,9 @@ void copy_shared_nodes(const Values& values, const DeviceView<int*>& nodes,
 
 } // namespace
 
-// The nodes of the current layout that another rank may also hold (those in the two
-// block columns at each slab edge), their overlapping map, the one-to-one map Tpetra
-// picks owners with, and the Export between them.
+// The nodes of the current layout that another rank may also hold (the three node
+// planes at each slab edge), their overlapping map, the one-to-one map Tpetra picks
+// owners with, and the Export between them.
 struct DomainDecomposition::SharedNodes {
   long long layout_version = -1;
   DeviceView<int*> nodes; // local node ids
@@ -86,10 +86,9 @@ DomainDecomposition::DomainDecomposition(MPI_Comm comm, const Grid& grid, Partic
     : comm_(comm), shared_(std::make_unique<SharedNodes>()) {
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
-  std::vector<long long> per_column = particles_per_column(grid, particles);
-  MPI_Allreduce(MPI_IN_PLACE, per_column.data(), static_cast<int>(per_column.size()), MPI_LONG_LONG, MPI_SUM,
-                comm_);
-  cut_slabs(per_column);
+  std::vector<long long> per_layer = particles_per_layer(grid, particles);
+  MPI_Allreduce(MPI_IN_PLACE, per_layer.data(), static_cast<int>(per_layer.size()), MPI_LONG_LONG, MPI_SUM, comm_);
+  cut_slabs(per_layer);
   migrate(grid, particles, materials);
   traffic_ = Traffic{}; // the set-up's distribution is not migration
   steps_since_balance_attempt_ = 0;
@@ -97,42 +96,39 @@ DomainDecomposition::DomainDecomposition(MPI_Comm comm, const Grid& grid, Partic
 
 DomainDecomposition::~DomainDecomposition() = default;
 
-int DomainDecomposition::owner_of_column(int column) const {
-  const auto it = std::upper_bound(first_column_.begin(), first_column_.end(), column);
-  return std::clamp(static_cast<int>(it - first_column_.begin()) - 1, 0, size_ - 1);
+int DomainDecomposition::owner_of_layer(int layer) const {
+  const auto it = std::upper_bound(first_layer_.begin(), first_layer_.end(), layer);
+  return std::clamp(static_cast<int>(it - first_layer_.begin()) - 1, 0, size_ - 1);
 }
 
-void DomainDecomposition::cut_slabs(const std::vector<long long>& per_column) {
-  const int columns = static_cast<int>(per_column.size());
-  const long long total = std::accumulate(per_column.begin(), per_column.end(), 0LL);
-  first_column_.assign(size_ + 1, columns);
-  first_column_[0] = 0;
-  // Slab r ends at the column edge whose particle count before it is nearest r / size
+void DomainDecomposition::cut_slabs(const std::vector<long long>& per_layer) {
+  const int layers = static_cast<int>(per_layer.size());
+  const long long total = std::accumulate(per_layer.begin(), per_layer.end(), 0LL);
+  first_layer_.assign(size_ + 1, layers);
+  first_layer_[0] = 0;
+  // Slab r ends at the layer edge whose particle count before it is nearest r / size
   // of the total.
   long long before = 0;
-  int column = 0;
+  int layer = 0;
   for (int r = 1; r < size_; ++r) {
     const double target = static_cast<double>(total) * r / size_;
-    while (column < columns && before + per_column[column] <= target)
-      before += per_column[column++];
-    int edge = column;
-    if (column < columns && std::abs(before + per_column[column] - target) < std::abs(before - target)) {
-      before += per_column[column++];
-      edge = column;
-    }
-    first_column_[r] = std::max(edge, first_column_[r - 1]);
+    while (layer < layers && before + per_layer[layer] <= target)
+      before += per_layer[layer++];
+    if (layer < layers && std::abs(before + per_layer[layer] - target) < std::abs(before - target))
+      before += per_layer[layer++];
+    first_layer_[r] = std::max(layer, first_layer_[r - 1]);
   }
-  fill_column_owners();
+  fill_layer_owners();
 }
 
-void DomainDecomposition::fill_column_owners() {
-  const int columns = first_column_[size_];
-  if (static_cast<int>(column_owner_.extent(0)) != columns)
-    column_owner_ = DeviceView<int*>("domain.column_owner", columns);
-  auto host = Kokkos::create_mirror_view(column_owner_);
-  for (int c = 0; c < columns; ++c)
-    host(c) = owner_of_column(c);
-  Kokkos::deep_copy(column_owner_, host);
+void DomainDecomposition::fill_layer_owners() {
+  const int layers = first_layer_[size_];
+  if (static_cast<int>(layer_owner_.extent(0)) != layers)
+    layer_owner_ = DeviceView<int*>("domain.layer_owner", layers);
+  auto host = Kokkos::create_mirror_view(layer_owner_);
+  for (int l = 0; l < layers; ++l)
+    host(l) = owner_of_layer(l);
+  Kokkos::deep_copy(layer_owner_, host);
 }
 
 std::vector<long long> DomainDecomposition::per_rank_counts(int local_count) const {
@@ -152,36 +148,36 @@ double DomainDecomposition::imbalance_of(const std::vector<long long>& per_rank)
 
 bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials) {
   if (size_ == 1) return false;
-  // Re-cut the slabs when the counts drifted (not at every step: with few columns per
-  // rank a better cut may not exist).
+  // Re-cut the slabs when the counts drifted (not at every step: a body thinner than
+  // the ranks' count of layers has no better cut).
   imbalance_ = imbalance_of(per_rank_counts(particles.count));
   if (imbalance_ > kImbalanceToRepartition && ++steps_since_balance_attempt_ >= kStepsBetweenBalanceAttempts) {
     steps_since_balance_attempt_ = 0;
-    std::vector<long long> per_column = particles_per_column(grid, particles);
-    MPI_Allreduce(MPI_IN_PLACE, per_column.data(), static_cast<int>(per_column.size()), MPI_LONG_LONG, MPI_SUM,
+    std::vector<long long> per_layer = particles_per_layer(grid, particles);
+    MPI_Allreduce(MPI_IN_PLACE, per_layer.data(), static_cast<int>(per_layer.size()), MPI_LONG_LONG, MPI_SUM,
                   comm_);
-    const std::vector<int> previous = first_column_;
-    cut_slabs(per_column);
+    const std::vector<int> previous = first_layer_;
+    cut_slabs(per_layer);
     std::vector<long long> predicted(size_, 0);
-    for (std::size_t c = 0; c < per_column.size(); ++c)
-      predicted[owner_of_column(static_cast<int>(c))] += per_column[c];
+    for (std::size_t c = 0; c < per_layer.size(); ++c)
+      predicted[owner_of_layer(static_cast<int>(c))] += per_layer[c];
     if (imbalance_of(predicted) < imbalance_) {
       ++traffic_.repartitions;
     } else {
-      first_column_ = previous; // no better cut exists
-      fill_column_owners();
+      first_layer_ = previous; // no better cut exists
+      fill_layer_owners();
     }
   }
 
   // Where each particle goes, and how many to each rank.
-  particle_columns(grid, particles, column_);
+  particle_layers(grid, particles, layer_);
   const int n = particles.count;
   DeviceView<int*> destination(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.destination"), n);
   {
-    auto column = column_, owner = column_owner_;
+    auto layer = layer_, owner = layer_owner_;
     Kokkos::parallel_for(
         "ipg::particle_destinations", Kokkos::RangePolicy<ExecSpace>(0, n),
-        KOKKOS_LAMBDA(const int p) { destination(p) = owner(column(p)); });
+        KOKKOS_LAMBDA(const int p) { destination(p) = owner(layer(p)); });
   }
   const auto host_destination = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), destination);
   std::vector<int> send_particles(size_, 0), receive_particles(size_, 0);
@@ -254,16 +250,18 @@ void DomainDecomposition::sum_shared_nodes(const Grid& grid, const std::vector<D
   if (changed) {
     ++traffic_.exchange_rebuilds;
     s.layout_version = grid.layout_version;
-    // Nodes in columns lo - 1, lo, hi - 1, hi of slab [lo, hi) can be in another rank's
-    // particles' stencils (a stencil reaches one column either way).
-    const int lo = first_column_[rank_], hi = first_column_[rank_ + 1];
+    // A particle in cell layer c reaches node planes c - 1 .. c + 2, so the particles
+    // of slab [lo, hi) reach planes lo - 1 .. hi + 1, and those of the slabs beside it
+    // reach planes up to lo + 1 and from hi - 1: only planes <= lo + 1 and >= hi - 1
+    // can be shared.
+    const int lo = first_layer_[rank_], hi = first_layer_[rank_ + 1];
     const auto coords = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid.node_coords);
     std::vector<int> nodes;
     std::vector<GlobalNode> global;
     const GlobalNode side = grid.n + 1;
     for (int node = 0; node < grid.node_count(); ++node) {
-      const int column = coords(node, 0) / Grid::kBlock;
-      if (column > lo && column < hi - 1) continue;
+      const int plane = coords(node, 0);
+      if (plane > lo + 1 && plane < hi - 1) continue;
       nodes.push_back(node);
       global.push_back((coords(node, 0) * side + coords(node, 1)) * side + coords(node, 2));
     }

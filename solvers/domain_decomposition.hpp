@@ -1,11 +1,12 @@
 #pragma once
-// The run spread over MPI ranks. The grid's block columns along x are cut into one slab
-// per rank, balanced by particle count; a particle lives on the rank of its cell's slab
-// and moves there (migrate) at the start of every step. A particle's stencil reaches
-// one block column either side of its own, so only nodes in the two columns at each
-// slab edge can receive contributions from two ranks: after P2G those are summed across
-// ranks (a Tpetra Export with ADD) and the sums returned to every rank holding them (the
-// reverse Import). Every rank then updates all of its nodes as one rank would.
+// The run spread over MPI ranks. The grid's layers of cells along x are cut into one
+// slab per rank, balanced by particle count; a particle lives on the rank of its cell's
+// slab and moves there (migrate) at the start of every step. A particle's stencil
+// reaches from one node plane before its cell to two after it, so only the three node
+// planes at each slab edge can receive contributions from two ranks: after P2G those are
+// summed across ranks (a Tpetra Export with ADD) and the sums returned to every rank
+// holding them (the reverse Import). Every rank then updates all of its nodes as one
+// rank would.
 // With one rank nothing here runs: a run without MPI pays nothing for it.
 #include "core/grid.hpp"
 #include "core/particles.hpp"
@@ -29,9 +30,9 @@ public:
   bool is_root() const { return rank_ == 0; }
   MPI_Comm comm() const { return comm_; }
 
-  // Slab r is block columns [first_column(r), first_column(r + 1)).
-  int first_column(int r) const { return first_column_[r]; }
-  int owner_of_column(int column) const;
+  // Slab r is the cell layers (cell indices along x) [first_layer(r), first_layer(r + 1)).
+  int first_layer(int r) const { return first_layer_[r]; }
+  int owner_of_layer(int layer) const;
 
   // Moves every particle to the rank owning its cell (collective), the receiver keeping
   // its particles grouped by material. First re-cuts the slabs when a rank holds more
@@ -70,14 +71,14 @@ private:
   struct SharedNodes; // the Tpetra maps and exporter of the current node layout
   MPI_Comm comm_;
   int rank_ = 0, size_ = 1;
-  std::vector<int> first_column_;
-  DeviceView<int*> column_owner_, column_; // block column -> rank; scratch per particle
+  std::vector<int> first_layer_;
+  DeviceView<int*> layer_owner_, layer_; // cell layer -> rank; scratch per particle
   std::unique_ptr<SharedNodes> shared_;
   Traffic traffic_;
   double imbalance_ = 0;
   int steps_since_balance_attempt_ = 0;
-  void cut_slabs(const std::vector<long long>& per_column);
-  void fill_column_owners();
+  void cut_slabs(const std::vector<long long>& per_layer);
+  void fill_layer_owners();
   double imbalance_of(const std::vector<long long>& per_rank) const;
   std::vector<long long> per_rank_counts(int local_count) const;
 };

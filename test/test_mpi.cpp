@@ -114,7 +114,7 @@ TEST(Mpi, MassAndMomentumAreKeptWhileParticlesMigrate) {
   const Vec3 momentum = total_momentum(state);
   std::vector<int> first_cut;
   for (int r = 0; state.domain && r <= state.domain->size(); ++r)
-    first_cut.push_back(state.domain->first_column(r));
+    first_cut.push_back(state.domain->first_layer(r));
   ExplicitSolver solver(state);
   for (int n = 0; n < 150; ++n) { // 0.03 s at 9 m/s: 0.27 m, across slabs of 0.17 m at 4 ranks
     ASSERT_TRUE(solver.step(n * 2e-4, 2e-4).converged);
@@ -139,9 +139,9 @@ TEST(Mpi, MassAndMomentumAreKeptWhileParticlesMigrate) {
     const auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), all.x);
     std::vector<double> on_first_cut(ranks, 0.0);
     for (int p = 0; p < all.count; ++p) {
-      const int column = static_cast<int>(x(p, 0) * state.grid.inv_h) / Grid::kBlock;
+      const int layer = static_cast<int>(x(p, 0) * state.grid.inv_h);
       int r = 0;
-      while (r + 1 < ranks && column >= first_cut[r + 1])
+      while (r + 1 < ranks && layer >= first_cut[r + 1])
         ++r;
       on_first_cut[r] += 1;
     }
@@ -165,8 +165,7 @@ TEST(Mpi, ParticleJumpingRanksArrivesWhole) {
   SimulationState state(scene, false, MPI_COMM_WORLD);
   const Particles before = state.particles_in_input_order();
   const double far_x = scene.grid_lim - 2.5 * state.grid.h;
-  const int target =
-      state.domain ? state.domain->owner_of_column(static_cast<int>(far_x * state.grid.inv_h) / Grid::kBlock) : 0;
+  const int target = state.domain ? state.domain->owner_of_layer(static_cast<int>(far_x * state.grid.inv_h)) : 0;
   // Rank 0 moves its first particle (lowest x) to the far side, and marks it.
   int moved_id = -1;
   if (state.is_root()) {

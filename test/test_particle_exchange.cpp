@@ -126,21 +126,21 @@ TEST(ParticleExchange, PickFromTwoSetsThenGroupByMaterialKeepsOrderAndDropsTheUn
     expect_particle_equal(picked, q, grouped, q);
 }
 
-TEST(ParticleExchange, ColumnsCountEveryParticleOnce) {
+TEST(ParticleExchange, LayersCountEveryParticleOnce) {
   const Particles p = rich_particles(1000, 11);
   const Grid grid(40, 2.0);
-  const std::vector<long long> per_column = particles_per_column(grid, p);
-  ASSERT_EQ(static_cast<int>(per_column.size()), grid.blocks_per_axis);
+  const std::vector<long long> per_layer = particles_per_layer(grid, p);
+  ASSERT_EQ(static_cast<int>(per_layer.size()), grid.n);
   long long total = 0;
-  for (long long c : per_column)
+  for (long long c : per_layer)
     total += c;
   EXPECT_EQ(total, 1000);
   const auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-  DeviceView<int*> column;
-  particle_columns(grid, p, column);
-  const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), column);
+  DeviceView<int*> layer;
+  particle_layers(grid, p, layer);
+  const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), layer);
   for (int q = 0; q < p.count; ++q)
-    ASSERT_EQ(host(q), static_cast<int>(x(q, 0) / grid.h) / Grid::kBlock) << "particle " << q;
+    ASSERT_EQ(host(q), static_cast<int>(x(q, 0) / grid.h)) << "particle " << q;
 }
 
 } // namespace
