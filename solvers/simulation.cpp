@@ -493,7 +493,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
                  scene.name.c_str(), summary.particle_count, summary.integrator.c_str(), scene.substep_dt, cfl_now,
                  scene.frame_num);
     if (state.domain)
-      std::fprintf(stderr, "[ipg] %d MPI ranks, slabs of block columns along x, %d particles on rank 0\n",
+      std::fprintf(stderr, "[ipg] %d MPI ranks, slabs of cell layers along x, %d particles on rank 0\n",
                    state.domain->size(), state.particles.count);
   }
 
