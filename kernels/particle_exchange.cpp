@@ -131,6 +131,51 @@ std::vector<long long> particles_per_layer(const Grid& grid, const Particles& pa
   return std::vector<long long>(host.data(), host.data() + host.extent(0));
 }
 
+std::vector<int> particle_destinations(const Grid& grid, const Particles& particles,
+                                       const DeviceView<int*>& layer_owner, int ranks,
+                                       DeviceView<int*>& destination) {
+  particle_layers(grid, particles, destination); // the layer first, then its owner in place
+  DeviceView<int*> counts("ipg::destination_counts", ranks);
+  auto owner = layer_owner;
+  auto out = destination;
+  Kokkos::parallel_for(
+      "ipg::particle_destinations", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p) {
+        out(p) = owner(out(p));
+        Kokkos::atomic_add(&counts(out(p)), 1);
+      });
+  const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), counts);
+  return std::vector<int>(host.data(), host.data() + ranks);
+}
+
+DeviceView<int*> rows_leaving(const DeviceView<int*>& destination, int me, const std::vector<int>& first) {
+  const auto host_destination = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), destination);
+  std::vector<int> next(first);
+  int leaving = 0;
+  for (std::size_t r = 0; r + 1 < first.size(); ++r)
+    leaving += first[r + 1] - first[r];
+  DeviceView<int*> rows(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::rows_leaving"), leaving);
+  auto host_rows = Kokkos::create_mirror_view(rows);
+  for (std::size_t p = 0; p < host_destination.extent(0) && leaving > 0; ++p)
+    if (host_destination(p) != me) host_rows(next[host_destination(p)]++) = static_cast<int>(p);
+  Kokkos::deep_copy(rows, host_rows);
+  return rows;
+}
+
+void staying_and_arrived(const Particles& mine, const Particles& arrived, const DeviceView<int*>& destination,
+                         int me, DeviceView<int*>& keep, DeviceView<int*>& material) {
+  const int n = mine.count, total = mine.count + arrived.count;
+  keep = DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::keep"), total);
+  material = DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::material"), total);
+  auto kept = keep, of = material;
+  auto here = mine.material, there = arrived.material;
+  Kokkos::parallel_for(
+      "ipg::staying_and_arrived", Kokkos::RangePolicy<ExecSpace>(0, total), KOKKOS_LAMBDA(const int q) {
+        kept(q) = q >= n || destination(q) == me;
+        of(q) = q < n ? here(q) : there(q - n);
+      });
+}
+
 DeviceView<int*> group_by_material(const DeviceView<int*>& material_of, const DeviceView<int*>& keep,
                                    std::vector<MaterialRange>& materials) {
   const auto material = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), material_of);

@@ -29,6 +29,19 @@ void particle_layers(const Grid& grid, const Particles& particles, DeviceView<in
 // Particles per layer of cells along x (grid.n of them).
 std::vector<long long> particles_per_layer(const Grid& grid, const Particles& particles);
 
+// The rank each particle belongs to, layer_owner(its cell layer), into destination;
+// returns how many particles go to each of the `ranks` ranks.
+std::vector<int> particle_destinations(const Grid& grid, const Particles& particles,
+                                       const DeviceView<int*>& layer_owner, int ranks,
+                                       DeviceView<int*>& destination);
+// The indices of the particles whose destination is not `me`, grouped by destination
+// (index order within one); first[r] is where destination r's group starts.
+DeviceView<int*> rows_leaving(const DeviceView<int*>& destination, int me, const std::vector<int>& first);
+// For the set `mine` followed by `arrived`: keep(q) for mine's particles staying on
+// `me` and for every arrival, and each one's material index.
+void staying_and_arrived(const Particles& mine, const Particles& arrived, const DeviceView<int*>& destination,
+                         int me, DeviceView<int*>& keep, DeviceView<int*>& material);
+
 // The indices q with keep(q) != 0 grouped by their material's range (material(q) is the
 // material index), in index order within a range, and the new ranges' bounds: an order
 // for Particles::permute or pick_particles.

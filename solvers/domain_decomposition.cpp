@@ -169,20 +169,11 @@ bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::v
     }
   }
 
-  // Where each particle goes, and how many to each rank.
-  particle_layers(grid, particles, layer_);
-  const int n = particles.count;
-  DeviceView<int*> destination(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.destination"), n);
-  {
-    auto layer = layer_, owner = layer_owner_;
-    Kokkos::parallel_for(
-        "ipg::particle_destinations", Kokkos::RangePolicy<ExecSpace>(0, n),
-        KOKKOS_LAMBDA(const int p) { destination(p) = owner(layer(p)); });
-  }
-  const auto host_destination = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), destination);
-  std::vector<int> send_particles(size_, 0), receive_particles(size_, 0);
-  for (int p = 0; p < n; ++p)
-    if (host_destination(p) != rank_) ++send_particles[host_destination(p)];
+  // Where each particle goes, and how many to each rank (this rank's own excluded).
+  DeviceView<int*> destination;
+  std::vector<int> send_particles = particle_destinations(grid, particles, layer_owner_, size_, destination);
+  send_particles[rank_] = 0;
+  std::vector<int> receive_particles(size_, 0);
   MPI_Alltoall(send_particles.data(), 1, MPI_INT, receive_particles.data(), 1, MPI_INT, comm_);
   const int leaving = std::accumulate(send_particles.begin(), send_particles.end(), 0);
   const int arriving = std::accumulate(receive_particles.begin(), receive_particles.end(), 0);
@@ -193,15 +184,7 @@ bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::v
 
   // The leavers' rows, grouped by destination (in index order within one).
   const int width = particle_row_width(particles);
-  const std::vector<int> send_at = displacements(send_particles);
-  DeviceView<int*> rows(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.leaving"), leaving);
-  {
-    auto host_rows = Kokkos::create_mirror_view(rows);
-    std::vector<int> next(send_at.begin(), send_at.end() - 1);
-    for (int p = 0; p < n; ++p)
-      if (host_destination(p) != rank_) host_rows(next[host_destination(p)]++) = p;
-    Kokkos::deep_copy(rows, host_rows);
-  }
+  const DeviceView<int*> rows = rows_leaving(destination, rank_, displacements(send_particles));
   DeviceView<double*> send_buffer(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.send"),
                                   static_cast<std::size_t>(leaving) * width);
   pack_particle_rows(particles, rows, send_buffer);
@@ -223,18 +206,8 @@ bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::v
 
   // Stayers and arrivals, grouped by material again, in one pass.
   const Particles arrived = unpack_particle_rows(receive_buffer, arriving, particles);
-  const int total = n + arriving;
-  DeviceView<int*> keep(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.keep"), total);
-  DeviceView<int*> material(Kokkos::view_alloc(Kokkos::WithoutInitializing, "domain.material"), total);
-  {
-    const int me = rank_;
-    auto mine = particles.material, theirs = arrived.material;
-    Kokkos::parallel_for(
-        "ipg::keep_staying", Kokkos::RangePolicy<ExecSpace>(0, total), KOKKOS_LAMBDA(const int q) {
-          keep(q) = q >= n || destination(q) == me;
-          material(q) = q < n ? mine(q) : theirs(q - n);
-        });
-  }
+  DeviceView<int*> keep, material;
+  staying_and_arrived(particles, arrived, destination, rank_, keep, material);
   particles = pick_particles(particles, arrived, group_by_material(material, keep, materials));
   return true;
 }

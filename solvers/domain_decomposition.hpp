@@ -72,7 +72,7 @@ private:
   MPI_Comm comm_;
   int rank_ = 0, size_ = 1;
   std::vector<int> first_layer_;
-  DeviceView<int*> layer_owner_, layer_; // cell layer -> rank; scratch per particle
+  DeviceView<int*> layer_owner_; // cell layer -> rank
   std::unique_ptr<SharedNodes> shared_;
   Traffic traffic_;
   double imbalance_ = 0;
