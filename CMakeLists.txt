@@ -76,6 +76,7 @@ add_library(ipg_solvers
   solvers/boundary_runtime.cpp solvers/simulation_state.cpp solvers/explicit_solver.cpp
   solvers/simulation.cpp solvers/integrator_factory.cpp solvers/newmark_problem.cpp solvers/model_input.cpp
   solvers/frame_renderer.cpp solvers/parameter_file.cpp solvers/state_checkpoint.cpp solvers/domain_decomposition.cpp
+  solvers/free_dof_exchange.cpp
   # The translation units that compile Tpetra/Belos/Ifpack2/MueLu/NOX templates:
   solvers/implicit_linear_solver.cpp solvers/multigrid_preconditioner.cpp solvers/implicit_solver.cpp)
 target_link_libraries(ipg_solvers PUBLIC ipg_kernels PRIVATE ipg_warnings)

@@ -510,17 +510,26 @@ if scaling_rows:
 # --- MPI ranks ------------------------------------------------------------------------
 mpi_rows = rows("mpi", "mpi_scaling.csv")
 if mpi_rows:
-    md.append("\n## MPI: ranks x threads (explicit, `run.sh mpi`, median of the harness's REPEATS runs)\n\n")
-    base = next((r for r in mpi_rows if r["ranks"] == "1" and r["threads"] == "2"), None)
-    md.append(table(["ranks", "threads", "particles", "s/step", "particle-steps/s", "vs 1 rank x 2 threads",
-                     "migrated particles/step", "communicated MB/step", "peak RSS [MB], all ranks"],
-                    [[r["ranks"], r["threads"], r["particles"], fmt(r["seconds_per_step"]),
-                      fmt(r["particle_steps_per_second"]),
-                      f"{num(r['seconds_per_step']) / num(base['seconds_per_step']):.2f}x" if base else "",
-                      fmt(r["migrated_particles_per_step"]), fmt(num(r["communicated_bytes_per_step"]) / 1e6),
-                      r["peak_rss_mb"]] for r in mpi_rows]))
+    md.append("\n## MPI: ranks x threads (`run.sh mpi`, median of the harness's REPEATS runs)\n\n")
+    for integrator in ("explicit", "implicit"):
+        group = [r for r in mpi_rows if r["integrator"] == integrator]
+        if not group:
+            continue
+        base = next((r for r in group if r["ranks"] == "1" and r["threads"] == "2"), None)
+        md.append(f"\n**{integrator}** (dt = {group[0]['dt']} s)\n\n")
+        md.append(table(["ranks", "threads", "particles", "s/step", "particle-steps/s", "vs 1 rank x 2 threads",
+                         "Newton", "GMRES", "migrated particles/step", "communicated MB/step",
+                         "peak RSS [MB], all ranks"],
+                        [[r["ranks"], r["threads"], r["particles"], fmt(r["seconds_per_step"]),
+                          fmt(r["particle_steps_per_second"]),
+                          f"{num(r['seconds_per_step']) / num(base['seconds_per_step']):.2f}x" if base else "",
+                          r["newton"], r["gmres"],
+                          fmt(r["migrated_particles_per_step"]), fmt(num(r["communicated_bytes_per_step"]) / 1e6),
+                          r["peak_rss_mb"]] for r in group]))
     md.append("\nCommunicated bytes: migrated particles' rows plus the shared (slab-edge) nodes' sums, "
-              "sent and returned, summed over ranks.\n")
+              "sent and returned, summed over ranks (for the implicit rows: every residual, Jacobian "
+              "product and preconditioner set-up sums its slab-edge nodes). Newton, GMRES: totals over the "
+              "timed steps.\n")
 
 with open(os.path.join(OUT, "SUMMARY.md.tmp"), "w") as f:
     f.write("\n".join(md))

@@ -194,34 +194,42 @@ scaling() {
 }
 
 mpi() {
-  # Strong scaling over MPI ranks x threads on the explicit 1e6-particle cube (the
-  # scaling benchmark's), interleaved, medians. Ranks are bound one per core (with
-  # --bind-to none every rank's OpenMP would pin its thread to the first core); one
+  # Strong scaling over MPI ranks x threads, interleaved, medians: the explicit
+  # 1e6-particle cube (the scaling benchmark's) and the implicit one at 1e5 particles
+  # (block Jacobi, matrix-free products, dt = 2e-3 s). Ranks are bound one per core
+  # (with --bind-to none every rank's OpenMP would pin its thread to the first core); one
   # rank runs without mpiexec, as a user would.
-  log "mpi: ranks x threads, explicit, 1e6 particles (median of $REPEATS)"
-  local n=1e6 steps=4 repeats="$REPEATS"
-  quick && n=1e5 && steps=10 && repeats=1
+  log "mpi: ranks x threads, explicit 1e6 and implicit 1e5 particles (median of $REPEATS)"
+  local repeats="$REPEATS"
+  local -a cases=("explicit 1e6 4 --dt 1e-4" "implicit 1e5 3 --dt 2e-3")
+  quick && repeats=1 && cases=("explicit 1e5 10 --dt 1e-4" "implicit 2e4 2 --dt 2e-3")
   mkdir -p "$OUT/mpi"
   local csv="$OUT/mpi/mpi_scaling.csv" raw="$OUT/mpi/raw.csv"
   : >"$raw"
   for _ in $(seq "$repeats"); do
-    for config in "1 1" "1 2" "2 1"; do
-      read -r ranks threads <<<"$config"
-      if ((ranks == 1)); then
-        "$BIN/scaling" "$n" "$steps" --mpi --kokkos-threads="$threads" >>"$raw"
-      else
-        OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
-          mpiexec --bind-to core --map-by core -np "$ranks" "$BIN/scaling" "$n" "$steps" --mpi \
-          --kokkos-threads="$threads" >>"$raw"
-      fi
+    for case in "${cases[@]}"; do
+      read -r integrator n steps dt_flag dt <<<"$case"
+      for config in "1 1" "1 2" "2 1"; do
+        read -r ranks threads <<<"$config"
+        local -a run=("$BIN/scaling" "$n" "$steps" --integrator "$integrator" "$dt_flag" "$dt" --mpi
+          --kokkos-threads="$threads")
+        if ((ranks == 1)); then
+          "${run[@]}" >>"$raw"
+        else
+          OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+            mpiexec --bind-to core --map-by core -np "$ranks" "${run[@]}" >>"$raw"
+        fi
+      done
     done
   done
   echo "integrator,particles,threads,steps,dt,seconds_per_step,particle_steps_per_second,newton,gmres,n_grid,grid,active_nodes,peak_rss_mb,ranks,migrated_particles_per_step,communicated_bytes_per_step" >"$csv.tmp"
-  # The median row by seconds per step of each (ranks, threads).
-  for config in "1 1" "1 2" "2 1"; do
-    read -r ranks threads <<<"$config"
-    awk -F, -v r="$ranks" -v t="$threads" '$14 == r && $3 == t' "$raw" | sort -t, -k6 -g |
-      awk -v k="$repeats" 'NR == int((k + 1) / 2)' | tee -a "$csv.tmp"
+  # The median row by seconds per step of each (integrator, ranks, threads).
+  for integrator in explicit implicit; do
+    for config in "1 1" "1 2" "2 1"; do
+      read -r ranks threads <<<"$config"
+      awk -F, -v i="$integrator" -v r="$ranks" -v t="$threads" '$1 == i && $14 == r && $3 == t' "$raw" |
+        sort -t, -k6 -g | awk -v k="$repeats" 'NR == int((k + 1) / 2)' | tee -a "$csv.tmp"
+    done
   done
   mv "$csv.tmp" "$csv"
 }

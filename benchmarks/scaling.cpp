@@ -9,7 +9,7 @@
 //   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic|scatter_view]
 //           [--n-grid N] [--grid sparse|dense] [--kernel residual|jacobian_product|assembly]
 //           [--order sorted|filled|shuffled|shuffled_sorted] [--mpi] --kokkos-threads=T
-// Under mpiexec the run is spread over the ranks (explicit only) and rank 0 prints the
+// Under mpiexec the run is spread over the ranks (either integrator) and rank 0 prints the
 // row for all of them (particles and active nodes summed, peak memory summed); --mpi
 // appends the columns ranks,migrated_particles_per_step,communicated_bytes_per_step.
 // --n-grid keeps the cell size and the body and enlarges the domain around them;

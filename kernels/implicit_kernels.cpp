@@ -558,6 +558,7 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
       });
     });
   }
+  if (ig.shared.vectors) ig.shared.vectors(ig.force);
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
   auto du = ig.du, du_star = ig.du_star, force = ig.force, f_ext = ig.f_ext, friction = ig.friction_force;
   auto m_field = ig.mass;
@@ -588,15 +589,19 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
 }
 
 double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& nm, const ConstFreeVector& du_free,
-                             double elastic_energy) {
+                             double elastic_energy, const DeviceView<const int*>* counted_dofs) {
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
   auto du_star = ig.du_star, f_ext = ig.f_ext;
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
+  const bool all = counted_dofs == nullptr;
+  const DeviceView<const int*> counted = all ? DeviceView<const int*>() : *counted_dofs;
+  const int terms = all ? ig.free_dofs : static_cast<int>(counted.extent(0));
   double kinetic = 0;
   Kokkos::parallel_reduce(
-      "ipg::incremental_potential", Kokkos::RangePolicy<ExecSpace>(0, ig.free_dofs),
-      KOKKOS_LAMBDA(const int i, double& sum) {
+      "ipg::incremental_potential", Kokkos::RangePolicy<ExecSpace>(0, terms),
+      KOKKOS_LAMBDA(const int t, double& sum) {
+        const int i = all ? t : counted(t);
         const int n = node(i), d = comp(i);
         const double r = du_free(i) - du_star(n, d);
         sum += 0.5 * mass(n) * ms * r * r - f_ext(n, d) * du_free(i);
@@ -681,6 +686,7 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
             });
           });
   });
+  if (ig.shared.vectors) ig.shared.vectors(ig.force);
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
@@ -712,6 +718,7 @@ void compute_paper_diagonal(const Grid& grid, ShapeFunction shape, const Particl
     };
     for_all_scattering("ipg::paper_diagonal", bins, materials, body);
   });
+  if (ig.shared.scalars) ig.shared.scalars(w);
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
   Kokkos::parallel_for(
@@ -750,6 +757,7 @@ void compute_block_diagonal_inverse(const Grid& grid, ShapeFunction shape, const
     };
     for_all_scattering("ipg::block_diagonal", bins, materials, body);
   });
+  if (ig.shared.tensors) ig.shared.tensors(block);
   auto mass = ig.mass;
   auto dof = ig.dof;
   auto free_nodes = ig.free_nodes;
@@ -864,7 +872,7 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
                       const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                       const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
                       const NewmarkParameters& nm, const TangentPattern& pattern,
-                      const DeviceView<double*>& values) {
+                      const DeviceView<double*>& values, const DeviceView<const int*>* mass_node_list) {
   Kokkos::deep_copy(values, 0.0);
   auto x = particles.x;
   auto f_n = particles.F;
@@ -963,9 +971,13 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   auto free_nodes = ig.free_nodes;
   auto mass = ig.mass;
   const double ms = nm.mass_scale();
+  const bool all = mass_node_list == nullptr;
+  const DeviceView<const int*> mass_nodes = all ? DeviceView<const int*>() : *mass_node_list;
   Kokkos::parallel_for(
-      "ipg::assemble_hessian_mass", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
-      KOKKOS_LAMBDA(const int fi) {
+      "ipg::assemble_hessian_mass",
+      Kokkos::RangePolicy<ExecSpace>(0, all ? ig.free_node_count : static_cast<int>(mass_nodes.extent(0))),
+      KOKKOS_LAMBDA(const int t) {
+        const int fi = all ? t : mass_nodes(t);
         const int node = free_nodes(fi);
         int rank = 0;
         for (int a = 0; a < 3; ++a) {

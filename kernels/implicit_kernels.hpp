@@ -9,6 +9,7 @@
 #include "core/particles.hpp"
 #include "core/scene.hpp"
 #include "kernels/transfers.hpp"
+#include <functional>
 #include <vector>
 
 namespace ipg {
@@ -48,6 +49,16 @@ enum ContactState { kContactRule = 0, kContactReleased = 1, kContactStuck = 2, k
 constexpr int kInactiveDof = -2;
 constexpr int kFixedDof = -1;
 
+// A run spread over MPI ranks: nodes at a slab edge hold only this rank's particles'
+// share after a scatter. These sum such a node field over the ranks (every rank
+// holding a node gets the total); the kernels call them between their particle
+// scatter and their node loop. Empty on one rank.
+struct SharedNodeSums {
+  std::function<void(const DeviceView<double*>&)> scalars;
+  std::function<void(const DeviceView<double* [3]>&)> vectors;
+  std::function<void(const DeviceView<double* [3][3]>&)> tensors;
+};
+
 // The grid side of one implicit step; node-indexed fields span the grid's active
 // nodes (at least; fit() sizes them).
 struct ImplicitGrid {
@@ -80,6 +91,7 @@ struct ImplicitGrid {
   DeviceView<double*> paper_diagonal; // per node (preconditioner)
   int free_dofs = 0, free_node_count = 0;
   long long grid_layout_version = -1; // the grid layout `previous_dof` refers to
+  SharedNodeSums shared;              // set when the run is spread over ranks
 
   // Sizes the fields for the grid's active nodes (reallocating only to grow).
   void fit(const Grid& grid);
@@ -159,8 +171,10 @@ InternalForceResult implicit_gradient(const Grid& grid, ShapeFunction shape, con
                                       bool all_nodes = false);
 
 // The incremental potential E(du) given the elastic energy from implicit_gradient.
+// `counted`: the free DOFs whose nodal terms this rank adds (on several ranks, the
+// ones it owns, so that a shared node counts once); null: all.
 double incremental_potential(const ImplicitGrid& ig, const NewmarkParameters& newmark, const ConstFreeVector& du,
-                             double elastic_energy);
+                             double elastic_energy, const DeviceView<const int*>* counted = nullptr);
 
 // dP/dF at each particle's F_trial, through the return map of plastic materials
 // (optionally projected to positive definite), and with `also_projected` its
@@ -212,12 +226,14 @@ inline int tangent_reach(ShapeFunction shape) {
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
                                      MatrixLayout layout = MatrixLayout::FreeDofs);
 // Fills `values` (CSR order of the pattern) with H built from `tangent` (`bins` as for
-// p2g_apic).
+// p2g_apic): this rank's particles' share of every row, and the mass term on the rows
+// of the free nodes in `mass_nodes` (free-node indices; null: all), so that on
+// several ranks the rows' sums over ranks count each node's mass once.
 void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
                       const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                       const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
                       const NewmarkParameters& newmark, const TangentPattern& pattern,
-                      const DeviceView<double*>& values);
+                      const DeviceView<double*>& values, const DeviceView<const int*>* mass_nodes = nullptr);
 
 // Free-DOF vector <-> node-block vector (3 per free node, zero on fixed components).
 void free_to_node_blocks(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& blocks);

@@ -37,35 +37,34 @@ std::vector<int> displacements(const std::vector<int>& counts) {
 }
 
 // Node fields at `nodes` into the columns of `values` (scalars first, then the vectors'
-// components), or back from them.
+// components, then the tensors'), or back from them.
 template <class Values>
-void copy_shared_nodes(const Values& values, const DeviceView<int*>& nodes,
-                       const std::vector<DeviceView<double*>>& scalars,
-                       const std::vector<DeviceView<double* [3]>>& vectors, bool into_values) {
+void copy_shared_nodes(const Values& values, const DeviceView<int*>& nodes, const SharedFields& fields,
+                       bool into_values) {
   const int count = static_cast<int>(nodes.extent(0));
   int column = 0;
-  for (const auto& field : scalars) {
-    const int c = column++;
-    Kokkos::parallel_for(
-        "ipg::copy_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
-          if (into_values)
-            values(i, c) = field(nodes(i));
-          else
-            field(nodes(i)) = values(i, c);
-        });
-  }
-  for (const auto& field : vectors) {
+  // One field's `width` components, as field_value(node, component) references.
+  const auto copy = [&](int width, const auto& field_value) {
     const int c = column;
-    column += 3;
+    column += width;
     Kokkos::parallel_for(
         "ipg::copy_shared_nodes", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int i) {
-          for (int d = 0; d < 3; ++d)
+          for (int d = 0; d < width; ++d)
             if (into_values)
-              values(i, c + d) = field(nodes(i), d);
+              values(i, c + d) = field_value(nodes(i), d);
             else
-              field(nodes(i), d) = values(i, c + d);
+              field_value(nodes(i), d) = values(i, c + d);
         });
-  }
+  };
+  for (const auto& field : fields.scalars)
+    copy(
+        1, KOKKOS_LAMBDA(int node, int)->double& { return field(node); });
+  for (const auto& field : fields.vectors)
+    copy(
+        3, KOKKOS_LAMBDA(int node, int d)->double& { return field(node, d); });
+  for (const auto& field : fields.tensors)
+    copy(
+        9, KOKKOS_LAMBDA(int node, int d)->double& { return field(node, d / 3, d % 3); });
 }
 
 } // namespace
@@ -212,14 +211,13 @@ bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::v
   return true;
 }
 
-void DomainDecomposition::sum_shared_nodes(const Grid& grid, const std::vector<DeviceView<double*>>& scalars,
-                                           const std::vector<DeviceView<double* [3]>>& vectors) {
+void DomainDecomposition::sum_shared_nodes(const Grid& grid, const SharedFields& fields) {
   if (size_ == 1) return;
   SharedNodes& s = *shared_;
   // Maps are collective: rebuild on every rank when any rank's layout changed.
   int changed = grid.layout_version != s.layout_version ? 1 : 0;
   MPI_Allreduce(MPI_IN_PLACE, &changed, 1, MPI_INT, MPI_MAX, comm_);
-  const std::size_t columns = scalars.size() + 3 * vectors.size();
+  const std::size_t columns = fields.scalars.size() + 3 * fields.vectors.size() + 9 * fields.tensors.size();
   if (changed) {
     ++traffic_.exchange_rebuilds;
     s.layout_version = grid.layout_version;
@@ -254,13 +252,11 @@ void DomainDecomposition::sum_shared_nodes(const Grid& grid, const std::vector<D
     s.owned_values = Teuchos::rcp(new NodeValues(s.owned, columns));
   }
   const int count = static_cast<int>(s.nodes.extent(0));
-  copy_shared_nodes(s.overlap_values->getLocalViewDevice(Tpetra::Access::OverwriteAll), s.nodes, scalars, vectors,
-                    true);
+  copy_shared_nodes(s.overlap_values->getLocalViewDevice(Tpetra::Access::OverwriteAll), s.nodes, fields, true);
   s.owned_values->putScalar(0.0);
   s.owned_values->doExport(*s.overlap_values, *s.exporter, Tpetra::ADD);
   s.overlap_values->doImport(*s.owned_values, *s.exporter, Tpetra::REPLACE);
-  copy_shared_nodes(s.overlap_values->getLocalViewDevice(Tpetra::Access::ReadWrite), s.nodes, scalars, vectors,
-                    false);
+  copy_shared_nodes(s.overlap_values->getLocalViewDevice(Tpetra::Access::ReadWrite), s.nodes, fields, false);
   Kokkos::fence();
   // Sent: the rows this rank does not own go to their owner, and come back.
   const long long remote = count - static_cast<long long>(s.owned->getNodeNumElements());
@@ -270,6 +266,10 @@ void DomainDecomposition::sum_shared_nodes(const Grid& grid, const std::vector<D
 
 double DomainDecomposition::max(double value) const {
   if (size_ > 1) MPI_Allreduce(MPI_IN_PLACE, &value, 1, MPI_DOUBLE, MPI_MAX, comm_);
+  return value;
+}
+double DomainDecomposition::min(double value) const {
+  if (size_ > 1) MPI_Allreduce(MPI_IN_PLACE, &value, 1, MPI_DOUBLE, MPI_MIN, comm_);
   return value;
 }
 double DomainDecomposition::sum(double value) const {

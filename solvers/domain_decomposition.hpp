@@ -18,6 +18,13 @@
 
 namespace ipg {
 
+// Node fields to sum over ranks, by kind.
+struct SharedFields {
+  std::vector<DeviceView<double*>> scalars;
+  std::vector<DeviceView<double* [3]>> vectors;
+  std::vector<DeviceView<double* [3][3]>> tensors;
+};
+
 class DomainDecomposition {
 public:
   // Slabs balanced for the particles however they are spread over the ranks (at
@@ -40,13 +47,14 @@ public:
   // whether this rank's particles changed (indices then name other particles).
   bool migrate(const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials);
 
-  // Sums the nodes that two ranks may both hold across ranks (collective, after P2G);
-  // every rank holding one gets the total.
-  void sum_shared_nodes(const Grid& grid, const std::vector<DeviceView<double*>>& scalars,
-                        const std::vector<DeviceView<double* [3]>>& vectors);
+  // Sums the nodes that two ranks may both hold across ranks (collective, after a
+  // scatter such as P2G); every rank holding one gets the total. Each field once per
+  // scatter: a second sum would add the other ranks' shares again.
+  void sum_shared_nodes(const Grid& grid, const SharedFields& fields);
 
   // Collective reductions.
   double max(double value) const;
+  double min(double value) const;
   double sum(double value) const;
   long long sum(long long value) const;
   bool all(bool value) const;

@@ -87,10 +87,10 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     auto timer = timers_.scope("shared_nodes");
     GridFields& f = s.fields;
     if (particle_state.prescribed)
-      s.domain->sum_shared_nodes(s.grid, {f.mass, f.prescribed_mass},
-                                 {f.momentum, f.force, f.prescribed_momentum});
+      s.domain->sum_shared_nodes(s.grid,
+                                 {{f.mass, f.prescribed_mass}, {f.momentum, f.force, f.prescribed_momentum}, {}});
     else
-      s.domain->sum_shared_nodes(s.grid, {f.mass}, {f.momentum, f.force});
+      s.domain->sum_shared_nodes(s.grid, {{f.mass}, {f.momentum, f.force}, {}});
   }
   {
     auto timer = timers_.scope("grid_update");

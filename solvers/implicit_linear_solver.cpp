@@ -5,6 +5,7 @@
 #include <BelosTpetraAdapter.hpp>
 #include <Ifpack2_Factory.hpp>
 #include <Tpetra_CrsMatrix.hpp>
+#include <Tpetra_Export.hpp>
 #include <Tpetra_Operator.hpp>
 #include <chrono>
 #include <functional>
@@ -16,45 +17,37 @@ namespace ipg {
 using TpetraOperator = Tpetra::Operator<double>;
 using TpetraCrsMatrix = Tpetra::CrsMatrix<double>;
 using TpetraRowMatrix = Tpetra::RowMatrix<double>;
-
-ConstFreeVector local_view(const TpetraVector& v) {
-  auto view = v.getLocalViewDevice(Tpetra::Access::ReadOnly);
-  return Kokkos::subview(view, Kokkos::ALL(), 0);
-}
-FreeVector local_view(TpetraVector& v) {
-  auto view = v.getLocalViewDevice(Tpetra::Access::ReadWrite);
-  return Kokkos::subview(view, Kokkos::ALL(), 0);
-}
+using TpetraExport = Tpetra::Export<>;
 
 namespace {
 
-// Y = alpha op(X) + beta Y, column by column, with op given on raw local views.
+// Y = alpha op(X) + beta Y, column by column, with op given on the kernels' views.
 template <class Apply>
-void apply_columns(const TpetraMultiVector& x, TpetraMultiVector& y, double alpha, double beta, TpetraVector& work,
-                   Apply&& op) {
+void apply_columns(const FreeDofExchange& exchange, const TpetraMultiVector& x, TpetraMultiVector& y, double alpha,
+                   double beta, TpetraVector& work, Apply&& op) {
   for (std::size_t j = 0; j < x.getNumVectors(); ++j) {
     auto xj = x.getVector(j);
-    op(local_view(*xj), local_view(work));
+    exchange.apply(*xj, work, op);
     y.getVectorNonConst(j)->update(alpha, work, beta);
   }
 }
 
 class HessianOperator : public TpetraOperator {
 public:
-  HessianOperator(NewmarkProblem& problem, Teuchos::RCP<const TpetraMap> map)
-      : problem_(problem), map_(map), work_(map) {}
-  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return map_; }
-  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return map_; }
+  HessianOperator(NewmarkProblem& problem, const FreeDofExchange& exchange)
+      : problem_(problem), exchange_(exchange), work_(exchange.map()) {}
+  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return exchange_.map(); }
+  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return exchange_.map(); }
   void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp, double alpha,
              double beta) const override {
     // H is symmetric for hyperelastic materials, so the transpose is H itself.
-    apply_columns(x, y, alpha, beta, work_,
+    apply_columns(exchange_, x, y, alpha, beta, work_,
                   [&](const ConstFreeVector& in, const FreeVector& out) { problem_.apply_jacobian(in, out); });
   }
 
 private:
   NewmarkProblem& problem_;
-  Teuchos::RCP<const TpetraMap> map_;
+  const FreeDofExchange& exchange_;
   mutable TpetraVector work_;
 };
 
@@ -105,20 +98,20 @@ private:
 // The paper's diagonal or the exact 3x3 node-block diagonal, applied by kernels.
 class DiagonalPreconditioner : public TpetraOperator {
 public:
-  DiagonalPreconditioner(const NewmarkProblem& problem, Teuchos::RCP<const TpetraMap> map, std::string kind)
-      : problem_(problem), map_(map), kind_(std::move(kind)), work_(map) {}
-  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return map_; }
-  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return map_; }
+  DiagonalPreconditioner(const NewmarkProblem& problem, const FreeDofExchange& exchange, std::string kind)
+      : problem_(problem), exchange_(exchange), kind_(std::move(kind)), work_(exchange.map()) {}
+  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return exchange_.map(); }
+  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return exchange_.map(); }
   void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp, double alpha,
              double beta) const override {
-    apply_columns(x, y, alpha, beta, work_, [&](const ConstFreeVector& in, const FreeVector& out) {
+    apply_columns(exchange_, x, y, alpha, beta, work_, [&](const ConstFreeVector& in, const FreeVector& out) {
       problem_.apply_diagonal_preconditioner(kind_, in, out);
     });
   }
 
 private:
   const NewmarkProblem& problem_;
-  Teuchos::RCP<const TpetraMap> map_;
+  const FreeDofExchange& exchange_;
   std::string kind_;
   mutable TpetraVector work_;
 };
@@ -127,24 +120,25 @@ private:
 // are zero on the way in and dropped on the way out.
 class NodeBlockOperator : public TpetraOperator {
 public:
-  NodeBlockOperator(const NewmarkProblem& problem, Teuchos::RCP<const TpetraMap> map,
-                    Teuchos::RCP<const TpetraMap> block_map, std::function<Teuchos::RCP<TpetraOperator>()> inner)
-      : problem_(problem), map_(map), inner_(std::move(inner)), work_(map), in_(block_map), out_(block_map) {}
-  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return map_; }
-  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return map_; }
+  NodeBlockOperator(const NewmarkProblem& problem, const FreeDofExchange& exchange,
+                    const FreeDofExchange& block_exchange, std::function<Teuchos::RCP<TpetraOperator>()> inner)
+      : problem_(problem), exchange_(exchange), block_exchange_(block_exchange), inner_(std::move(inner)),
+        work_(exchange.map()), in_(block_exchange.map()), out_(block_exchange.map()) {}
+  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return exchange_.map(); }
+  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return exchange_.map(); }
   void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp, double alpha,
              double beta) const override {
     const Teuchos::RCP<TpetraOperator> inner = inner_();
-    apply_columns(x, y, alpha, beta, work_, [&](const ConstFreeVector& in, const FreeVector& out) {
-      problem_.to_node_blocks(in, local_view(in_));
+    apply_columns(exchange_, x, y, alpha, beta, work_, [&](const ConstFreeVector& in, const FreeVector& out) {
+      block_exchange_.produce(in_, [&](const FreeVector& blocks) { problem_.to_node_blocks(in, blocks); });
       inner->apply(in_, out_);
-      problem_.from_node_blocks(local_view(static_cast<const TpetraVector&>(out_)), out);
+      problem_.from_node_blocks(block_exchange_.overlap(out_), out);
     });
   }
 
 private:
   const NewmarkProblem& problem_;
-  Teuchos::RCP<const TpetraMap> map_;
+  const FreeDofExchange &exchange_, &block_exchange_;
   std::function<Teuchos::RCP<TpetraOperator>()> inner_; // the current hierarchy (rebuilt per layout)
   mutable TpetraVector work_, in_, out_;
 };
@@ -178,35 +172,56 @@ Teuchos::ParameterList ifpack2_defaults(const std::string& kind, int ilu_level) 
   return p;
 }
 
-// A tangent matrix with its pattern, filled in place by the kernels.
+// A tangent matrix with its pattern, filled in place by the kernels. On several ranks
+// the kernels fill this rank's share of the rows of all its nodes (`overlapping`, rows
+// on the overlap map), and an Export sums the shares into the owned rows (`matrix`).
 struct AssembledTangent {
   TangentPattern pattern;
-  Teuchos::RCP<TpetraCrsMatrix> matrix;
+  Teuchos::RCP<TpetraCrsMatrix> matrix, overlapping;
+  Teuchos::RCP<const TpetraExport> exporter;
+  const DeviceView<const int*>* mass_nodes = nullptr; // the free nodes whose rows carry the mass term here
 
-  void build(const NewmarkProblem& problem, MatrixLayout layout, const Teuchos::RCP<const TpetraMap>& map) {
+  void build(const NewmarkProblem& problem, MatrixLayout layout, const FreeDofExchange& exchange) {
     pattern = problem.tangent_pattern(layout);
     using local_graph = TpetraCrsMatrix::local_graph_device_type;
     typename local_graph::row_map_type rows = pattern.row_offsets;
     typename local_graph::entries_type::non_const_type columns = pattern.columns;
     TpetraCrsMatrix::local_matrix_device_type::values_type values("implicit.tangent_values", pattern.nonzeros);
-    matrix = Teuchos::rcp(new TpetraCrsMatrix(map, map, rows, columns, values));
+    const auto map = exchange.map(), overlap = exchange.overlap_map();
+    auto local = Teuchos::rcp(new TpetraCrsMatrix(overlap, overlap, rows, columns, values));
+    local->fillComplete(map, map);
+    mass_nodes = exchange.owned_nodes();
+    if (!exchange.distributed()) {
+      matrix = local;
+      return;
+    }
+    overlapping = local;
+    exporter = Teuchos::rcp(new TpetraExport(overlap, map));
+    // The owned rows' pattern, as a static graph: each fill's Export then adds into it
+    // (Tpetra would try to insert into a matrix with its own graph).
+    const auto summed = Tpetra::exportAndFillCompleteCrsMatrix<TpetraCrsMatrix>(overlapping, *exporter, map, map);
+    matrix = Teuchos::rcp(new TpetraCrsMatrix(summed->getCrsGraph()));
     matrix->fillComplete(map, map);
   }
   // Returns the seconds it took (choose_product's assembly cost).
   double fill(const NewmarkProblem& problem, bool projected) {
     const auto start = std::chrono::steady_clock::now();
-    matrix->resumeFill();
+    TpetraCrsMatrix& target = overlapping.is_null() ? *matrix : *overlapping;
+    target.resumeFill();
     // Assemble straight into the matrix's own value array (Tpetra may have copied
     // the one it was built from).
-    DeviceView<double*> values = matrix->getLocalMatrixDevice().values;
-    problem.assemble(pattern, values, projected);
-    matrix->fillComplete(matrix->getDomainMap(), matrix->getRangeMap());
+    DeviceView<double*> values = target.getLocalMatrixDevice().values;
+    problem.assemble(pattern, values, projected, mass_nodes);
+    target.fillComplete(target.getDomainMap(), target.getRangeMap());
+    if (!overlapping.is_null()) {
+      matrix->resumeFill();
+      matrix->setAllToScalar(0.0);
+      matrix->doExport(*overlapping, *exporter, Tpetra::ADD);
+      matrix->fillComplete(matrix->getDomainMap(), matrix->getRangeMap());
+    }
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
-  void clear() {
-    matrix = Teuchos::null;
-    pattern = TangentPattern();
-  }
+  void clear() { *this = AssembledTangent(); }
 };
 
 } // namespace
@@ -219,7 +234,8 @@ struct ImplicitLinearSolver::Impl {
   Teuchos::ParameterList belos_overrides, ifpack2_overrides, muelu_overrides;
   const PreconditionerInfo& info;
 
-  Teuchos::RCP<const TpetraMap> map, block_map;
+  FreeDofExchange exchange, block_exchange; // free DOFs; node blocks (multigrid)
+  Teuchos::RCP<const TpetraMap> map;
   Teuchos::RCP<TpetraOperator> matrix_free, product;
   Teuchos::RCP<TpetraOperator> preconditioner;
   AssembledTangent preconditioner_matrix; // SPD-projected: free DOFs (Ifpack2) or node blocks (multigrid)
@@ -246,7 +262,8 @@ struct ImplicitLinearSolver::Impl {
 
   Impl(NewmarkProblem& p, const ImplicitSettings& s, Teuchos::RCP<const Teuchos::Comm<int>> c, PhaseTimers& t,
        const PreconditionerInfo& i)
-      : problem(p), settings(s), comm(c), timers(t), info(i) {}
+      : problem(p), settings(s), comm(c), timers(t), info(i), exchange(c, MatrixLayout::FreeDofs),
+        block_exchange(c, MatrixLayout::NodeBlocks) {}
 
   double phase(const std::string& name) const {
     auto it = timers.seconds().find(name);
@@ -270,6 +287,9 @@ ImplicitLinearSolver::ImplicitLinearSolver(NewmarkProblem& problem, const Implic
     : impl_(
           std::make_unique<Impl>(problem, settings, comm, timers, preconditioner_info(settings.preconditioner))) {
   Impl& m = *impl_;
+  if (comm->getSize() > 1 && settings.preconditioner == "gmg")
+    throw std::invalid_argument("implicit.preconditioner: 'gmg' (the grid's own hierarchy) runs on one MPI rank "
+                                "only for now; on several use amg, block_jacobi or an Ifpack2 preconditioner");
   if (overrides.isSublist("Belos")) m.belos_overrides = overrides.sublist("Belos");
   if (overrides.isSublist("Ifpack2")) m.ifpack2_overrides = overrides.sublist("Ifpack2");
   if (overrides.isSublist("MueLu")) m.muelu_overrides = overrides.sublist("MueLu");
@@ -295,14 +315,18 @@ Teuchos::RCP<const TpetraMap> ImplicitLinearSolver::map() const {
   return impl_->map;
 }
 
+const FreeDofExchange& ImplicitLinearSolver::exchange() const {
+  return impl_->exchange;
+}
+
 void ImplicitLinearSolver::rebuild_layout() {
   Impl& m = *impl_;
   auto timer = m.timers.scope("layout_rebuild");
-  const Tpetra::global_size_t n = m.problem.free_dofs();
-  m.map = Teuchos::rcp(new TpetraMap(n, 0, m.comm));
+  m.exchange.rebuild(m.problem);
+  m.map = m.exchange.map();
   NewmarkProblem* problem = &m.problem;
   m.matrix_free = Teuchos::rcp(
-      new TimedOperator(Teuchos::rcp(new HessianOperator(m.problem, m.map)), "", // timed inside
+      new TimedOperator(Teuchos::rcp(new HessianOperator(m.problem, m.exchange)), "", // timed inside
                         m.timers, &m.matrix_free_cost, [problem] { return problem->particle_count(); }));
   m.product = m.matrix_free;
   m.product_matrix.clear();
@@ -311,21 +335,30 @@ void ImplicitLinearSolver::rebuild_layout() {
   m.preconditioner_matrix.clear();
   const std::string& kind = m.settings.preconditioner;
   if (kind == "paper_diagonal" || kind == "block_jacobi") {
-    m.preconditioner = Teuchos::rcp(new DiagonalPreconditioner(m.problem, m.map, kind));
+    m.preconditioner = Teuchos::rcp(new DiagonalPreconditioner(m.problem, m.exchange, kind));
   } else if (m.info.multigrid) {
-    const Tpetra::global_size_t blocks = 3 * static_cast<Tpetra::global_size_t>(m.problem.free_nodes());
-    m.block_map = Teuchos::rcp(new TpetraMap(blocks, 0, m.comm));
-    m.preconditioner_matrix.build(m.problem, MatrixLayout::NodeBlocks, m.block_map);
+    m.block_exchange.rebuild(m.problem);
+    m.preconditioner_matrix.build(m.problem, MatrixLayout::NodeBlocks, m.block_exchange);
     MultigridLayout layout;
     layout.nodes = m.problem.free_node_coordinates();
     layout.fixed = m.problem.fixed_components();
     layout.h = m.problem.grid_spacing();
+    if (m.block_exchange.distributed()) { // the owned nodes, in the owned map's order
+      MultigridLayout owned;
+      owned.h = layout.h;
+      for (int fi : m.block_exchange.owned_nodes_host()) {
+        owned.nodes.push_back(layout.nodes[fi]);
+        for (int a = 0; a < 3; ++a)
+          owned.fixed.push_back(layout.fixed[3 * static_cast<std::size_t>(fi) + a]);
+      }
+      layout = owned;
+    }
     m.multigrid->set_layout(m.preconditioner_matrix.matrix, layout);
     MultigridPreconditioner* multigrid = m.multigrid.get();
     m.preconditioner = Teuchos::rcp(new NodeBlockOperator(
-        m.problem, m.map, m.block_map, [multigrid] { return multigrid->node_block_operator(); }));
+        m.problem, m.exchange, m.block_exchange, [multigrid] { return multigrid->node_block_operator(); }));
   } else if (m.info.assembled) {
-    m.preconditioner_matrix.build(m.problem, MatrixLayout::FreeDofs, m.map);
+    m.preconditioner_matrix.build(m.problem, MatrixLayout::FreeDofs, m.exchange);
     Teuchos::ParameterList params = ifpack2_defaults(kind, m.settings.ilu_level);
     params.setParameters(m.ifpack2_overrides);
     Ifpack2::Factory factory;
@@ -356,19 +389,25 @@ void ImplicitLinearSolver::choose_product() {
   const double nonzeros = !measured || m.product_matrix.matrix.is_null()
                               ? m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75
                               : static_cast<double>(m.product_matrix.pattern.nonzeros);
+  // (On several ranks these are this rank's shares; the choice is made below for all.)
   const double products = m.gmres_per_solve + 1;
   const double matrix_free = products * particles * cost(m.matrix_free_cost);
   const double assembled = particles * cost(m.assembly_cost) + products * nonzeros * cost(m.assembled_cost);
   const bool automatic = mode == "auto" || measured;
   m.use_assembled_product = m.settings.jvp == "exact" && m.problem.oblique_constraints() == 0 &&
                             (mode == "assembled" || (automatic && assembled < matrix_free));
+  if (m.exchange.distributed()) { // one product for all ranks: assembled when every rank would choose it
+    int assembled_everywhere = m.use_assembled_product ? 1 : 0;
+    Teuchos::reduceAll(*m.comm, Teuchos::REDUCE_MIN, 1, &assembled_everywhere, &assembled_everywhere);
+    m.use_assembled_product = assembled_everywhere != 0;
+  }
   if (!m.use_assembled_product) {
     m.product = m.matrix_free;
     return;
   }
   if (m.product_matrix.matrix.is_null()) {
     auto timer = m.timers.scope("layout_rebuild");
-    m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.map);
+    m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.exchange);
   }
   const double product_nonzeros = static_cast<double>(m.product_matrix.pattern.nonzeros);
   m.product = Teuchos::rcp(new TimedOperator(m.product_matrix.matrix, "jacobian_products", m.timers,

@@ -7,19 +7,14 @@
 // Ifpack2 and MueLu stay behind pimpls so that only implicit_linear_solver.cpp and
 // multigrid_preconditioner.cpp compile their templates.
 #include "core/scene.hpp"
+#include "solvers/free_dof_exchange.hpp"
 #include "solvers/newmark_problem.hpp"
 #include "solvers/time_integrator.hpp"
 #include <Teuchos_ParameterList.hpp>
-#include <Tpetra_Map.hpp>
-#include <Tpetra_Vector.hpp>
 #include <map>
 #include <memory>
 
 namespace ipg {
-
-using TpetraMap = Tpetra::Map<>;
-using TpetraVector = Tpetra::Vector<double>;
-using TpetraMultiVector = Tpetra::MultiVector<double>;
 
 struct LinearSolveResult {
   int iterations = 0;
@@ -38,6 +33,8 @@ public:
   // New map (and matrix patterns, preconditioner structure) for a new DOF layout.
   void rebuild_layout();
   Teuchos::RCP<const TpetraMap> map() const;
+  // Between the map and the kernels' overlap views (the identity on one rank).
+  const FreeDofExchange& exchange() const;
   // Once per step, after NewmarkProblem::begin_step: matrix-free or assembled product.
   void choose_product();
   bool assembled_product() const;
@@ -57,9 +54,5 @@ private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
-
-// Raw views of a Tpetra vector's local entries, for the kernels.
-ConstFreeVector local_view(const TpetraVector& v);
-FreeVector local_view(TpetraVector& v);
 
 } // namespace ipg

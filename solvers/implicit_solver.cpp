@@ -157,11 +157,15 @@ public:
   }
   ReturnType computeF() override {
     if (is_f_) return Ok;
-    const InternalForceResult r =
-        context_.problem->gradient(local_view(x_->tpetra()), local_view(f_->tpetra()), context_.energy_merit);
+    InternalForceResult r;
+    const FreeDofExchange& exchange = context_.linear->exchange();
+    exchange.apply(x_->tpetra(), f_->tpetra(), [&](const ConstFreeVector& x, const FreeVector& f) {
+      r = context_.problem->gradient(x, f, context_.energy_merit);
+      if (context_.energy_merit)
+        energy_ = context_.problem->potential(x, r.elastic_energy, exchange.owned_unknowns());
+    });
     norm_f_ = f_->tpetra().norm2();
     if (!r.finite) norm_f_ = std::numeric_limits<double>::quiet_NaN(); // FiniteValue stops the solve
-    if (context_.energy_merit) energy_ = context_.problem->potential(local_view(x_->tpetra()), r.elastic_energy);
     context_.min_J = r.min_J;
     is_f_ = true;
     return Ok;
@@ -171,7 +175,7 @@ public:
     // With lagged updates the preconditioner is built at the step's first Newton
     // iteration only; the Jacobian product is always the current one.
     const bool rebuild = context_.settings->preconditioner_update == "newton" || !context_.preconditioner_ready;
-    context_.problem->setup_jacobian(local_view(x_->tpetra()),
+    context_.problem->setup_jacobian(context_.linear->exchange().overlap(x_->tpetra()),
                                      rebuild ? context_.settings->preconditioner : "none");
     if (rebuild) context_.linear->update_preconditioner();
     context_.linear->update_product();
@@ -354,12 +358,8 @@ public:
   explicit ImplicitSolver(SimulationState& state)
       : state_(state), settings_(state.scene.implicit), problem_(state, timers_),
         overrides_(read_parameter_file(settings_.parameter_file)) {
-    if (state.domain)
-      throw std::runtime_error("the implicit integrator runs on one MPI rank only for now (this run has " +
-                               std::to_string(state.domain->size()) +
-                               "); use one rank, or the explicit integrator on several");
-    // A state on one rank of several (MPI_COMM_SELF) solves on that rank alone.
-    comm_ = Teuchos::rcp(new Teuchos::MpiComm<int>(MPI_COMM_SELF));
+    // The state's ranks (a state on one rank of several, MPI_COMM_SELF, solves alone).
+    comm_ = Teuchos::rcp(new Teuchos::MpiComm<int>(state.domain ? state.domain->comm() : MPI_COMM_SELF));
     linear_ = std::make_unique<ImplicitLinearSolver>(problem_, settings_, comm_, timers_, overrides_);
   }
 
@@ -394,26 +394,30 @@ public:
       linear_->choose_product();
       TpetraVector x0(linear_->map());
       if (warm_start.is_null())
-        problem_.predictor(local_view(x0));
+        linear_->exchange().produce(x0, [&](const FreeVector& x) { problem_.predictor(x); });
       else
         Tpetra::deep_copy(x0, *warm_start);
       solution = solve(x0, outcome);
       if (!outcome.converged) return outcome; // particles untouched: the caller retries
       if (!contacts || pass + 1 >= kContactPasses) break;
-      if (problem_.update_contact_set(local_view(*solution)) == 0) break;
+      if (problem_.update_contact_set(linear_->exchange().overlap(*solution)) == 0) break;
       warm_start = solution;
       changed = problem_.classify();
     }
     // The converged state must not invert any particle.
     TpetraVector g(linear_->map());
-    const InternalForceResult r = problem_.gradient(local_view(*solution), local_view(g), false);
+    InternalForceResult r;
+    linear_->exchange().apply(*solution, g, [&](const ConstFreeVector& x, const FreeVector& out) {
+      r = problem_.gradient(x, out, false);
+    });
     if (!(r.min_J > 0)) {
       outcome.converged = false;
       outcome.failure = "inverted particle (min det F = " + std::to_string(r.min_J) + ")";
       return outcome;
     }
-    problem_.commit(local_view(*solution));
+    problem_.commit(linear_->exchange().overlap(*solution));
     outcome.clamped_mass = clamp_particles_to_grid(state_.grid, state_.particles);
+    if (state_.domain) outcome.clamped_mass = state_.domain->sum(outcome.clamped_mass);
     return outcome;
   }
 
@@ -465,7 +469,7 @@ public:
     }
     outcome.newton_iterations += newton_iterations;
     outcome.linear_iterations += context.linear_iterations;
-    outcome.unknowns = problem_.free_dofs();
+    outcome.unknowns = static_cast<long long>(linear_->map()->getGlobalNumElements());
     outcome.residual_norm = solution->getNormF();
     outcome.residual_ratio = initial_norm > 0 ? outcome.residual_norm / initial_norm : 0.0;
     outcome.residual_history = context.residual_history;

@@ -1,5 +1,6 @@
 #include "solvers/newmark_problem.hpp"
 #include <cmath>
+#include <limits>
 
 namespace ipg {
 
@@ -17,12 +18,50 @@ NewmarkProblem::NewmarkProblem(SimulationState& state, PhaseTimers& timers)
   Kokkos::parallel_reduce(
       "ipg::lightest_particle", Kokkos::RangePolicy<ExecSpace>(0, state.particles.count),
       KOKKOS_LAMBDA(const int p, double& m) { m = kmath::fmin(m, mass(p)); }, Kokkos::Min<double>(lightest));
-  newmark_.mass_floor = state.particles.count > 0 ? 1e-12 * lightest : 0.0;
+  if (state.domain) {
+    // Every rank the same floor, whichever particles it holds now.
+    lightest = state.domain->min(state.particles.count > 0 ? lightest : std::numeric_limits<double>::infinity());
+    const bool any = std::isfinite(lightest);
+    newmark_.mass_floor = any ? 1e-12 * lightest : 0.0;
+    share_slab_edges();
+  } else {
+    newmark_.mass_floor = state.particles.count > 0 ? 1e-12 * lightest : 0.0;
+  }
+}
+
+void NewmarkProblem::share_slab_edges() {
+  DomainDecomposition* domain = state_.domain.get();
+  const Grid* grid = &state_.grid;
+  grid_.shared.scalars = [domain, grid](const DeviceView<double*>& field) {
+    domain->sum_shared_nodes(*grid, {{field}, {}, {}});
+  };
+  grid_.shared.vectors = [domain, grid](const DeviceView<double* [3]>& field) {
+    domain->sum_shared_nodes(*grid, {{}, {field}, {}});
+  };
+  grid_.shared.tensors = [domain, grid](const DeviceView<double* [3][3]>& field) {
+    domain->sum_shared_nodes(*grid, {{}, {}, {field}});
+  };
+}
+
+void NewmarkProblem::sum_shared(const SharedFields& fields) {
+  if (!state_.domain) return;
+  auto timer = timers_.scope("shared_nodes");
+  state_.domain->sum_shared_nodes(state_.grid, fields);
+}
+
+bool NewmarkProblem::any_rank(bool value) const {
+  return state_.domain ? !state_.domain->all(!value) : value;
 }
 
 bool NewmarkProblem::begin_step(double t, double dt) {
   SimulationState& s = state_;
   newmark_.dt = dt;
+  if (s.domain) {
+    auto timer = timers_.scope("migration");
+    s.distribute();
+    if (static_cast<int>(particles_.F_trial.extent(0)) != s.particles.count)
+      particles_.allocate(s.particles.count);
+  }
   BoundaryRuntime::ParticleState particle_state;
   {
     auto timer = timers_.scope("particle_ops");
@@ -44,6 +83,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     forces.stress_force = true;
     clear_grid(s.fields, forces);
     p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, forces, bins_);
+    sum_shared({{s.fields.mass}, {s.fields.momentum, s.fields.force}, {}});
     grid_acceleration(s.grid, s.fields, s.gravity);
     G2POptions gather;
     gather.acceleration_only = true;
@@ -59,6 +99,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     internal.stress_force = true;
     clear_grid(s.fields, internal);
     p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, internal, bins_);
+    sum_shared({{}, {s.fields.force}, {}});
     Kokkos::deep_copy(s.fields.acceleration, s.fields.force);
   }
   P2GOptions options;
@@ -72,6 +113,17 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     clear_grid(s.fields, options);
     if (!particle_state.impulse) Kokkos::deep_copy(s.fields.force, 0.0);
     p2g_apic(s.grid, s.scene.shape_function, s.particles, s.materials, s.fields, options, bins_);
+    if (s.domain) {
+      // Each field once: the ones this P2G wrote.
+      GridFields& f = s.fields;
+      SharedFields wrote{{f.mass}, {f.momentum, f.force}, {}};
+      if (options.acceleration) wrote.vectors.push_back(f.acceleration);
+      if (options.prescribed) {
+        wrote.scalars.push_back(f.prescribed_mass);
+        wrote.vectors.push_back(f.prescribed_momentum);
+      }
+      sum_shared(wrote);
+    }
     implicit_prepare_grid(s.grid, s.fields, grid_, newmark_, s.gravity);
     Kokkos::fence();
   }
@@ -91,7 +143,9 @@ bool NewmarkProblem::classify() {
   auto timer = timers_.scope("dof_setup");
   int boundary_count = 0;
   const GridBoundaryList& boundaries = s.boundaries->grid_boundaries(step_time_, boundary_count);
-  const bool changed = classify_dofs(s.grid, s.fields, grid_, newmark_, boundaries, boundary_count, prescribed_);
+  // The layout is rebuilt on every rank when it changed on any (the maps are collective).
+  const bool changed =
+      any_rank(classify_dofs(s.grid, s.fields, grid_, newmark_, boundaries, boundary_count, prescribed_));
   if (static_cast<int>(scratch_.extent(0)) != grid_.free_dofs) {
     fd_base_ = FreeVector("implicit.fd_base", grid_.free_dofs);
     fd_plus_ = FreeVector("implicit.fd_plus", grid_.free_dofs);
@@ -129,7 +183,7 @@ int NewmarkProblem::update_contact_set(const ConstFreeVector& x) {
   auto timer = timers_.scope("dof_setup");
   const int changed = update_contacts(grid_, newmark_, x, 1e-3);
   Kokkos::fence();
-  return changed;
+  return state_.domain ? static_cast<int>(state_.domain->sum(static_cast<long long>(changed))) : changed;
 }
 
 void NewmarkProblem::predictor(const FreeVector& x) const {
@@ -144,11 +198,17 @@ InternalForceResult NewmarkProblem::gradient(const ConstFreeVector& x, const Fre
   Kokkos::deep_copy(trial_x_, x);
   trial_valid_ = true;
   Kokkos::fence();
+  if (state_.domain) {
+    r.min_J = state_.domain->min(r.min_J);
+    r.finite = state_.domain->all(r.finite);
+  }
   return r;
 }
 
-double NewmarkProblem::potential(const ConstFreeVector& x, double elastic_energy) const {
-  return incremental_potential(grid_, newmark_, x, elastic_energy);
+double NewmarkProblem::potential(const ConstFreeVector& x, double elastic_energy,
+                                 const DeviceView<const int*>* counted) const {
+  const double local = incremental_potential(grid_, newmark_, x, elastic_energy, counted);
+  return state_.domain ? state_.domain->sum(local) : local;
 }
 
 void NewmarkProblem::setup_jacobian(const ConstFreeVector& x, const std::string& preconditioner) {
@@ -186,6 +246,7 @@ void NewmarkProblem::apply_jacobian(const ConstFreeVector& p, const FreeVector& 
       "ipg::fd_norm", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs),
       KOKKOS_LAMBDA(const int i, double& m) { m = kmath::fmax(m, kmath::fabs(p(i))); },
       Kokkos::Max<double>(p_max));
+  if (state_.domain) p_max = state_.domain->max(p_max); // one eps on every rank
   if (p_max == 0) {
     Kokkos::deep_copy(y, 0.0);
     return;
@@ -221,11 +282,11 @@ TangentPattern NewmarkProblem::tangent_pattern(MatrixLayout layout) const {
   return build_tangent_pattern(state_.grid, state_.scene.shape_function, grid_, layout);
 }
 
-void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<double*>& values,
-                              bool projected) const {
+void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<double*>& values, bool projected,
+                              const DeviceView<const int*>* mass_nodes) const {
   const auto& tangent = projected && !settings_.project_spd ? particles_.projected_tangent : particles_.tangent;
   assemble_hessian(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_, grid_,
-                   tangent, newmark_, pattern, values);
+                   tangent, newmark_, pattern, values, mass_nodes);
   Kokkos::fence();
 }
 
@@ -256,13 +317,39 @@ double NewmarkProblem::grid_spacing() const {
 }
 
 bool NewmarkProblem::trial_state_is(const ConstFreeVector& x) const {
-  if (!trial_valid_) return false;
-  auto last = trial_x_;
-  int differ = 0;
-  Kokkos::parallel_reduce(
-      "ipg::compare_trial_state", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs),
-      KOKKOS_LAMBDA(const int i, int& n) { n += x(i) != last(i); }, differ);
-  return differ == 0;
+  int differ = 1;
+  if (trial_valid_) {
+    auto last = trial_x_;
+    differ = 0;
+    Kokkos::parallel_reduce(
+        "ipg::compare_trial_state", Kokkos::RangePolicy<ExecSpace>(0, grid_.free_dofs),
+        KOKKOS_LAMBDA(const int i, int& n) { n += x(i) != last(i); }, differ);
+  }
+  // Decided alike on every rank: the recomputation it saves is collective.
+  return !any_rank(differ != 0);
+}
+
+std::vector<long long> NewmarkProblem::global_ids(MatrixLayout layout) const {
+  const auto coords = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state_.grid.node_coords);
+  const auto free_nodes = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid_.free_nodes);
+  const auto node = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid_.free_dof_node);
+  const auto comp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid_.free_dof_component);
+  const long long side = state_.grid.n + 1;
+  const auto global_node = [&](int n) { return (coords(n, 0) * side + coords(n, 1)) * side + coords(n, 2); };
+  std::vector<long long> ids(unknowns(layout));
+  for (std::size_t u = 0; u < ids.size(); ++u)
+    ids[u] = layout == MatrixLayout::FreeDofs ? 3 * global_node(node(u)) + comp(u)
+                                              : 3 * global_node(free_nodes(u / 3)) + u % 3;
+  return ids;
+}
+
+std::vector<int> NewmarkProblem::unknown_nodes(MatrixLayout layout) const {
+  const auto node = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid_.free_dof_node);
+  const auto free_index = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid_.free_node_index);
+  std::vector<int> nodes(unknowns(layout));
+  for (std::size_t u = 0; u < nodes.size(); ++u)
+    nodes[u] = layout == MatrixLayout::FreeDofs ? free_index(node(u)) : static_cast<int>(u / 3);
+  return nodes;
 }
 
 void NewmarkProblem::commit(const ConstFreeVector& x) {

@@ -31,7 +31,9 @@ public:
   void predictor(const FreeVector& x) const;
   // g = G(x); also leaves F_trial at x on the particles' trial state.
   InternalForceResult gradient(const ConstFreeVector& x, const FreeVector& g, bool want_energy);
-  double potential(const ConstFreeVector& x, double elastic_energy) const;
+  // Over all ranks; `counted`: the DOFs this rank owns (null on one rank: all).
+  double potential(const ConstFreeVector& x, double elastic_energy,
+                   const DeviceView<const int*>* counted = nullptr) const;
 
   // Linearises at x: tangents (and the FD base point), preconditioner diagonals.
   // `preconditioner` is the one to prepare now ("none" while it is lagged).
@@ -41,7 +43,9 @@ public:
   TangentPattern tangent_pattern(MatrixLayout layout = MatrixLayout::FreeDofs) const;
   // H assembled from the tangents at the last setup_jacobian: the SPD-projected
   // ones (for preconditioners) or the exact ones (for the assembled product).
-  void assemble(const TangentPattern& pattern, const DeviceView<double*>& values, bool projected = true) const;
+  // `mass_nodes`: the free nodes whose rows get the mass term (see assemble_hessian).
+  void assemble(const TangentPattern& pattern, const DeviceView<double*>& values, bool projected = true,
+                const DeviceView<const int*>* mass_nodes = nullptr) const;
   // Free-DOF vectors <-> the node-block layout (3 per free node) multigrid works in.
   void to_node_blocks(const ConstFreeVector& x, const FreeVector& blocks) const;
   void from_node_blocks(const ConstFreeVector& blocks, const FreeVector& x) const;
@@ -51,6 +55,14 @@ public:
   double grid_spacing() const;
   int stencil_reach() const { return tangent_reach(state_.scene.shape_function); }
   int particle_count() const { return state_.particles.count; }
+  // For the distributed maps, per unknown of a layout (free DOFs, or 3 per free node):
+  // its global id, 3 node + component with nodes numbered over the whole (n + 1)^3
+  // grid, and its free node (index among free nodes).
+  int unknowns(MatrixLayout layout) const {
+    return layout == MatrixLayout::FreeDofs ? grid_.free_dofs : 3 * grid_.free_node_count;
+  }
+  std::vector<long long> global_ids(MatrixLayout layout) const;
+  std::vector<int> unknown_nodes(MatrixLayout layout) const;
 
   // G2P with the converged increment (recomputes F_trial at x first).
   void commit(const ConstFreeVector& x);
@@ -73,6 +85,11 @@ private:
   double step_time_ = 0;
   bool prescribed_ = false;
   bool trial_state_is(const ConstFreeVector& x) const;
+  // Several ranks: the kernels' slab-edge sums, the P2G fields' sums, and a flag true
+  // on any rank (no-ops and the flag itself on one rank).
+  void share_slab_edges();
+  void sum_shared(const SharedFields& fields);
+  bool any_rank(bool value) const;
   bool acceleration_initialised_ = false;
   const ParticleBins* bins_ = nullptr; // this step's, for the coloured scatters (null: atomics)
 };

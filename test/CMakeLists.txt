@@ -247,6 +247,13 @@ add_test(NAME cli_mpi_runs
                  ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
 set_tests_properties(cli_mpi_runs PROPERTIES PASS_REGULAR_EXPRESSION "mpi runs agree" LABELS mpi PROCESSORS 2
                      TIMEOUT 600)
+# The same with the implicit integrator (E = 1e7, steps of 2e-3 s, an impulse).
+add_test(NAME cli_mpi_runs_implicit
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_runs.sh ${MPIEXEC_EXECUTABLE} $<TARGET_FILE:ipg-sim>
+                 $<TARGET_FILE:compare_frames> ${CMAKE_CURRENT_SOURCE_DIR}/data/mpi_crossing_implicit.json
+                 ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs_implicit)
+set_tests_properties(cli_mpi_runs_implicit PROPERTIES PASS_REGULAR_EXPRESSION "mpi runs agree" LABELS mpi
+                     PROCESSORS 2 TIMEOUT 600)
 # A 3DGS model on 2 ranks against cli_model_ficus_explicit's 1-rank run.
 add_test(NAME cli_mpi_model_ficus
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_model.sh ${MPIEXEC_EXECUTABLE} $<TARGET_FILE:ipg-sim>

@@ -1,6 +1,7 @@
 // The run spread over MPI ranks (run under mpiexec with 1, 2 and 4 ranks): the same
-// trajectories as one rank, mass and momentum kept while particles migrate, particles
-// that jump ranks, collective step decisions. The one-rank reference runs on every rank
+// explicit and implicit trajectories as one rank (and the same Newton and GMRES
+// counts), mass and momentum kept while particles migrate, particles that jump ranks,
+// collective step decisions. The one-rank reference runs on every rank
 // on MPI_COMM_SELF, beside the distributed run on MPI_COMM_WORLD.
 #include "solvers/explicit_solver.hpp"
 #include "solvers/integrator_factory.hpp"
@@ -10,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <gtest/gtest.h>
+#include <memory>
 
 namespace ipg {
 namespace {
@@ -238,15 +240,133 @@ TEST(Mpi, AFailingStepFailsOnEveryRank) {
   EXPECT_NE(outcome.failure.find("exploded"), std::string::npos) << outcome.failure;
 }
 
-TEST(Mpi, ImplicitOnSeveralRanksIsRefusedWithAMessage) {
-  if (world_size() == 1) GTEST_SKIP() << "one rank: the implicit solver runs";
+// The implicit integrator on the crossing body, stiff against the step: E = 1e7 gives
+// a wave speed of 116 m/s, so the explicit limit is about 1.5e-4 s at h = 0.042 m.
+SceneDescription implicit_crossing_scene(double dt) {
   SceneDescription scene = crossing_scene();
   scene.integrator = Integrator::Implicit;
+  scene.materials[0].E = 1e7;
+  scene.substep_dt = dt;
+  // Like with like: on several ranks the product is matrix-free (the automatic choice
+  // could take the assembled one on one rank).
+  scene.implicit.jacobian_product = "matrix_free";
+  return scene;
+}
+
+struct SolveCounts {
+  std::vector<int> newton, gmres; // per step
+};
+
+SolveCounts implicit_steps(SimulationState& state, int steps) {
+  SolveCounts counts;
+  std::unique_ptr<TimeIntegrator> solver = make_integrator(state);
+  const double dt = state.scene.substep_dt;
+  for (int n = 0; n < steps; ++n) {
+    const StepOutcome outcome = solver->step(n * dt, dt);
+    EXPECT_TRUE(outcome.converged) << "step " << n << ": " << outcome.failure;
+    if (!outcome.converged) break;
+    counts.newton.push_back(outcome.newton_iterations);
+    counts.gmres.push_back(outcome.linear_iterations);
+  }
+  return counts;
+}
+
+// Several ranks against one: the same Newton iterations, GMRES iterations within one
+// per solve (reductions sum in another order), particles within 1e-10.
+void expect_same_implicit_run(const SceneDescription& scene, int steps, const char* what) {
+  SimulationState spread(scene, false, MPI_COMM_WORLD);
+  const SolveCounts spread_counts = implicit_steps(spread, steps);
+  const Particles all = spread.particles_in_input_order();
+  if (!spread.is_root()) return;
+  SimulationState reference(scene, false, MPI_COMM_SELF);
+  const SolveCounts reference_counts = implicit_steps(reference, steps);
+  const Particles expected = reference.particles_in_input_order();
+  ASSERT_EQ(spread_counts.newton.size(), reference_counts.newton.size());
+  long long newton = 0, gmres = 0;
+  int gmres_differences = 0;
+  for (std::size_t n = 0; n < reference_counts.newton.size(); ++n) {
+    EXPECT_EQ(spread_counts.newton[n], reference_counts.newton[n]) << what << ", step " << n;
+    EXPECT_LE(std::abs(spread_counts.gmres[n] - reference_counts.gmres[n]), reference_counts.newton[n])
+        << what << ", step " << n;
+    gmres_differences += spread_counts.gmres[n] != reference_counts.gmres[n];
+    newton += reference_counts.newton[n];
+    gmres += reference_counts.gmres[n];
+  }
+  ASSERT_EQ(all.count, expected.count);
+  const Deviation d = deviation(all, expected);
+  std::printf("%s, %d ranks, %d steps, %d particles: Newton %lld, GMRES %lld (%d steps with other GMRES counts); "
+              "max relative difference x %.3e, v %.3e, F %.3e\n",
+              what, world_size(), steps, all.count, newton, gmres, gmres_differences, d.x, d.v, d.F);
+  EXPECT_LE(d.x, 1e-10) << what;
+  EXPECT_LE(d.v, 1e-10) << what;
+  EXPECT_LE(d.F, 1e-10) << what;
+}
+
+TEST(Mpi, ImplicitTrajectoryMatchesOneRank) {
+  // 100 steps of 1e-3 s (about 7 explicit steps each): the body moves 0.9 m along x,
+  // across every slab.
+  expect_same_implicit_run(implicit_crossing_scene(1e-3), 100, "implicit trajectory");
+}
+
+TEST(Mpi, ImplicitStiffStepMatchesOneRank) {
+  // One step of 1e-2 s, about 70 explicit steps, on a bar spanning every slab.
+  SceneDescription scene = implicit_crossing_scene(1e-2);
+  scene.shapes[0].center = {1.0, 1.0, 1.0};
+  scene.shapes[0].half_size = {0.8, 0.12, 0.12};
+  expect_same_implicit_run(scene, 1, "stiff step, block_jacobi");
+  scene.implicit.preconditioner = "paper_diagonal";
+  scene.implicit.jvp = "fd";
+  expect_same_implicit_run(scene, 1, "stiff step, paper_diagonal with FD products");
+}
+
+// The assembled tangent on several ranks: each rank's share of its nodes' rows summed
+// into the owned rows by an Export. Point Jacobi (Ifpack2) and the assembled product do
+// not depend on the split: the same run as one rank. Smoothed aggregation aggregates
+// within each rank, so its iterations differ; its steps must still converge to the
+// same solution within the Newton tolerance.
+TEST(Mpi, ImplicitWithTheAssembledTangentMatchesOneRank) {
+  SceneDescription scene = implicit_crossing_scene(1e-2);
+  scene.shapes[0].center = {1.0, 1.0, 1.0};
+  scene.shapes[0].half_size = {0.8, 0.12, 0.12};
+  scene.implicit.jacobian_product = "assembled";
+  expect_same_implicit_run(scene, 2, "assembled product, block_jacobi");
+  scene.implicit.preconditioner = "jacobi";
+  expect_same_implicit_run(scene, 2, "assembled product, Ifpack2 Jacobi");
+}
+
+TEST(Mpi, ImplicitWithSmoothedAggregationConvergesOnSeveralRanks) {
+  SceneDescription scene = implicit_crossing_scene(1e-2);
+  scene.shapes[0].center = {1.0, 1.0, 1.0};
+  scene.shapes[0].half_size = {0.8, 0.12, 0.12};
+  scene.implicit.preconditioner = "amg";
+  SimulationState spread(scene, false, MPI_COMM_WORLD);
+  const SolveCounts spread_counts = implicit_steps(spread, 2);
+  const Particles all = spread.particles_in_input_order();
+  if (!spread.is_root()) return;
+  SimulationState reference(scene, false, MPI_COMM_SELF);
+  const SolveCounts reference_counts = implicit_steps(reference, 2);
+  const Particles expected = reference.particles_in_input_order();
+  ASSERT_EQ(spread_counts.newton.size(), 2u);
+  const auto per_newton = [](const SolveCounts& c) {
+    return static_cast<double>(c.gmres[0] + c.gmres[1]) / (c.newton[0] + c.newton[1]);
+  };
+  const Deviation d = deviation(all, expected);
+  std::printf("amg, %d ranks: GMRES per Newton %.1f (one rank %.1f); max relative difference x %.3e, v %.3e\n",
+              world_size(), per_newton(spread_counts), per_newton(reference_counts), d.x, d.v);
+  EXPECT_LE(per_newton(spread_counts), 2.0 * per_newton(reference_counts) + 5.0);
+  EXPECT_LE(d.x, 1e-6);
+  EXPECT_LE(d.v, 1e-5);
+}
+
+TEST(Mpi, GeometricMultigridIsRefusedOnSeveralRanks) {
+  if (world_size() == 1) GTEST_SKIP() << "one rank: every preconditioner runs";
+  SceneDescription scene = implicit_crossing_scene(1e-3);
+  scene.implicit.preconditioner = "gmg";
   SimulationState state(scene, false, MPI_COMM_WORLD);
   try {
     make_integrator(state);
     FAIL() << "expected a refusal";
-  } catch (const std::runtime_error& e) {
+  } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("one MPI rank only"), std::string::npos) << e.what();
   }
 }
