@@ -196,13 +196,13 @@ scaling() {
 mpi() {
   # Strong scaling over MPI ranks x threads, interleaved, medians: the explicit
   # 1e6-particle cube (the scaling benchmark's) and the implicit one at 1e5 particles
-  # (block Jacobi, matrix-free products, dt = 2e-3 s). Ranks are bound one per core
+  # (block Jacobi, dt = 1e-2 s, about 7 explicit CFL steps). Ranks are bound one per core
   # (with --bind-to none every rank's OpenMP would pin its thread to the first core); one
   # rank runs without mpiexec, as a user would.
   log "mpi: ranks x threads, explicit 1e6 and implicit 1e5 particles (median of $REPEATS)"
   local repeats="$REPEATS"
-  local -a cases=("explicit 1e6 4 --dt 1e-4" "implicit 1e5 3 --dt 2e-3")
-  quick && repeats=1 && cases=("explicit 1e5 10 --dt 1e-4" "implicit 2e4 2 --dt 2e-3")
+  local -a cases=("explicit 1e6 4 --dt 1e-4" "implicit 1e5 3 --dt 1e-2")
+  quick && repeats=1 && cases=("explicit 1e5 10 --dt 1e-4" "implicit 2e4 2 --dt 1e-2")
   mkdir -p "$OUT/mpi"
   local csv="$OUT/mpi/mpi_scaling.csv" raw="$OUT/mpi/raw.csv"
   : >"$raw"
