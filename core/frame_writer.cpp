@@ -11,6 +11,7 @@
 #include "core/hdf5_util.hpp"
 
 #include "core/summary_writer.hpp"
+#include <H5FDmpio.h>
 
 namespace ipg {
 
@@ -110,13 +111,123 @@ void FrameWriter::write(const FrameData& frame) {
     image = frame_image(final_path.string(), frame);
   }
   write_file_atomically(final_path.string(), image);
+  record(frame, frame.count);
+}
 
-  frames_[frame.frame_index] = FrameRecord{file_name, frame.time, frame.count};
+void FrameWriter::record(const FrameData& frame, std::size_t count) {
+  const fs::path frames_dir = fs::path(out_dir_) / "frames";
+  frames_[frame.frame_index] = FrameRecord{frame_file_name(frame.frame_index), frame.time, count};
   files_.clear();
   for (const auto& [index, record] : frames_)
     files_.push_back((frames_dir / record.file_name).string());
-
   if (write_xdmf_) rewrite_xdmf();
+}
+
+namespace {
+
+// One dataset of the parallel frame: rows `ids` of a [total, width...] dataset from
+// this rank's count x width values. Creating and closing it are collective (they throw
+// alike on every rank); this rank's own write is independent: its failure goes to
+// `failure`, so that the rank stays in step with the others' collective calls.
+void write_rows(hid_t file, const std::string& path, const char* name, hid_t file_type, hid_t memory_type,
+                std::vector<hsize_t> dims, const void* data, const int* ids, std::size_t count,
+                std::string& failure) {
+  const std::string dataset = "dataset " + quoted(name);
+  Handle space(check_id(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
+                        "create dataspace for " + dataset, path),
+               H5Sclose);
+  Handle properties(check_id(H5Pcreate(H5P_DATASET_CREATE), "create properties for " + dataset, path), H5Pclose);
+  check_status(H5Pset_obj_track_times(properties.get(), false), "set properties for " + dataset, path);
+  Handle handle(
+      check_id(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, properties.get(), H5P_DEFAULT),
+               "create " + dataset, path),
+      H5Dclose);
+  if (count > 0 && failure.empty()) try {
+      // Every element of row ids[i], in the memory order of the rank's row i.
+      const std::size_t rank = dims.size(), width = rank == 1 ? 1 : rank == 2 ? dims[1] : dims[1] * dims[2];
+      std::vector<hsize_t> points;
+      points.reserve(count * width * rank);
+      for (std::size_t i = 0; i < count; ++i)
+        for (std::size_t e = 0; e < width; ++e) {
+          points.push_back(static_cast<hsize_t>(ids[i]));
+          if (rank >= 2) points.push_back(rank == 2 ? e : e / 3);
+          if (rank == 3) points.push_back(e % 3);
+        }
+      const hsize_t elements = count * width;
+      Handle file_space(check_id(H5Dget_space(handle.get()), "select rows of " + dataset, path), H5Sclose);
+      check_status(H5Sselect_elements(file_space.get(), H5S_SELECT_SET, elements, points.data()),
+                   "select rows of " + dataset, path);
+      Handle memory(check_id(H5Screate_simple(1, &elements, nullptr), "create memory space for " + dataset, path),
+                    H5Sclose);
+      check_status(H5Dwrite(handle.get(), memory_type, memory.get(), file_space.get(), H5P_DEFAULT, data),
+                   "write " + dataset, path);
+    } catch (const std::exception& e) {
+      failure = e.what();
+    }
+  check_status(handle.close(), "close " + dataset, path);
+}
+
+} // namespace
+
+void FrameWriter::write_parallel(MPI_Comm comm, const FrameData& local, const int* ids, std::size_t total) {
+  validate(local);
+  int rank = 0;
+  MPI_Comm_rank(comm, &rank);
+  const fs::path frames_dir = fs::path(out_dir_) / "frames";
+  const std::string final_path = (frames_dir / frame_file_name(local.frame_index)).string();
+  const std::string tmp_path = final_path + ".tmp";
+  // Every rank takes the same path through the collective calls; a failure is kept
+  // and shared after the file is closed.
+  std::string failure;
+  const auto all_succeeded = [&] {
+    int ok = failure.empty() ? 1 : 0;
+    MPI_Allreduce(MPI_IN_PLACE, &ok, 1, MPI_INT, MPI_MIN, comm);
+    return ok == 1;
+  };
+  const auto fail_everywhere = [&] {
+    remove_temporary_file(tmp_path);
+    throw std::runtime_error(failure.empty() ? "another rank could not write '" + final_path + "'" : failure);
+  };
+  if (rank == 0) try {
+      create_directories_or_throw(frames_dir);
+    } catch (const std::exception& e) {
+      failure = e.what();
+    }
+  if (!all_succeeded()) fail_everywhere();
+  {
+    hdf5::SilenceErrorPrinting silence;
+    Handle access(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    if (access.get() < 0 || H5Pset_fapl_mpio(access.get(), comm, MPI_INFO_NULL) < 0)
+      failure = "HDF5 error in '" + tmp_path + "': cannot select the MPI-IO driver";
+    if (!all_succeeded()) fail_everywhere();
+    Handle file(H5Fcreate(tmp_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, access.get()), H5Fclose);
+    if (file.get() < 0) failure = "HDF5 error in '" + tmp_path + "': cannot create the file (MPI-IO)";
+    if (!all_succeeded()) fail_everywhere();
+    try {
+      const hsize_t n = total;
+      const std::size_t count = local.count;
+      const hid_t f = file.get();
+      hdf5::write_scalar_attribute(f, tmp_path, "time", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, local.time);
+      write_rows(f, tmp_path, "x", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3}, local.x, ids, count, failure);
+      write_rows(f, tmp_path, "v", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3}, local.v, ids, count, failure);
+      write_rows(f, tmp_path, "F", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3, 3}, local.F, ids, count, failure);
+      write_rows(f, tmp_path, "cov", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 3, 3}, local.cov, ids, count, failure);
+      write_rows(f, tmp_path, "mass", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, local.mass, ids, count, failure);
+      write_rows(f, tmp_path, "volume", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, local.volume, ids, count, failure);
+      write_rows(f, tmp_path, "material", H5T_STD_I32LE, H5T_NATIVE_INT, {n}, local.material, ids, count, failure);
+    } catch (const std::exception& e) {
+      failure = e.what();
+    }
+    if (file.close() < 0 && failure.empty()) failure = "HDF5 error in '" + tmp_path + "': cannot close the file";
+  }
+  if (!all_succeeded()) fail_everywhere();
+  if (rank == 0) try {
+      commit_file(tmp_path, final_path);
+    } catch (const std::exception& e) {
+      failure = e.what();
+    }
+  if (!all_succeeded()) fail_everywhere();
+  record(local, total);
 }
 
 // XDMF 3 temporal collection of Polyvertex grids, one per frame, pointing into the

@@ -9,6 +9,7 @@
 // final name, and no frame depends on another.
 #include <cstddef>
 #include <map>
+#include <mpi.h>
 #include <string>
 #include <vector>
 
@@ -40,6 +41,16 @@ public:
   // the previous files stay as they were.
   void write(const FrameData& frame);
 
+  // The same frame written by every rank of `comm` together (collective; every rank
+  // needs a FrameWriter on the same out_dir): each rank's `local` particles go to rows
+  // `ids` (local.count of them) of a file of `total` rows, through HDF5's MPI-IO driver,
+  // under a temporary name that the lowest rank renames into place once every rank's
+  // part is written (and fsynced). The file holds the same datasets and values as
+  // write()'s. Only the writer with `write_xdmf` updates the index. On failure on any
+  // rank every rank throws (the lowest rank's message naming what failed) and the
+  // temporary is removed.
+  void write_parallel(MPI_Comm comm, const FrameData& local, const int* ids, std::size_t total);
+
   // Takes frames 0..last_index already in out_dir/frames (a resumed run's earlier
   // output) into the XDMF index, reading only their times and particle counts.
   // Throws std::runtime_error when one of them cannot be read.
@@ -56,6 +67,7 @@ private:
   };
 
   void rewrite_xdmf() const;
+  void record(const FrameData& frame, std::size_t count);
 
   std::string out_dir_;
   bool write_xdmf_;

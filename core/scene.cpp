@@ -385,6 +385,7 @@ void validate_scene(const SceneDescription& scene) {
           "must be in [4, 2048], got " + std::to_string(scene.n_grid));
   require_positive(scene.grid_lim, "grid_lim");
   require_one_of(scene.scatter, {"coloured", "atomic", "scatter_view"}, "scatter");
+  require_one_of(scene.decomposition, {"slabs", "bisection"}, "decomposition");
 
   require_finite(scene.gravity, "g");
   require_positive(scene.grid_v_damping_scale, "grid_v_damping_scale");

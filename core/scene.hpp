@@ -231,6 +231,9 @@ struct SceneDescription {
   // default, measured fastest), "atomic", or "scatter_view" (P2G through Kokkos'
   // ScatterView, the other passes atomic); the last two for comparison.
   std::string scatter = "coloured";
+  // On several MPI ranks, how the grid's cells are cut into one box per rank: "slabs"
+  // (layers along x) or "bisection" (recursive, across each box's longest side).
+  std::string decomposition = "slabs";
   // Every grid block active (a dense grid, for comparisons) instead of the blocks the
   // particles reach.
   bool dense_grid = false;

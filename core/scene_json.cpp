@@ -36,6 +36,7 @@
 //   "auto_substep"    bool: explicit runs sub-step to a CFL-safe dt
 //   "cfl_number"      number in (0, 1]
 //   "shape_function"  "quadratic" | "cubic" (B-spline)
+//   "decomposition"   "slabs" | "bisection": the boxes of cells of several MPI ranks
 //   "elastic_model"   "fixed_corotated" | "neo_hookean" (of the top-level material)
 //   material keys     "cohesion" (sand, Pa), "volume_correction" (sand, default true),
 //                     "critical_compression", "critical_stretch" (snow), "viscosity" (fluid, Pa s)
@@ -738,6 +739,7 @@ SceneDescription read_scene(const json& root, const UnknownKeyPolicy& policy) {
 
   top.read("n_grid", scene.n_grid);
   top.read("grid_lim", scene.grid_lim);
+  top.read("decomposition", scene.decomposition);
   if (const json* name = top.find("shape_function")) {
     scene.shape_function = lookup<ShapeFunction>(
         to_string(*name, "shape_function"),

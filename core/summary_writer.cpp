@@ -34,6 +34,8 @@ bool sync_path(const fs::path& path, bool directory) {
   return ok;
 }
 
+} // namespace
+
 // Moves a fully written temporary into place durably: fsync, rename, fsync of the
 // directory; on failure the temporary is removed.
 void commit_file(const std::string& tmp_path, const std::string& final_path) {
@@ -54,7 +56,9 @@ void commit_file(const std::string& tmp_path, const std::string& final_path) {
   sync_path(parent, true);
 }
 
-} // namespace
+void remove_temporary_file(const std::string& tmp_path) {
+  remove_temporary(tmp_path);
+}
 
 void write_file_atomically(const std::string& path, const std::string& contents) {
   const fs::path target(path);

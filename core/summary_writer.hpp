@@ -18,4 +18,10 @@ void write_file_atomically(const std::string& path, const std::string& contents)
 // Pretty-prints `j` (2-space indent, trailing newline) to `path`, atomically as above.
 void write_json_atomically(const std::string& path, const nlohmann::json& j);
 
+// For files written by others (several ranks through MPI-IO) under a temporary name:
+// fsync, rename into place and fsync the directory (throws, removing the temporary,
+// on failure); or remove the temporary (only a regular file) after a failed write.
+void commit_file(const std::string& tmp_path, const std::string& final_path);
+void remove_temporary_file(const std::string& tmp_path);
+
 } // namespace ipg

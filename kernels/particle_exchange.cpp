@@ -101,48 +101,59 @@ Particles pick_particles(const Particles& a, const Particles& b, const DeviceVie
   return out;
 }
 
-void particle_layers(const Grid& grid, const Particles& particles, DeviceView<int*>& layer) {
-  if (layer.extent(0) < static_cast<std::size_t>(particles.count))
-    layer =
-        DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::particle_layers"), particles.count);
+namespace {
+// A particle's cell, clamped into the grid (a non-finite position goes to cell 0; the
+// step reports it).
+KOKKOS_INLINE_FUNCTION void clamped_cell(double x, double y, double z, double inv_h, int last_cell, int cell[3]) {
+  const double scaled[3] = {x * inv_h, y * inv_h, z * inv_h};
+  for (int a = 0; a < 3; ++a)
+    cell[a] = scaled[a] >= 0 && scaled[a] < last_cell ? static_cast<int>(scaled[a])
+              : scaled[a] >= 0                        ? last_cell
+                                                      : 0;
+}
+} // namespace
+
+std::vector<long long> particles_per_layer(const Grid& grid, const Particles& particles, int axis,
+                                           const CellBox* within) {
+  DeviceView<long long*> counts("ipg::layer_counts", grid.n);
   auto x = particles.x;
-  auto out = layer;
   const double inv_h = grid.inv_h;
   const int last_cell = grid.n - 1;
+  CellBox box;
+  for (int a = 0; a < 3; ++a)
+    box.hi[a] = grid.n;
+  if (within) box = *within;
   Kokkos::parallel_for(
-      "ipg::particle_layers", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
-        const double scaled = x(p, 0) * inv_h;
-        // A non-finite position goes to the first layer; the step reports it.
-        const int cell = scaled >= 0 && scaled < last_cell ? static_cast<int>(scaled)
-                         : scaled >= 0                     ? last_cell
-                                                           : 0;
-        out(p) = cell;
+      "ipg::count_layers", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
+        int cell[3];
+        clamped_cell(x(p, 0), x(p, 1), x(p, 2), inv_h, last_cell, cell);
+        if (box.contains(cell)) Kokkos::atomic_add(&counts(cell[axis]), 1LL);
       });
-}
-
-std::vector<long long> particles_per_layer(const Grid& grid, const Particles& particles) {
-  DeviceView<int*> layer;
-  particle_layers(grid, particles, layer);
-  DeviceView<long long*> counts("ipg::layer_counts", grid.n);
-  Kokkos::parallel_for(
-      "ipg::count_layers", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
-      KOKKOS_LAMBDA(const int p) { Kokkos::atomic_add(&counts(layer(p)), 1LL); });
   const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), counts);
   return std::vector<long long>(host.data(), host.data() + host.extent(0));
 }
 
 std::vector<int> particle_destinations(const Grid& grid, const Particles& particles,
-                                       const DeviceView<int*>& layer_owner, int ranks,
-                                       DeviceView<int*>& destination) {
-  particle_layers(grid, particles, destination); // the layer first, then its owner in place
+                                       const DeviceView<CellBox*>& boxes, DeviceView<int*>& destination) {
+  const int ranks = static_cast<int>(boxes.extent(0));
+  if (destination.extent(0) < static_cast<std::size_t>(particles.count))
+    destination = DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::particle_destinations"),
+                                   particles.count);
   DeviceView<int*> counts("ipg::destination_counts", ranks);
-  auto owner = layer_owner;
+  auto x = particles.x;
   auto out = destination;
+  const double inv_h = grid.inv_h;
+  const int last_cell = grid.n - 1;
   Kokkos::parallel_for(
       "ipg::particle_destinations", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
       KOKKOS_LAMBDA(const int p) {
-        out(p) = owner(out(p));
-        Kokkos::atomic_add(&counts(out(p)), 1);
+        int cell[3];
+        clamped_cell(x(p, 0), x(p, 1), x(p, 2), inv_h, last_cell, cell);
+        int owner = 0; // the boxes tile the grid; a linear search is enough for a few dozen ranks
+        while (owner + 1 < ranks && !boxes(owner).contains(cell))
+          ++owner;
+        out(p) = owner;
+        Kokkos::atomic_add(&counts(owner), 1);
       });
   const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), counts);
   return std::vector<int>(host.data(), host.data() + ranks);

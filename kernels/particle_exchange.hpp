@@ -24,16 +24,24 @@ Particles unpack_particle_rows(const DeviceView<double*>& buffer, int count, con
 // particle order(q) when order(q) < a.count, else b's particle order(q) - a.count.
 Particles pick_particles(const Particles& a, const Particles& b, const DeviceView<int*>& order);
 
-// The layer of each particle's cell: its cell index along x (clamped into the grid).
-void particle_layers(const Grid& grid, const Particles& particles, DeviceView<int*>& layer);
-// Particles per layer of cells along x (grid.n of them).
-std::vector<long long> particles_per_layer(const Grid& grid, const Particles& particles);
+// A box of cells [lo, hi) per axis: one rank's part of the grid.
+struct CellBox {
+  int lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+  KOKKOS_INLINE_FUNCTION bool contains(const int cell[3]) const {
+    return cell[0] >= lo[0] && cell[0] < hi[0] && cell[1] >= lo[1] && cell[1] < hi[1] && cell[2] >= lo[2] &&
+           cell[2] < hi[2];
+  }
+};
 
-// The rank each particle belongs to, layer_owner(its cell layer), into destination;
-// returns how many particles go to each of the `ranks` ranks.
+// Particles per layer of cells along `axis` (grid.n of them), counting only those whose
+// cell lies in `within` (null: all). A cell index is clamped into the grid.
+std::vector<long long> particles_per_layer(const Grid& grid, const Particles& particles, int axis = 0,
+                                           const CellBox* within = nullptr);
+
+// The rank each particle belongs to, the one whose box holds its (clamped) cell, into
+// destination; returns how many particles go to each of the `ranks` ranks.
 std::vector<int> particle_destinations(const Grid& grid, const Particles& particles,
-                                       const DeviceView<int*>& layer_owner, int ranks,
-                                       DeviceView<int*>& destination);
+                                       const DeviceView<CellBox*>& boxes, DeviceView<int*>& destination);
 // The indices of the particles whose destination is not `me`, grouped by destination
 // (index order within one); first[r] is where destination r's group starts.
 DeviceView<int*> rows_leaving(const DeviceView<int*>& destination, int me, const std::vector<int>& first);

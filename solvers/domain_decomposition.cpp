@@ -81,13 +81,13 @@ struct DomainDecomposition::SharedNodes {
 };
 
 DomainDecomposition::DomainDecomposition(MPI_Comm comm, const Grid& grid, Particles& particles,
-                                         std::vector<MaterialRange>& materials)
-    : comm_(comm), shared_(std::make_unique<SharedNodes>()) {
+                                         std::vector<MaterialRange>& materials, const std::string& method)
+    : comm_(comm), method_(method), shared_(std::make_unique<SharedNodes>()) {
+  if (method_ != "slabs" && method_ != "bisection")
+    throw std::invalid_argument("decomposition: unknown method '" + method_ + "' (valid: slabs, bisection)");
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
-  std::vector<long long> per_layer = particles_per_layer(grid, particles);
-  MPI_Allreduce(MPI_IN_PLACE, per_layer.data(), static_cast<int>(per_layer.size()), MPI_LONG_LONG, MPI_SUM, comm_);
-  cut_slabs(per_layer);
+  set_boxes(cut(grid, particles));
   migrate(grid, particles, materials);
   traffic_ = Traffic{}; // the set-up's distribution is not migration
   steps_since_balance_attempt_ = 0;
@@ -95,16 +95,34 @@ DomainDecomposition::DomainDecomposition(MPI_Comm comm, const Grid& grid, Partic
 
 DomainDecomposition::~DomainDecomposition() = default;
 
-int DomainDecomposition::owner_of_layer(int layer) const {
-  const auto it = std::upper_bound(first_layer_.begin(), first_layer_.end(), layer);
-  return std::clamp(static_cast<int>(it - first_layer_.begin()) - 1, 0, size_ - 1);
+int DomainDecomposition::owner_of_cell(const int cell[3]) const {
+  for (int r = 0; r < size_; ++r)
+    if (boxes_[r].contains(cell)) return r;
+  return 0;
 }
 
-void DomainDecomposition::cut_slabs(const std::vector<long long>& per_layer) {
+std::vector<long long> DomainDecomposition::global_layers(const Grid& grid, const Particles& particles, int axis,
+                                                          const CellBox* within) const {
+  std::vector<long long> per_layer = particles_per_layer(grid, particles, axis, within);
+  MPI_Allreduce(MPI_IN_PLACE, per_layer.data(), static_cast<int>(per_layer.size()), MPI_LONG_LONG, MPI_SUM, comm_);
+  return per_layer;
+}
+
+std::vector<CellBox> DomainDecomposition::cut(const Grid& grid, const Particles& particles) const {
+  if (method_ == "slabs") return slabs(global_layers(grid, particles, 0, nullptr));
+  CellBox whole;
+  for (int a = 0; a < 3; ++a)
+    whole.hi[a] = grid.n;
+  std::vector<CellBox> boxes(size_);
+  bisect(grid, particles, whole, 0, size_, boxes);
+  return boxes;
+}
+
+std::vector<CellBox> DomainDecomposition::slabs(const std::vector<long long>& per_layer) const {
   const int layers = static_cast<int>(per_layer.size());
   const long long total = std::accumulate(per_layer.begin(), per_layer.end(), 0LL);
-  first_layer_.assign(size_ + 1, layers);
-  first_layer_[0] = 0;
+  std::vector<int> first_layer(size_ + 1, layers);
+  first_layer[0] = 0;
   // Slab r ends at the layer edge whose particle count before it is nearest r / size
   // of the total.
   long long before = 0;
@@ -115,19 +133,70 @@ void DomainDecomposition::cut_slabs(const std::vector<long long>& per_layer) {
       before += per_layer[layer++];
     if (layer < layers && std::abs(before + per_layer[layer] - target) < std::abs(before - target))
       before += per_layer[layer++];
-    first_layer_[r] = std::max(layer, first_layer_[r - 1]);
+    first_layer[r] = std::max(layer, first_layer[r - 1]);
   }
-  fill_layer_owners();
+  std::vector<CellBox> boxes(size_);
+  for (int r = 0; r < size_; ++r) {
+    for (int a = 0; a < 3; ++a)
+      boxes[r].hi[a] = layers;
+    boxes[r].lo[0] = first_layer[r];
+    boxes[r].hi[0] = first_layer[r + 1];
+  }
+  return boxes;
 }
 
-void DomainDecomposition::fill_layer_owners() {
-  const int layers = first_layer_[size_];
-  if (static_cast<int>(layer_owner_.extent(0)) != layers)
-    layer_owner_ = DeviceView<int*>("domain.layer_owner", layers);
-  auto host = Kokkos::create_mirror_view(layer_owner_);
-  for (int l = 0; l < layers; ++l)
-    host(l) = owner_of_layer(l);
-  Kokkos::deep_copy(layer_owner_, host);
+// Ranks [first_rank, first_rank + ranks) share `box`: split it across the axis along
+// which its particles spread over the most cell layers, at the layer edge that leaves
+// the nearest to ranks_left / ranks of them on the low side (every box keeping at least
+// one layer), and recurse.
+void DomainDecomposition::bisect(const Grid& grid, const Particles& particles, const CellBox& box, int first_rank,
+                                 int ranks, std::vector<CellBox>& boxes) const {
+  if (ranks == 1) {
+    boxes[first_rank] = box;
+    return;
+  }
+  int axis = 0, widest = -1;
+  std::vector<long long> per_layer;
+  for (int a = 0; a < 3; ++a) {
+    if (box.hi[a] - box.lo[a] < 2) continue; // cannot be split along a
+    std::vector<long long> along = global_layers(grid, particles, a, &box);
+    int first = box.hi[a], last = box.lo[a] - 1;
+    for (int l = box.lo[a]; l < box.hi[a]; ++l)
+      if (along[l] > 0) first = std::min(first, l), last = l;
+    if (last - first > widest) widest = last - first, axis = a, per_layer = std::move(along);
+  }
+  if (per_layer.empty()) per_layer = global_layers(grid, particles, axis, &box);
+  const int lo = box.lo[axis], hi = box.hi[axis];
+  const int left = ranks / 2;
+  long long total = 0;
+  for (int l = lo; l < hi; ++l)
+    total += per_layer[l];
+  const double target = static_cast<double>(total) * left / ranks;
+  int edge = lo + 1;
+  long long before = per_layer[lo];
+  double best = std::abs(static_cast<double>(before) - target);
+  for (int e = lo + 2; e < hi; ++e) { // edges lo + 1 .. hi - 1
+    before += per_layer[e - 1];
+    const double miss = std::abs(static_cast<double>(before) - target);
+    if (miss < best) best = miss, edge = e;
+  }
+  CellBox low = box, high = box;
+  low.hi[axis] = high.lo[axis] = hi - lo >= 2 ? edge : hi;
+  bisect(grid, particles, low, first_rank, left, boxes);
+  bisect(grid, particles, high, first_rank + left, ranks - left, boxes);
+}
+
+DeviceView<CellBox*> DomainDecomposition::device_boxes(const std::vector<CellBox>& boxes) const {
+  DeviceView<CellBox*> view("domain.boxes", boxes.size());
+  auto host = Kokkos::create_mirror_view(view);
+  std::copy(boxes.begin(), boxes.end(), host.data());
+  Kokkos::deep_copy(view, host);
+  return view;
+}
+
+void DomainDecomposition::set_boxes(const std::vector<CellBox>& boxes) {
+  boxes_ = boxes;
+  boxes_device_ = device_boxes(boxes);
 }
 
 std::vector<long long> DomainDecomposition::per_rank_counts(int local_count) const {
@@ -152,25 +221,19 @@ bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::v
   imbalance_ = imbalance_of(per_rank_counts(particles.count));
   if (imbalance_ > kImbalanceToRepartition && ++steps_since_balance_attempt_ >= kStepsBetweenBalanceAttempts) {
     steps_since_balance_attempt_ = 0;
-    std::vector<long long> per_layer = particles_per_layer(grid, particles);
-    MPI_Allreduce(MPI_IN_PLACE, per_layer.data(), static_cast<int>(per_layer.size()), MPI_LONG_LONG, MPI_SUM,
-                  comm_);
-    const std::vector<int> previous = first_layer_;
-    cut_slabs(per_layer);
-    std::vector<long long> predicted(size_, 0);
-    for (std::size_t c = 0; c < per_layer.size(); ++c)
-      predicted[owner_of_layer(static_cast<int>(c))] += per_layer[c];
-    if (imbalance_of(predicted) < imbalance_) {
+    const std::vector<CellBox> boxes = cut(grid, particles);
+    DeviceView<int*> would_go;
+    std::vector<int> per_rank = particle_destinations(grid, particles, device_boxes(boxes), would_go);
+    MPI_Allreduce(MPI_IN_PLACE, per_rank.data(), size_, MPI_INT, MPI_SUM, comm_);
+    if (imbalance_of(std::vector<long long>(per_rank.begin(), per_rank.end())) < imbalance_) {
+      set_boxes(boxes);
       ++traffic_.repartitions;
-    } else {
-      first_layer_ = previous; // no better cut exists
-      fill_layer_owners();
-    }
+    } // else no better cut exists
   }
 
   // Where each particle goes, and how many to each rank (this rank's own excluded).
   DeviceView<int*> destination;
-  std::vector<int> send_particles = particle_destinations(grid, particles, layer_owner_, size_, destination);
+  std::vector<int> send_particles = particle_destinations(grid, particles, boxes_device_, destination);
   send_particles[rank_] = 0;
   std::vector<int> receive_particles(size_, 0);
   MPI_Alltoall(send_particles.data(), 1, MPI_INT, receive_particles.data(), 1, MPI_INT, comm_);
@@ -221,18 +284,23 @@ void DomainDecomposition::sum_shared_nodes(const Grid& grid, const SharedFields&
   if (changed) {
     ++traffic_.exchange_rebuilds;
     s.layout_version = grid.layout_version;
-    // A particle in cell layer c reaches node planes c - 1 .. c + 2, so the particles
-    // of slab [lo, hi) reach planes lo - 1 .. hi + 1, and those of the slabs beside it
-    // reach planes up to lo + 1 and from hi - 1: only planes <= lo + 1 and >= hi - 1
-    // can be shared.
-    const int lo = first_layer_[rank_], hi = first_layer_[rank_ + 1];
+    // A particle in cell layer c reaches node planes c - 1 .. c + 2, so along each axis
+    // the particles of box [lo, hi) reach planes lo - 1 .. hi + 1, and those of the
+    // boxes beyond its faces reach planes up to lo + 1 and from hi - 1: only nodes on
+    // planes <= lo + 1 or >= hi - 1 of an inner face can be shared.
+    const CellBox& box = boxes_[rank_];
     const auto coords = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), grid.node_coords);
     std::vector<int> nodes;
     std::vector<GlobalNode> global;
     const GlobalNode side = grid.n + 1;
     for (int node = 0; node < grid.node_count(); ++node) {
-      const int plane = coords(node, 0);
-      if (plane > lo + 1 && plane < hi - 1) continue;
+      bool shared = false;
+      for (int a = 0; a < 3; ++a) {
+        const int plane = coords(node, a);
+        shared =
+            shared || (box.lo[a] > 0 && plane <= box.lo[a] + 1) || (box.hi[a] < grid.n && plane >= box.hi[a] - 1);
+      }
+      if (!shared) continue;
       nodes.push_back(node);
       global.push_back((coords(node, 0) * side + coords(node, 1)) * side + coords(node, 2));
     }

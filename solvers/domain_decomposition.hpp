@@ -1,15 +1,17 @@
 #pragma once
-// The run spread over MPI ranks. The grid's layers of cells along x are cut into one
-// slab per rank, balanced by particle count; a particle lives on the rank of its cell's
-// slab and moves there (migrate) at the start of every step. A particle's stencil
-// reaches from one node plane before its cell to two after it, so only the three node
-// planes at each slab edge can receive contributions from two ranks: after P2G those are
-// summed across ranks (a Tpetra Export with ADD) and the sums returned to every rank
-// holding them (the reverse Import). Every rank then updates all of its nodes as one
-// rank would.
+// The run spread over MPI ranks. The grid's cells are cut into one box per rank,
+// balanced by particle count: slabs (layers of cells along x) or a recursive bisection
+// (each box split across its longest side); a particle lives on the rank of its cell's
+// box and moves there (migrate) at the start of every step. A particle's stencil
+// reaches from one node plane before its cell to two after it (per axis), so only the
+// three node planes at each inner box face can receive contributions from other ranks:
+// after P2G those are summed across ranks (a Tpetra Export with ADD) and the sums
+// returned to every rank holding them (the reverse Import). Every rank then updates all
+// of its nodes as one rank would.
 // With one rank nothing here runs: a run without MPI pays nothing for it.
 #include "core/grid.hpp"
 #include "core/particles.hpp"
+#include "kernels/particle_exchange.hpp"
 #include <cstdint>
 #include <memory>
 #include <mpi.h>
@@ -27,22 +29,23 @@ struct SharedFields {
 
 class DomainDecomposition {
 public:
-  // Slabs balanced for the particles however they are spread over the ranks (at
-  // set-up all on rank 0), then each particle sent to its owner (collective).
-  DomainDecomposition(MPI_Comm comm, const Grid& grid, Particles& particles,
-                      std::vector<MaterialRange>& materials);
+  // Boxes balanced for the particles however they are spread over the ranks (at set-up
+  // all on rank 0), then each particle sent to its owner (collective). `method`:
+  // "slabs" or "bisection".
+  DomainDecomposition(MPI_Comm comm, const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials,
+                      const std::string& method = "slabs");
   ~DomainDecomposition();
   int rank() const { return rank_; }
   int size() const { return size_; }
   bool is_root() const { return rank_ == 0; }
   MPI_Comm comm() const { return comm_; }
 
-  // Slab r is the cell layers (cell indices along x) [first_layer(r), first_layer(r + 1)).
-  int first_layer(int r) const { return first_layer_[r]; }
-  int owner_of_layer(int layer) const;
+  // Rank r's cells, and the rank whose box holds a cell.
+  const CellBox& box(int r) const { return boxes_[r]; }
+  int owner_of_cell(const int cell[3]) const;
 
   // Moves every particle to the rank owning its cell (collective), the receiver keeping
-  // its particles grouped by material. First re-cuts the slabs when a rank holds more
+  // its particles grouped by material. First re-cuts the boxes when a rank holds more
   // than 20 % more or fewer particles than the mean and a new cut is better. Returns
   // whether this rank's particles changed (indices then name other particles).
   bool migrate(const Grid& grid, Particles& particles, std::vector<MaterialRange>& materials);
@@ -79,14 +82,22 @@ private:
   struct SharedNodes; // the Tpetra maps and exporter of the current node layout
   MPI_Comm comm_;
   int rank_ = 0, size_ = 1;
-  std::vector<int> first_layer_;
-  DeviceView<int*> layer_owner_; // cell layer -> rank
+  std::string method_;
+  std::vector<CellBox> boxes_;        // per rank
+  DeviceView<CellBox*> boxes_device_; // the same, for the kernels
   std::unique_ptr<SharedNodes> shared_;
   Traffic traffic_;
   double imbalance_ = 0;
   int steps_since_balance_attempt_ = 0;
-  void cut_slabs(const std::vector<long long>& per_layer);
-  void fill_layer_owners();
+  // A new cut for the particles where they are now (collective).
+  std::vector<CellBox> cut(const Grid& grid, const Particles& particles) const;
+  std::vector<CellBox> slabs(const std::vector<long long>& per_layer) const;
+  void bisect(const Grid& grid, const Particles& particles, const CellBox& box, int first_rank, int ranks,
+              std::vector<CellBox>& boxes) const;
+  std::vector<long long> global_layers(const Grid& grid, const Particles& particles, int axis,
+                                       const CellBox* within) const;
+  void set_boxes(const std::vector<CellBox>& boxes);
+  DeviceView<CellBox*> device_boxes(const std::vector<CellBox>& boxes) const;
   double imbalance_of(const std::vector<long long>& per_rank) const;
   std::vector<long long> per_rank_counts(int local_count) const;
 };

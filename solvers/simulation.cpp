@@ -124,32 +124,64 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   return j;
 }
 
-// A host copy of a per-particle View with particle p moved to row id(p).
-template <class View, class Ids> auto in_input_order(const View& view, const Ids& id) {
+// A host copy of a per-particle View, flat, row q holding particle q, or with
+// `by_id` particle p's row at id(p).
+template <class View, class Ids> auto host_rows(const View& view, const Ids& id, bool by_id) {
   const auto stored = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
-  auto out = Kokkos::create_mirror(stored); // a separate allocation, same extents
+  std::vector<typename View::non_const_value_type> out(stored.size());
   const std::size_t row = stored.extent(0) > 0 ? stored.size() / stored.extent(0) : 0;
   for (std::size_t q = 0; q < stored.extent(0); ++q)
-    std::copy_n(stored.data() + q * row, row, out.data() + static_cast<std::size_t>(id(q)) * row);
+    std::copy_n(stored.data() + q * row, row, out.data() + (by_id ? static_cast<std::size_t>(id(q)) : q) * row);
   return out;
 }
-// Per particle cov = F cov0 F^T (count x 9, row-major) from host copies of F and cov0.
-template <class Matrices> std::vector<double> deformed_covariances(const Matrices& f, const Matrices& cov0) {
-  const std::size_t count = f.extent(0);
-  std::vector<double> cov(9 * count);
-  for (std::size_t i = 0; i < count; ++i) {
-    Mat3 fm, c0;
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) {
-        fm(a, b) = f(i, a, b);
-        c0(a, b) = cov0(i, a, b);
-      }
-    const Mat3 c = fm * c0 * transpose(fm);
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b)
-        cov[9 * i + 3 * a + b] = c(a, b);
+
+// A frame's host arrays (FrameData's), from particles in input order or as stored.
+struct FrameArrays {
+  std::vector<double> x, v, F, cov, mass, volume;
+  std::vector<int> material;
+  FrameData data(int index, double time) const {
+    FrameData frame;
+    frame.count = mass.size();
+    frame.time = time;
+    frame.frame_index = index;
+    frame.x = x.data();
+    frame.v = v.data();
+    frame.F = F.data();
+    frame.cov = cov.data();
+    frame.mass = mass.data();
+    frame.volume = volume.data();
+    frame.material = material.data();
+    return frame;
   }
-  return cov;
+};
+
+template <class Ids> FrameArrays frame_arrays(const Particles& p, const Ids& id, bool input_order) {
+  FrameArrays a;
+  a.x = host_rows(p.x, id, input_order);
+  a.v = host_rows(p.v, id, input_order);
+  a.F = host_rows(p.F, id, input_order);
+  a.mass = host_rows(p.mass, id, input_order);
+  a.material = host_rows(p.material, id, input_order);
+  const std::vector<double> cov0 = host_rows(p.cov0, id, input_order);
+  const std::vector<double> volume0 = host_rows(p.volume0, id, input_order);
+  // The Gaussian's covariance follows the deformation, cov = F cov0 F^T; the current
+  // volume is J V0.
+  a.cov.resize(9 * a.mass.size());
+  a.volume.resize(a.mass.size());
+  for (std::size_t i = 0; i < a.mass.size(); ++i) {
+    Mat3 fm, c0;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) {
+        fm(r, c) = a.F[9 * i + 3 * r + c];
+        c0(r, c) = cov0[9 * i + 3 * r + c];
+      }
+    const Mat3 cov = fm * c0 * transpose(fm);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c)
+        a.cov[9 * i + 3 * r + c] = cov(r, c);
+    a.volume[i] = determinant(fm) * volume0[i];
+  }
+  return a;
 }
 
 } // namespace
@@ -166,42 +198,15 @@ void write_state_frame(const SimulationState& state, const Particles& p, const s
   const bool particle_render = outputs.renderer && !outputs.model;
   if (!frames && !state.scene.output.render_png && !particle_render) return;
   const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
-  const auto x = in_input_order(p.x, id);
-  const auto v = in_input_order(p.v, id);
-  const auto f = in_input_order(p.F, id);
-  const auto cov0 = in_input_order(p.cov0, id);
-  const auto mass = in_input_order(p.mass, id);
-  const auto vol0 = in_input_order(p.volume0, id);
-  const auto material = in_input_order(p.material, id);
-  // The Gaussian's covariance follows the deformation; the current volume is J V0.
-  const std::vector<double> cov = deformed_covariances(f, cov0);
-  std::vector<double> volume(p.count);
-  for (int i = 0; i < p.count; ++i) {
-    Mat3 fm;
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b)
-        fm(a, b) = f(i, a, b);
-    volume[i] = determinant(fm) * vol0(i);
-  }
-  FrameData frame;
-  frame.count = p.count;
-  frame.time = time;
-  frame.frame_index = index;
-  frame.x = x.data();
-  frame.v = v.data();
-  frame.F = f.data();
-  frame.cov = cov.data();
-  frame.mass = mass.data();
-  frame.volume = volume.data();
-  frame.material = material.data();
-  if (frames) frames->write(frame);
+  const FrameArrays arrays = frame_arrays(p, id, true);
+  if (frames) frames->write(arrays.data(index, time));
   if (!state.scene.output.render_png && !particle_render) return;
-  const auto colour = in_input_order(p.colour, id);
-  const auto opacity = in_input_order(p.opacity, id);
+  const auto colour = host_rows(p.colour, id, true);
+  const auto opacity = host_rows(p.opacity, id, true);
   SplatInput splats;
   splats.count = p.count;
-  splats.x = x.data();
-  splats.cov = cov.data();
+  splats.x = arrays.x.data();
+  splats.cov = arrays.cov.data();
   splats.colour = colour.data();
   splats.colour_stride = p.colour_coefficients;
   splats.opacity = opacity.data();
@@ -214,6 +219,13 @@ void write_state_frame(const SimulationState& state, const Particles& p, const s
     std::filesystem::create_directories(out_dir + "/preview");
     write_png_rgb(out_dir + name, size, size, render_splat_preview(splats, size));
   }
+}
+
+void write_state_frame_parallel(const SimulationState& state, FrameWriter& frames, int index, double time) {
+  const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.id);
+  const FrameArrays arrays = frame_arrays(state.particles, id, false);
+  frames.write_parallel(state.domain->comm(), arrays.data(index, time), id.data(),
+                        static_cast<std::size_t>(state.global_particle_count));
 }
 
 namespace {
@@ -436,23 +448,45 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
   outputs.model = model_writer.get();
   outputs.write_ply = scene.output.write_ply;
   outputs.renderer = renderer.get();
-  // The same on every rank (rank 0 alone holds the writers).
+  // On several ranks the HDF5 frames are written by all ranks together (MPI-IO): every
+  // rank has a writer for them, rank 0's keeping the XDMF index.
+  std::unique_ptr<FrameWriter> rank_frames;
+  FrameWriter* parallel_frames = nullptr;
+  if (state.domain && has_out_dir && scene.output.write_frames) {
+    if (!root) rank_frames = std::make_unique<FrameWriter>(options.out_dir, false);
+    parallel_frames = root ? writer.get() : rank_frames.get();
+    outputs.frames = nullptr;
+  }
+  // The same on every rank (rank 0 alone holds the other writers).
   bool writing = (has_out_dir && scene.output.write_frames) || model_output || rendering ||
                  (has_out_dir && scene.output.render_png);
+  const bool root_outputs = model_output || rendering || (has_out_dir && scene.output.render_png);
   // Frame outputs, then the checkpoint (so a checkpoint's frame is always complete).
   // A failed write stops the run, or with on_write_error "continue" only the output.
-  // On several ranks the particles are gathered to rank 0, which writes.
+  // On several ranks the particles are gathered to rank 0 for what it writes alone
+  // (the 3DGS model, images, checkpoints).
   auto write_frame = [&](int frame) {
     const bool checkpoint_due = checkpointing && frame > 0 && frame % scene.output.checkpoint_every == 0;
     if (!writing && !checkpoint_due) return true;
-    const bool gather = state.domain || checkpoint_due;
+    const bool gather = checkpoint_due || (state.domain && writing && root_outputs);
     const Particles gathered = gather ? state.particles_in_input_order() : Particles{};
     const Particles& all = gather ? gathered : state.particles;
     int status = 0; // 0: written, 1: stop the run, 2: go on without output
     int frame_written = 0;
-    if (root) {
+    const auto failed = [&](const std::exception& e) {
+      summary.output_failure = "frame " + std::to_string(frame) + " could not be written: " + e.what();
+      if (progress) std::fprintf(stderr, "[ipg] %s\n", summary.output_failure.c_str());
+      status = scene.output.on_write_error == "continue" ? 2 : 1;
+    };
+    if (writing && parallel_frames) try { // collective: it fails on every rank or on none
+        write_state_frame_parallel(state, *parallel_frames, frame, control.t);
+        frame_written = 1;
+      } catch (const std::exception& e) {
+        failed(e);
+      }
+    if (root && status == 0) {
       try {
-        if (writing) {
+        if (writing && (!parallel_frames || root_outputs)) {
           write_state_frame(state, all, options.out_dir, frame, control.t, outputs);
           frame_written = 1;
         }
@@ -462,9 +496,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
           prune_checkpoints(options.out_dir);
         }
       } catch (const std::exception& e) {
-        summary.output_failure = "frame " + std::to_string(frame) + " could not be written: " + e.what();
-        if (progress) std::fprintf(stderr, "[ipg] %s\n", summary.output_failure.c_str());
-        status = scene.output.on_write_error == "continue" ? 2 : 1;
+        failed(e);
       }
     }
     if (state.domain) {

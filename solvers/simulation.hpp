@@ -83,5 +83,8 @@ struct FrameOutputs {
 // render, and the side-view preview when asked.
 void write_state_frame(const SimulationState& state, const Particles& particles, const std::string& out_dir,
                        int index, double time, const FrameOutputs& outputs);
+// On several ranks: frame `index`'s HDF5 file written by every rank at once from its own
+// particles, in input order (collective; FrameWriter::write_parallel).
+void write_state_frame_parallel(const SimulationState& state, FrameWriter& frames, int index, double time);
 
 } // namespace ipg

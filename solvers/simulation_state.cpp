@@ -96,7 +96,7 @@ SimulationState::SimulationState(const SceneDescription& description, bool verbo
   if (ranks > 1) {
     share_layout(comm, particles, materials, global_particle_count);
     boundaries->share_selections(comm);
-    domain = std::make_unique<DomainDecomposition>(comm, grid, particles, materials);
+    domain = std::make_unique<DomainDecomposition>(comm, grid, particles, materials, scene.decomposition);
     boundaries->select_local(particles);
   }
   gravity = vec3(scene.gravity[0], scene.gravity[1], scene.gravity[2]);

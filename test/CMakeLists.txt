@@ -254,6 +254,13 @@ add_test(NAME cli_mpi_runs_implicit
                  ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs_implicit)
 set_tests_properties(cli_mpi_runs_implicit PROPERTIES PASS_REGULAR_EXPRESSION "mpi runs agree" LABELS mpi
                      PROCESSORS 2 TIMEOUT 600)
+# A frame that cannot be written by the ranks' MPI-IO: every rank stops with the message.
+add_test(NAME cli_mpi_write_error
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_write_error.sh ${MPIEXEC_EXECUTABLE} $<TARGET_FILE:ipg-sim>
+                 $<TARGET_FILE:compare_frames> ${CMAKE_CURRENT_SOURCE_DIR}/data/mpi_crossing.json
+                 ${CMAKE_CURRENT_BINARY_DIR}/mpi_write_error)
+set_tests_properties(cli_mpi_write_error PROPERTIES PASS_REGULAR_EXPRESSION "mpi write error: stopped" LABELS mpi
+                     PROCESSORS 2 TIMEOUT 300)
 # A 3DGS model on 2 ranks against cli_model_ficus_explicit's 1-rank run.
 add_test(NAME cli_mpi_model_ficus
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi_model.sh ${MPIEXEC_EXECUTABLE} $<TARGET_FILE:ipg-sim>

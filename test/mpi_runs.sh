@@ -3,8 +3,9 @@
 #
 #   mpi_runs.sh MPIEXEC IPG_SIM COMPARE_FRAMES SCENE.json WORK_DIR
 #
-# 1. The scene on 1, 2 and 4 ranks: every frame of the 2- and 4-rank runs within 1e-10
-#    (relative, max over particles) of the 1-rank run's.
+# 1. The scene on 1, 2 and 4 ranks (and on 4 with "decomposition": "bisection"): every
+#    frame of the 2- and 4-rank runs within 1e-10 (relative, max over particles) of the
+#    1-rank run's.
 # 2. A 4-rank run stopped after frame 2 (its checkpoint), resumed on 1 rank to the end;
 #    and a 1-rank run stopped after frame 2, resumed on 2 ranks: every frame within 1e-10
 #    of the uninterrupted 1-rank run's.
@@ -38,6 +39,11 @@ check() { # check LABEL DIR: every frame of DIR against the 1-rank run
 }
 check "2 ranks" "$work/ranks_2"
 check "4 ranks" "$work/ranks_4"
+sed '1a "decomposition": "bisection",' "$scene" >"$work/bisection.json"
+ranks 4 "$sim" "$work/bisection.json" --out "$work/bisection_4" --quiet >"$work/bisection_4.log" 2>&1 ||
+  { cat "$work/bisection_4.log"; exit 1; }
+echo "4 ranks, bisection: $(grep -o '"migrated_particles": [0-9]*' "$work/bisection_4/summary.json")"
+check "4 ranks, bisection" "$work/bisection_4"
 
 ranks 4 "$sim" "$scene" --out "$work/resume_4_to_1" --quiet --frames 2 >/dev/null 2>&1
 "$sim" "$scene" --out "$work/resume_4_to_1" --quiet --resume >"$work/resume_4_to_1.log" 2>&1

@@ -3,8 +3,10 @@
 // counts), mass and momentum kept while particles migrate, particles that jump ranks,
 // collective step decisions. The one-rank reference runs on every rank
 // on MPI_COMM_SELF, beside the distributed run on MPI_COMM_WORLD.
+#include "core/frame_writer.hpp"
 #include "solvers/explicit_solver.hpp"
 #include "solvers/integrator_factory.hpp"
+#include "solvers/simulation.hpp"
 #include "solvers/simulation_state.hpp"
 #include "test/test_helpers.hpp"
 #include <algorithm>
@@ -23,8 +25,9 @@ int world_size() {
 }
 
 // A jelly cube thrown along x through every rank's slab, under gravity, onto walls.
-SceneDescription crossing_scene() {
+SceneDescription crossing_scene(const std::string& decomposition = "slabs") {
   SceneDescription scene = test_support::cube_scene(2e4, 2e-4);
+  scene.decomposition = decomposition;
   scene.n_grid = 48;
   scene.shapes[0].center = {0.45, 1.0, 0.6};
   scene.shapes[0].half_size = {0.2, 0.15, 0.15};
@@ -71,8 +74,8 @@ Vec3 total_momentum(const SimulationState& state) {
   return total;
 }
 
-TEST(Mpi, ExplicitTrajectoryMatchesOneRank) {
-  const SceneDescription scene = crossing_scene();
+void expect_same_explicit_run(const std::string& decomposition) {
+  const SceneDescription scene = crossing_scene(decomposition);
   SimulationState reference(scene, false, MPI_COMM_SELF);
   SimulationState spread(scene, false, MPI_COMM_WORLD);
   ASSERT_EQ(spread.domain != nullptr, world_size() > 1);
@@ -85,9 +88,9 @@ TEST(Mpi, ExplicitTrajectoryMatchesOneRank) {
   if (spread.is_root()) {
     ASSERT_EQ(all.count, expected.count);
     const Deviation d = deviation(all, expected);
-    std::printf("%d ranks, 100 steps, %d particles, %lld migrations: max relative difference x %.3e, v %.3e, "
-                "F %.3e\n",
-                world_size(), all.count, migrated, d.x, d.v, d.F);
+    std::printf("%s, %d ranks, 100 steps, %d particles, %lld migrations: max relative difference x %.3e, "
+                "v %.3e, F %.3e\n",
+                decomposition.c_str(), world_size(), all.count, migrated, d.x, d.v, d.F);
     EXPECT_LE(d.x, 1e-10);
     EXPECT_LE(d.v, 1e-10);
     EXPECT_LE(d.F, 1e-10);
@@ -97,8 +100,13 @@ TEST(Mpi, ExplicitTrajectoryMatchesOneRank) {
   }
 }
 
-TEST(Mpi, MassAndMomentumAreKeptWhileParticlesMigrate) {
-  SceneDescription scene = crossing_scene();
+TEST(Mpi, ExplicitTrajectoryMatchesOneRank) {
+  expect_same_explicit_run("slabs");
+  expect_same_explicit_run("bisection");
+}
+
+void expect_conservation_and_balance(const std::string& decomposition) {
+  SceneDescription scene = crossing_scene(decomposition);
   scene.gravity = {0.0, 0.0, 0.0};
   scene.boundary_conditions.clear(); // free flight: momentum is conserved
   scene.shapes[0].center = {0.4, 1.0, 1.0};
@@ -114,9 +122,9 @@ TEST(Mpi, MassAndMomentumAreKeptWhileParticlesMigrate) {
   };
   const double mass = mass_of();
   const Vec3 momentum = total_momentum(state);
-  std::vector<int> first_cut;
-  for (int r = 0; state.domain && r <= state.domain->size(); ++r)
-    first_cut.push_back(state.domain->first_layer(r));
+  std::vector<CellBox> first_cut;
+  for (int r = 0; state.domain && r < state.domain->size(); ++r)
+    first_cut.push_back(state.domain->box(r));
   ExplicitSolver solver(state);
   for (int n = 0; n < 150; ++n) { // 0.03 s at 9 m/s: 0.27 m, across slabs of 0.17 m at 4 ranks
     ASSERT_TRUE(solver.step(n * 2e-4, 2e-4).converged);
@@ -137,13 +145,16 @@ TEST(Mpi, MassAndMomentumAreKeptWhileParticlesMigrate) {
   // The body left the first slabs: the cut followed it, and beats the first cut now.
   const int ranks = state.domain->size();
   const int repartitions = state.domain->traffic().repartitions;
+  const long long edge_bytes = state.domain->sum(state.domain->traffic().shared_node_bytes);
   if (state.is_root()) {
     const auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), all.x);
     std::vector<double> on_first_cut(ranks, 0.0);
     for (int p = 0; p < all.count; ++p) {
-      const int layer = static_cast<int>(x(p, 0) * state.grid.inv_h);
+      const int cell[3] = {static_cast<int>(x(p, 0) * state.grid.inv_h),
+                           static_cast<int>(x(p, 1) * state.grid.inv_h),
+                           static_cast<int>(x(p, 2) * state.grid.inv_h)};
       int r = 0;
-      while (r + 1 < ranks && layer >= first_cut[r + 1])
+      while (r + 1 < ranks && !first_cut[r].contains(cell))
         ++r;
       on_first_cut[r] += 1;
     }
@@ -151,11 +162,18 @@ TEST(Mpi, MassAndMomentumAreKeptWhileParticlesMigrate) {
     for (double c : on_first_cut)
       worst = std::max(worst, std::abs(c - static_cast<double>(all.count) / ranks));
     const double first_cut_imbalance = worst / (static_cast<double>(all.count) / ranks);
-    std::printf("%d ranks: %d repartitions, particle imbalance %.2f (the first cut's would be %.2f)\n", ranks,
-                repartitions, state.domain->imbalance(), first_cut_imbalance);
+    std::printf("%s, %d ranks: %d repartitions, particle imbalance %.2f (the first cut's would be %.2f), "
+                "%lld slab-edge bytes\n",
+                decomposition.c_str(), ranks, repartitions, state.domain->imbalance(), first_cut_imbalance,
+                edge_bytes);
     EXPECT_GT(repartitions, 0);
     EXPECT_LT(state.domain->imbalance(), first_cut_imbalance);
   }
+}
+
+TEST(Mpi, MassAndMomentumAreKeptWhileParticlesMigrate) {
+  expect_conservation_and_balance("slabs");
+  expect_conservation_and_balance("bisection");
 }
 
 // A particle put into the last rank's slab from the first rank's moves there in one
@@ -167,7 +185,8 @@ TEST(Mpi, ParticleJumpingRanksArrivesWhole) {
   SimulationState state(scene, false, MPI_COMM_WORLD);
   const Particles before = state.particles_in_input_order();
   const double far_x = scene.grid_lim - 2.5 * state.grid.h;
-  const int target = state.domain ? state.domain->owner_of_layer(static_cast<int>(far_x * state.grid.inv_h)) : 0;
+  const int far_cell[3] = {static_cast<int>(far_x * state.grid.inv_h), 0, 0}; // slabs: y and z do not matter
+  const int target = state.domain ? state.domain->owner_of_cell(far_cell) : 0;
   // Rank 0 moves its first particle (lowest x) to the far side, and marks it.
   int moved_id = -1;
   if (state.is_root()) {
@@ -218,6 +237,39 @@ TEST(Mpi, ParticleJumpingRanksArrivesWhole) {
   if (state.domain && world_size() >= 3) {
     EXPECT_GE(target, 2) << "the particle should have crossed at least one rank in between";
   }
+}
+
+// A frame written by every rank through MPI-IO holds exactly what rank 0 writes alone
+// from the gathered particles.
+TEST(Mpi, ParallelFrameEqualsTheGatheredOne) {
+  SimulationState state(crossing_scene(), false, MPI_COMM_WORLD);
+  step_many(state, 30); // the particles have moved between ranks and are out of order
+  const std::string dir = "mpi_frame_" + std::to_string(world_size());
+  FrameWriter parallel(dir + "/parallel", state.is_root());
+  if (state.domain) {
+    write_state_frame_parallel(state, parallel, 3, 0.25);
+  } else {
+    FrameOutputs outputs;
+    outputs.frames = &parallel;
+    write_state_frame(state, state.particles, dir + "/parallel", 3, 0.25, outputs);
+  }
+  const Particles all = state.particles_in_input_order();
+  if (!state.is_root()) return;
+  FrameWriter serial(dir + "/serial", false);
+  FrameOutputs outputs;
+  outputs.frames = &serial;
+  write_state_frame(state, all, dir + "/serial", 3, 0.25, outputs);
+  const FrameRead a = read_frame(dir + "/parallel/frames/frame_000003.h5");
+  const FrameRead b = read_frame(dir + "/serial/frames/frame_000003.h5");
+  EXPECT_EQ(a.time, b.time);
+  ASSERT_EQ(a.mass.size(), static_cast<std::size_t>(all.count));
+  EXPECT_EQ(a.x, b.x);
+  EXPECT_EQ(a.v, b.v);
+  EXPECT_EQ(a.F, b.F);
+  EXPECT_EQ(a.cov, b.cov);
+  EXPECT_EQ(a.mass, b.mass);
+  EXPECT_EQ(a.volume, b.volume);
+  EXPECT_EQ(a.material, b.material);
 }
 
 // An explicit step that explodes on one rank only is rejected on every rank.
@@ -305,7 +357,10 @@ void expect_same_implicit_run(const SceneDescription& scene, int steps, const ch
 TEST(Mpi, ImplicitTrajectoryMatchesOneRank) {
   // 100 steps of 1e-3 s (about 7 explicit steps each): the body moves 0.9 m along x,
   // across every slab.
-  expect_same_implicit_run(implicit_crossing_scene(1e-3), 100, "implicit trajectory");
+  SceneDescription scene = implicit_crossing_scene(1e-3);
+  expect_same_implicit_run(scene, 100, "implicit trajectory, slabs");
+  scene.decomposition = "bisection";
+  expect_same_implicit_run(scene, 100, "implicit trajectory, bisection");
 }
 
 TEST(Mpi, ImplicitStiffStepMatchesOneRank) {

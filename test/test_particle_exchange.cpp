@@ -129,18 +129,54 @@ TEST(ParticleExchange, PickFromTwoSetsThenGroupByMaterialKeepsOrderAndDropsTheUn
 TEST(ParticleExchange, LayersCountEveryParticleOnce) {
   const Particles p = rich_particles(1000, 11);
   const Grid grid(40, 2.0);
-  const std::vector<long long> per_layer = particles_per_layer(grid, p);
-  ASSERT_EQ(static_cast<int>(per_layer.size()), grid.n);
-  long long total = 0;
-  for (long long c : per_layer)
-    total += c;
-  EXPECT_EQ(total, 1000);
   const auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-  DeviceView<int*> layer;
-  particle_layers(grid, p, layer);
-  const auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), layer);
-  for (int q = 0; q < p.count; ++q)
-    ASSERT_EQ(host(q), static_cast<int>(x(q, 0) / grid.h)) << "particle " << q;
+  for (int axis = 0; axis < 3; ++axis) {
+    const std::vector<long long> per_layer = particles_per_layer(grid, p, axis);
+    ASSERT_EQ(static_cast<int>(per_layer.size()), grid.n);
+    std::vector<long long> expected(grid.n, 0);
+    for (int q = 0; q < p.count; ++q)
+      ++expected[static_cast<int>(x(q, axis) / grid.h)];
+    EXPECT_EQ(per_layer, expected) << "axis " << axis;
+  }
+  // Within a box: only its particles, by layer along y.
+  CellBox box;
+  box.lo[0] = 5, box.lo[1] = 0, box.lo[2] = 10;
+  box.hi[0] = 30, box.hi[1] = 40, box.hi[2] = 25;
+  const std::vector<long long> inside = particles_per_layer(grid, p, 1, &box);
+  std::vector<long long> expected(grid.n, 0);
+  for (int q = 0; q < p.count; ++q) {
+    const int cell[3] = {static_cast<int>(x(q, 0) / grid.h), static_cast<int>(x(q, 1) / grid.h),
+                         static_cast<int>(x(q, 2) / grid.h)};
+    if (box.contains(cell)) ++expected[cell[1]];
+  }
+  EXPECT_EQ(inside, expected);
+}
+
+TEST(ParticleExchange, DestinationsAreTheBoxesHoldingTheCells) {
+  const Particles p = rich_particles(1000, 12);
+  const Grid grid(40, 2.0);
+  // Four boxes tiling the grid: x < 20 | x >= 20, then y < 10 | y >= 10 on the right.
+  DeviceView<CellBox*> boxes("test.boxes", 3);
+  auto host_boxes = Kokkos::create_mirror_view(boxes);
+  for (int b = 0; b < 3; ++b)
+    for (int a = 0; a < 3; ++a)
+      host_boxes(b).lo[a] = 0, host_boxes(b).hi[a] = grid.n;
+  host_boxes(0).hi[0] = 20;
+  host_boxes(1).lo[0] = 20, host_boxes(1).hi[1] = 10;
+  host_boxes(2).lo[0] = 20, host_boxes(2).lo[1] = 10;
+  Kokkos::deep_copy(boxes, host_boxes);
+  DeviceView<int*> destination;
+  const std::vector<int> counts = particle_destinations(grid, p, boxes, destination);
+  const auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
+  const auto to = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), destination);
+  std::vector<int> expected(3, 0);
+  for (int q = 0; q < p.count; ++q) {
+    const int i = static_cast<int>(x(q, 0) / grid.h), j = static_cast<int>(x(q, 1) / grid.h);
+    const int owner = i < 20 ? 0 : j < 10 ? 1 : 2;
+    ASSERT_EQ(to(q), owner) << "particle " << q;
+    ++expected[owner];
+  }
+  EXPECT_EQ(counts, expected);
 }
 
 } // namespace

@@ -659,6 +659,13 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   render["output"]["png_size"] = 4;
   EXPECT_EQ(error_of(render).key, "output.png_size");
 
+  json split = scene;
+  EXPECT_EQ(parse_scene_json(split.dump()).decomposition, "slabs");
+  split["decomposition"] = "bisection";
+  EXPECT_EQ(parse_scene_json(split.dump()).decomposition, "bisection");
+  split["decomposition"] = "zoltan";
+  EXPECT_EQ(error_of(split).key, "decomposition");
+
   json beta = scene;
   beta["implicit"]["beta"] = 0.0;
   EXPECT_EQ(error_of(beta).key, "implicit.beta");
