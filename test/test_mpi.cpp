@@ -363,11 +363,16 @@ TEST(Mpi, ImplicitTrajectoryMatchesOneRank) {
   expect_same_implicit_run(scene, 100, "implicit trajectory, bisection");
 }
 
-TEST(Mpi, ImplicitStiffStepMatchesOneRank) {
-  // One step of 1e-2 s, about 70 explicit steps, on a bar spanning every slab.
+// Steps of 1e-2 s (about 70 explicit steps) on a bar spanning every slab.
+SceneDescription implicit_bar_scene() {
   SceneDescription scene = implicit_crossing_scene(1e-2);
   scene.shapes[0].center = {1.0, 1.0, 1.0};
   scene.shapes[0].half_size = {0.8, 0.12, 0.12};
+  return scene;
+}
+
+TEST(Mpi, ImplicitStiffStepMatchesOneRank) {
+  SceneDescription scene = implicit_bar_scene();
   expect_same_implicit_run(scene, 1, "stiff step, block_jacobi");
   scene.implicit.preconditioner = "paper_diagonal";
   scene.implicit.jvp = "fd";
@@ -380,9 +385,7 @@ TEST(Mpi, ImplicitStiffStepMatchesOneRank) {
 // within each rank, so its iterations differ; its steps must still converge to the
 // same solution within the Newton tolerance.
 TEST(Mpi, ImplicitWithTheAssembledTangentMatchesOneRank) {
-  SceneDescription scene = implicit_crossing_scene(1e-2);
-  scene.shapes[0].center = {1.0, 1.0, 1.0};
-  scene.shapes[0].half_size = {0.8, 0.12, 0.12};
+  SceneDescription scene = implicit_bar_scene();
   scene.implicit.jacobian_product = "assembled";
   expect_same_implicit_run(scene, 2, "assembled product, block_jacobi");
   scene.implicit.preconditioner = "jacobi";
@@ -390,9 +393,7 @@ TEST(Mpi, ImplicitWithTheAssembledTangentMatchesOneRank) {
 }
 
 TEST(Mpi, ImplicitWithSmoothedAggregationConvergesOnSeveralRanks) {
-  SceneDescription scene = implicit_crossing_scene(1e-2);
-  scene.shapes[0].center = {1.0, 1.0, 1.0};
-  scene.shapes[0].half_size = {0.8, 0.12, 0.12};
+  SceneDescription scene = implicit_bar_scene();
   scene.implicit.preconditioner = "amg";
   SimulationState spread(scene, false, MPI_COMM_WORLD);
   const SolveCounts spread_counts = implicit_steps(spread, 2);
