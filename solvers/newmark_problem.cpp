@@ -18,15 +18,11 @@ NewmarkProblem::NewmarkProblem(SimulationState& state, PhaseTimers& timers)
   Kokkos::parallel_reduce(
       "ipg::lightest_particle", Kokkos::RangePolicy<ExecSpace>(0, state.particles.count),
       KOKKOS_LAMBDA(const int p, double& m) { m = kmath::fmin(m, mass(p)); }, Kokkos::Min<double>(lightest));
-  if (state.domain) {
-    // Every rank the same floor, whichever particles it holds now.
-    lightest = state.domain->min(state.particles.count > 0 ? lightest : std::numeric_limits<double>::infinity());
-    const bool any = std::isfinite(lightest);
-    newmark_.mass_floor = any ? 1e-12 * lightest : 0.0;
-    share_slab_edges();
-  } else {
-    newmark_.mass_floor = state.particles.count > 0 ? 1e-12 * lightest : 0.0;
-  }
+  // Every rank the same floor, whichever particles it holds now.
+  const double mine = state.particles.count > 0 ? lightest : std::numeric_limits<double>::infinity();
+  const double everywhere = state.domain ? state.domain->min(mine) : mine;
+  newmark_.mass_floor = std::isfinite(everywhere) ? 1e-12 * everywhere : 0.0;
+  if (state.domain) share_slab_edges();
 }
 
 void NewmarkProblem::share_slab_edges() {
