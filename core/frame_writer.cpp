@@ -130,18 +130,10 @@ namespace {
 // alike on every rank); this rank's own write is independent: its failure goes to
 // `failure`, so that the rank stays in step with the others' collective calls.
 void write_rows(hid_t file, const std::string& path, const char* name, hid_t file_type, hid_t memory_type,
-                std::vector<hsize_t> dims, const void* data, const int* ids, std::size_t count,
+                const std::vector<hsize_t>& dims, const void* data, const int* ids, std::size_t count,
                 std::string& failure) {
   const std::string dataset = "dataset " + quoted(name);
-  Handle space(check_id(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
-                        "create dataspace for " + dataset, path),
-               H5Sclose);
-  Handle properties(check_id(H5Pcreate(H5P_DATASET_CREATE), "create properties for " + dataset, path), H5Pclose);
-  check_status(H5Pset_obj_track_times(properties.get(), false), "set properties for " + dataset, path);
-  Handle handle(
-      check_id(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, properties.get(), H5P_DEFAULT),
-               "create " + dataset, path),
-      H5Dclose);
+  Handle handle(hdf5::create_dataset(file, path, name, file_type, dims), H5Dclose);
   if (count > 0 && failure.empty()) try {
       // Every element of row ids[i], in the memory order of the rank's row i.
       const std::size_t rank = dims.size(), width = rank == 1 ? 1 : rank == 2 ? dims[1] : dims[1] * dims[2];

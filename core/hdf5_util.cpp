@@ -60,8 +60,8 @@ std::string shape_text(const std::vector<hsize_t>& dims) {
   return text + "]";
 }
 
-void write_dataset(hid_t file, const std::string& file_path, const char* name, hid_t file_type, hid_t memory_type,
-                   const std::vector<hsize_t>& dims, const void* data) {
+hid_t create_dataset(hid_t file, const std::string& file_path, const char* name, hid_t file_type,
+                     const std::vector<hsize_t>& dims) {
   const std::string dataset = "dataset " + quoted(name);
   Handle space(check_id(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
                         "create dataspace for " + dataset, file_path),
@@ -71,10 +71,14 @@ void write_dataset(hid_t file, const std::string& file_path, const char* name, h
   Handle properties(check_id(H5Pcreate(H5P_DATASET_CREATE), "create properties for " + dataset, file_path),
                     H5Pclose);
   check_status(H5Pset_obj_track_times(properties.get(), false), "set properties for " + dataset, file_path);
-  Handle handle(
-      check_id(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, properties.get(), H5P_DEFAULT),
-               "create " + dataset, file_path),
-      H5Dclose);
+  return check_id(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, properties.get(), H5P_DEFAULT),
+                  "create " + dataset, file_path);
+}
+
+void write_dataset(hid_t file, const std::string& file_path, const char* name, hid_t file_type, hid_t memory_type,
+                   const std::vector<hsize_t>& dims, const void* data) {
+  const std::string dataset = "dataset " + quoted(name);
+  Handle handle(create_dataset(file, file_path, name, file_type, dims), H5Dclose);
   if (!dims.empty() && dims[0] > 0)
     check_status(H5Dwrite(handle.get(), memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), "write " + dataset,
                  file_path);

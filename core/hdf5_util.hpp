@@ -59,6 +59,10 @@ void check_status(herr_t status, const std::string& action, const std::string& f
 // appears in error messages.
 std::string file_image(const std::string& name, const std::function<void(hid_t file)>& fill);
 
+// Creates dataset `name` of shape `dims`, without modification times (the caller
+// closes the returned id).
+hid_t create_dataset(hid_t file, const std::string& file_path, const char* name, hid_t file_type,
+                     const std::vector<hsize_t>& dims);
 // Creates and writes dataset `name` of shape `dims` (nothing transferred when dims[0]
 // is 0, so `data` may then be null).
 void write_dataset(hid_t file, const std::string& file_path, const char* name, hid_t file_type, hid_t memory_type,

@@ -1,7 +1,8 @@
 #pragma once
 // The run spread over MPI ranks. The grid's cells are cut into one box per rank,
 // balanced by particle count: slabs (layers of cells along x) or a recursive bisection
-// (each box split across its longest side); a particle lives on the rank of its cell's
+// (each box split across the axis of its particles' widest spread); a particle lives on
+// the rank of its cell's
 // box and moves there (migrate) at the start of every step. A particle's stencil
 // reaches from one node plane before its cell to two after it (per axis), so only the
 // three node planes at each inner box face can receive contributions from other ranks:

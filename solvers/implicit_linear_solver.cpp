@@ -234,8 +234,7 @@ struct ImplicitLinearSolver::Impl {
   Teuchos::ParameterList belos_overrides, ifpack2_overrides, muelu_overrides;
   const PreconditionerInfo& info;
 
-  FreeDofExchange exchange, block_exchange; // free DOFs; node blocks (multigrid)
-  Teuchos::RCP<const TpetraMap> map;
+  FreeDofExchange exchange, block_exchange; // free DOFs (the map is exchange.map()); node blocks (multigrid)
   Teuchos::RCP<TpetraOperator> matrix_free, product;
   Teuchos::RCP<TpetraOperator> preconditioner;
   AssembledTangent preconditioner_matrix; // SPD-projected: free DOFs (Ifpack2) or node blocks (multigrid)
@@ -312,7 +311,7 @@ ImplicitLinearSolver::ImplicitLinearSolver(NewmarkProblem& problem, const Implic
 ImplicitLinearSolver::~ImplicitLinearSolver() = default;
 
 Teuchos::RCP<const TpetraMap> ImplicitLinearSolver::map() const {
-  return impl_->map;
+  return impl_->exchange.map();
 }
 
 const FreeDofExchange& ImplicitLinearSolver::exchange() const {
@@ -323,7 +322,6 @@ void ImplicitLinearSolver::rebuild_layout() {
   Impl& m = *impl_;
   auto timer = m.timers.scope("layout_rebuild");
   m.exchange.rebuild(m.problem);
-  m.map = m.exchange.map();
   NewmarkProblem* problem = &m.problem;
   m.matrix_free = Teuchos::rcp(
       new TimedOperator(Teuchos::rcp(new HessianOperator(m.problem, m.exchange)), "", // timed inside
