@@ -123,8 +123,10 @@ struct ImplicitSettings {
   std::string forcing = "eisenstat_walker"; // eisenstat_walker | constant
   double linear_tolerance = 1e-4;           // constant forcing term
   double forcing_initial_tolerance = 1e-2;  // Eisenstat-Walker: the first Newton iteration's
-  // rtol 1e-8 changed no trajectory (benchmarks), at 1.3x the Newton iterations.
-  double atol = 1e-10, rtol = 1e-6;
+  // rtol: 1e-4 matched 1e-6's and 1e-9's errors against the reference to 4 digits on
+  // the stiff, elastic, plastic and fluid scenes, with one Newton iteration less per
+  // step (benchmarks/README.md, "Newton tolerance").
+  double atol = 1e-10, rtol = 1e-4;
   // Newton iterations before a step is rejected; 0: 30, or 60 when a material is
   // plastic (a return map's kinks make Newton's tail linear: measured on sand and
   // metal at 200x the base step, 60 turns most rejections into converged steps).

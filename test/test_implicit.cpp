@@ -505,6 +505,7 @@ TEST(Implicit, FiniteDifferenceProductConvergesTwentyTimesBaseStep) {
     scene.shapes[0].velocity = {-0.3, 0, 0.2};
     scene.implicit.jvp = s.substr(0, s.find(':'));
     scene.implicit.preconditioner = s.substr(s.find(':') + 1);
+    scene.implicit.rtol = 1e-6; // tight enough that FD and exact agree to 1e-6 m
     SimulationState state(scene);
     set_uniform_stretch(state.particles, 1.02);
     auto solver = make_implicit_solver(state);

@@ -259,6 +259,9 @@ TEST(Multigrid, IterationsStayLowOnStiffProblem) {
     scene.boundary_conditions[0].point = {0.4, 1.0, 1.0};
     scene.implicit.preconditioner = kind;
     scene.implicit.gmres_max_iters = 2000;
+    // The counts below were measured at this tolerance (the default until 1e-4 took
+    // the tight last Newton solve away: block Jacobi then averages 88.8).
+    scene.implicit.rtol = 1e-6;
     counts[kind] = run_steps(scene, steps);
     std::printf("%-12s %d steps, %lld Newton, %lld GMRES, %.1f GMRES per Newton\n", kind, counts[kind].steps,
                 counts[kind].newton, counts[kind].gmres, counts[kind].per_newton());
