@@ -88,9 +88,9 @@ multigrid() {
 }
 
 density() {
-  # Explicit against implicit (gmg, the faster preconditioner from 2 particles per cell
-  # per axis on) at 1, 2, 3 and 4 particles per cell per axis (2k, 16k, 53k, 126k
-  # particles; 2 frames). Wall times are medians of $REPEATS runs (finished runs only).
+  # Explicit against implicit (gmg and the default block Jacobi) at 1, 2, 3 and 4
+  # particles per cell per axis (2k, 16k, 53k, 126k particles; 2 frames). Wall times
+  # are medians of $REPEATS runs (finished runs only).
   # Explicit diverges beyond k = 1 here (stability sweep). The timeout must let
   # explicit k = 1 finish at 126k particles.
   local densities=(1 2 3 4) explicit_ks="1,20" implicit_ks="20,50,100,200" timeout="${DENSITY_TIMEOUT:-300}"
@@ -100,14 +100,16 @@ density() {
     log "density: explicit against implicit at $ppc particles per cell per axis"
     "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_$ppc" \
       --explicit-ks "$explicit_ks" --implicit-ks "$implicit_ks" --timeout "$timeout" --repeats "$repeats" \
-      --method explicit --method implicit:preconditioner=gmg --frames 2 "${K[@]}"
+      --method explicit --method implicit:preconditioner=gmg --method implicit:preconditioner=block_jacobi \
+      --frames 2 "${K[@]}"
   done
 }
 
 spectrum() {
   # Zero-energy modes of the implicit tangent at 1-3 particles per cell per axis: the
   # stiff scene's box alone, at rest under gravity, one step at dt = 1e-3 and 2e-3 s,
-  # its multigrid fine matrix exported by MueLu (benchmarks/zero_energy_modes.py).
+  # the multigrid fine matrix (amg's level 0, the same node-block matrix gmg smooths)
+  # exported by MueLu (benchmarks/zero_energy_modes.py).
   log "spectrum: zero-energy modes of the tangent against particle density"
   local dir="$OUT/spectrum" py=python3 densities=(1 2 3)
   "$py" -c 'import numpy' 2>/dev/null || py=/usr/bin/python3
@@ -134,7 +136,7 @@ s["additional_material_params"] = []
 s["g"] = [0, 0, -9.8]
 s["substep_dt"] = s["frame_dt"] = float(dt)
 s["frame_num"] = 1
-s["implicit"] = {"preconditioner": "gmg", "jacobian_product": "matrix_free", "parameter_file": export}
+s["implicit"] = {"preconditioner": "amg", "jacobian_product": "matrix_free", "parameter_file": export}
 json.dump(s, open(target, "w"), indent=1)
 PY
       (cd "$run" && "$BUILD/drivers/ipg-sim" scene.json --out out "${K[@]}" >log.txt 2>&1)

@@ -231,7 +231,7 @@ struct ImplicitLinearSolver::Impl {
   const ImplicitSettings& settings;
   Teuchos::RCP<const Teuchos::Comm<int>> comm;
   PhaseTimers& timers;
-  Teuchos::ParameterList belos_overrides, ifpack2_overrides, muelu_overrides;
+  Teuchos::ParameterList belos_overrides, ifpack2_overrides;
   const PreconditionerInfo& info;
 
   FreeDofExchange exchange, block_exchange; // free DOFs (the map is exchange.map()); node blocks (multigrid)
@@ -291,10 +291,14 @@ ImplicitLinearSolver::ImplicitLinearSolver(NewmarkProblem& problem, const Implic
                                 "only for now; on several use amg, block_jacobi or an Ifpack2 preconditioner");
   if (overrides.isSublist("Belos")) m.belos_overrides = overrides.sublist("Belos");
   if (overrides.isSublist("Ifpack2")) m.ifpack2_overrides = overrides.sublist("Ifpack2");
-  if (overrides.isSublist("MueLu")) m.muelu_overrides = overrides.sublist("MueLu");
-  if (m.info.multigrid)
-    m.multigrid = std::make_unique<MultigridPreconditioner>(settings.preconditioner, m.muelu_overrides, timers);
-  else if (m.info.assembled)
+  if (m.info.multigrid) {
+    // amg takes the "MueLu" sublist, gmg (our own V-cycle) its "gmg" sublist.
+    const bool grid = settings.preconditioner == "gmg";
+    const char* sublist = grid ? "gmg" : "MueLu";
+    const Teuchos::ParameterList multigrid_overrides =
+        overrides.isSublist(sublist) ? overrides.sublist(sublist) : Teuchos::ParameterList();
+    m.multigrid = std::make_unique<MultigridPreconditioner>(settings.preconditioner, multigrid_overrides, timers);
+  } else if (m.info.assembled)
     ifpack2_type(settings.preconditioner); // validates the name
   Teuchos::ParameterList belos_params;
   belos_params.set("Num Blocks", settings.gmres_restart);

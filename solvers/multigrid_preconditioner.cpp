@@ -1,9 +1,9 @@
 #include "solvers/multigrid_preconditioner.hpp"
+#include <Ifpack2_Chebyshev.hpp>
 #include <MueLu_CreateTpetraPreconditioner.hpp>
-#include <MueLu_HierarchyUtils.hpp>
-#include <MueLu_ParameterListInterpreter.hpp>
 #include <MueLu_TpetraOperator.hpp>
-#include <MueLu_Utilities.hpp>
+#include <TpetraExt_TripleMatrixMultiply.hpp>
+#include <Tpetra_RowMatrixTransposer.hpp>
 #include <stdexcept>
 
 namespace ipg {
@@ -18,6 +18,9 @@ using TpetraMapType = Tpetra::Map<LO, GO, NO>;
 using CrsMatrix = Tpetra::CrsMatrix<Scalar, LO, GO, NO>;
 using MultiVector = Tpetra::MultiVector<Scalar, LO, GO, NO>;
 using MueLuOperator = MueLu::TpetraOperator<Scalar, LO, GO, NO>;
+using RowMatrix = Tpetra::RowMatrix<Scalar, LO, GO, NO>;
+using Chebyshev = Ifpack2::Chebyshev<RowMatrix>;
+using Operator = Tpetra::Operator<Scalar, LO, GO, NO>;
 
 Teuchos::ParameterList chebyshev_smoother() {
   Teuchos::ParameterList p;
@@ -32,7 +35,8 @@ Teuchos::ParameterList chebyshev_smoother() {
   return p;
 }
 
-Teuchos::ParameterList default_parameters(const std::string& kind) {
+// amg: MueLu's smoothed aggregation.
+Teuchos::ParameterList amg_parameters() {
   Teuchos::ParameterList p;
   p.set("verbosity", "none");
   p.set("number of equations", 3);
@@ -41,24 +45,30 @@ Teuchos::ParameterList default_parameters(const std::string& kind) {
   p.set("smoother: type", "CHEBYSHEV");
   p.set("smoother: params", chebyshev_smoother());
   p.set("coarse: type", "KLU2");
-  if (kind == "amg") {
-    p.set("multigrid algorithm", "sa");
-    p.set("max levels", 10);
-    p.set("coarse: max size", 1500);
-    p.set("aggregation: type", "uncoupled");
-    p.set("aggregation: drop tol", 0.0);
-  } else {
-    // The levels are ours (user prolongators): MueLu only forms P^T A P and smooths.
-    // The coarsest matrix may be semi-definite (see kernels/grid_hierarchy.cpp), so
-    // it gets a stronger Chebyshev smoother instead of a factorisation.
-    p.set("multigrid algorithm", "unsmoothed");
-    p.set("coarse: max size", 1);
-    p.set("coarse: type", "CHEBYSHEV");
-    Teuchos::ParameterList coarse = chebyshev_smoother();
-    coarse.set("chebyshev: degree", 6);
-    coarse.set("chebyshev: ratio eigenvalue", 30.0);
-    p.set("coarse: params", coarse);
-  }
+  p.set("multigrid algorithm", "sa");
+  p.set("max levels", 10);
+  p.set("coarse: max size", 1500);
+  p.set("aggregation: type", "uncoupled");
+  p.set("aggregation: drop tol", 0.0);
+  return p;
+}
+
+// gmg: the parameter file's "gmg" sublist is merged over these.
+Teuchos::ParameterList gmg_parameters() {
+  Teuchos::ParameterList p;
+  p.set("max levels", 10);
+  p.set("coarse size", 300);
+  p.set("smoothing", "both"); // both | post (pre- and post-smoothing, or post only)
+  // Power iterations for lambda_max when a smoother's vector is warm (its previous
+  // step's, same layout); a new layout's smoothers start cold with the smoother's own.
+  p.set("warm eigenvalue iterations", 10);
+  p.set("smoother", chebyshev_smoother());
+  // The coarsest matrix may be semi-definite (see kernels/grid_hierarchy.cpp), so it
+  // gets a stronger Chebyshev smoother instead of a factorisation.
+  Teuchos::ParameterList coarsest = chebyshev_smoother();
+  coarsest.set("chebyshev: degree", 6);
+  coarsest.set("chebyshev: ratio eigenvalue", 30.0);
+  p.set("coarsest smoother", coarsest);
   return p;
 }
 
@@ -97,6 +107,130 @@ Teuchos::RCP<CrsMatrix> prolongator_matrix(const Prolongator& p, const Teuchos::
   return matrix;
 }
 
+// The grid hierarchy's V-cycle (gmg): Chebyshev smoothing, Galerkin coarse matrices
+// R A P with R = P^T. Ours rather than MueLu's so that what a DOF layout fixes is
+// built once per layout: the prolongators and their transposes, the coarse matrices'
+// patterns (Tpetra's RAP then recomputes values only), and the smoothers, whose power
+// iterations for lambda_max restart from their previous vector.
+class GridVCycle : public Operator {
+public:
+  GridVCycle(Teuchos::RCP<CrsMatrix> fine, const std::vector<HierarchyLevel>& hierarchy,
+             const Teuchos::ParameterList& options)
+      : options_(options), post_only_(options.get<std::string>("smoothing") == "post") {
+    const std::string smoothing = options.get<std::string>("smoothing");
+    if (smoothing != "both" && smoothing != "post")
+      throw std::invalid_argument("gmg: smoothing must be 'both' or 'post', got '" + smoothing + "'");
+    levels_.resize(hierarchy.size());
+    levels_[0].A = std::move(fine);
+    for (std::size_t l = 1; l < hierarchy.size(); ++l) {
+      const auto finer = l == 1 ? levels_[0].A->getRowMap() : levels_[l - 1].P->getDomainMap();
+      const Tpetra::global_size_t n = hierarchy[l].prolongator.columns;
+      auto coarse = Teuchos::rcp(new TpetraMapType(n, 0, finer->getComm()));
+      levels_[l].P = prolongator_matrix(hierarchy[l].prolongator, finer, coarse);
+      Tpetra::RowMatrixTransposer<Scalar, LO, GO, NO> transposer(levels_[l].P);
+      levels_[l].R = transposer.createTranspose();
+    }
+  }
+  Teuchos::RCP<const TpetraMapType> getDomainMap() const override { return levels_[0].A->getDomainMap(); }
+  Teuchos::RCP<const TpetraMapType> getRangeMap() const override { return levels_[0].A->getRangeMap(); }
+
+  // After the fine matrix's values changed.
+  void compute() {
+    for (std::size_t l = 1; l < levels_.size(); ++l)
+      galerkin_product(l);
+    for (std::size_t l = 0; l < levels_.size(); ++l) {
+      Level& level = levels_[l];
+      const bool coarsest = l + 1 == levels_.size();
+      Teuchos::ParameterList params = options_.sublist(coarsest ? "coarsest smoother" : "smoother");
+      params.set("chebyshev: eigenvalue keep vectors", true);
+      if (level.smoother.is_null()) {
+        level.smoother = Teuchos::rcp(new Chebyshev(level.A));
+        level.smoother->setParameters(params);
+        level.smoother->initialize();
+      } else {
+        params.set("chebyshev: eigenvalue max iterations", options_.get<int>("warm eigenvalue iterations"));
+        level.smoother->setParameters(params);
+      }
+      level.smoother->compute();
+    }
+  }
+
+  void apply(const MultiVector& b, MultiVector& y, Teuchos::ETransp, Scalar alpha, Scalar beta) const override {
+    if (alpha == 1.0 && beta == 0.0) {
+      cycle(0, b, y);
+      return;
+    }
+    MultiVector x(y.getMap(), y.getNumVectors());
+    cycle(0, b, x);
+    y.update(alpha, x, beta);
+  }
+
+private:
+  struct Level {
+    Teuchos::RCP<CrsMatrix> A, P, R; // P: from this level to the finer one, R = P^T (none on level 0)
+    Teuchos::RCP<Chebyshev> smoother;
+    mutable Teuchos::RCP<MultiVector> residual, rhs, solution; // rhs and solution of this level (not level 0)
+  };
+
+  // A_l = R_l A_(l-1) P_l: a new pattern for a new level, else the values only. Tpetra
+  // skips stored zeros when it builds a pattern; should a later step fill one, its
+  // reuse kernel refuses the new entry and the pattern is built again.
+  void galerkin_product(std::size_t l) {
+    Level& level = levels_[l];
+    const CrsMatrix& finer = *levels_[l - 1].A;
+    if (!level.A.is_null()) {
+      try {
+        level.A->resumeFill();
+        Tpetra::TripleMatrixMultiply::MultiplyRAP(*level.R, false, finer, false, *level.P, false, *level.A, true,
+                                                  "gmg");
+        return;
+      } catch (const std::runtime_error&) {
+        level.smoother = Teuchos::null; // its matrix is replaced
+      }
+    }
+    level.A = Teuchos::rcp(new CrsMatrix(level.R->getRowMap(), 0));
+    Tpetra::TripleMatrixMultiply::MultiplyRAP(*level.R, false, finer, false, *level.P, false, *level.A, true,
+                                              "gmg");
+  }
+
+  static void ensure(Teuchos::RCP<MultiVector>& v, const Teuchos::RCP<const TpetraMapType>& map, std::size_t n) {
+    if (v.is_null() || v->getNumVectors() != n) v = Teuchos::rcp(new MultiVector(map, n));
+  }
+
+  // x = V-cycle(l) applied to b.
+  void cycle(std::size_t l, const MultiVector& b, MultiVector& x) const {
+    const Level& level = levels_[l];
+    const std::size_t n = b.getNumVectors();
+    if (l + 1 == levels_.size()) {
+      level.smoother->setZeroStartingSolution(true);
+      level.smoother->apply(b, x);
+      return;
+    }
+    const Level& next = levels_[l + 1];
+    ensure(next.rhs, next.A->getRowMap(), n);
+    ensure(next.solution, next.A->getRowMap(), n);
+    if (post_only_) {
+      x.putScalar(0.0);
+      next.R->apply(b, *next.rhs);
+    } else {
+      level.smoother->setZeroStartingSolution(true);
+      level.smoother->apply(b, x);
+      ensure(level.residual, level.A->getRowMap(), n);
+      level.A->apply(x, *level.residual);
+      level.residual->update(1.0, b, -1.0);
+      next.R->apply(*level.residual, *next.rhs);
+    }
+    cycle(l + 1, *next.rhs, *next.solution);
+    next.P->apply(*next.solution, x, Teuchos::NO_TRANS, 1.0, 1.0);
+    level.smoother->setZeroStartingSolution(false);
+    level.smoother->apply(b, x);
+  }
+
+  Teuchos::ParameterList options_;
+  bool post_only_;
+  std::vector<Level> levels_;
+};
+
 } // namespace
 
 struct MultigridPreconditioner::Impl {
@@ -105,16 +239,14 @@ struct MultigridPreconditioner::Impl {
   PhaseTimers& timers;
   Teuchos::RCP<CrsMatrix> matrix;
   MultigridLayout layout;
-  Teuchos::RCP<MueLuOperator> hierarchy;
-  bool fresh_layout = true;
-  Teuchos::ParameterList cached_parameters; // per layout: prolongators, near-null spaces
-  // Kept alive for MueLu's user data.
-  std::vector<Teuchos::RCP<const TpetraMapType>> level_maps;
+  Teuchos::RCP<MueLuOperator> amg;
+  Teuchos::RCP<GridVCycle> gmg;      // per layout
+  Teuchos::ParameterList amg_cached; // per layout: the near-null space
   Impl(std::string k, const Teuchos::ParameterList& o, PhaseTimers& t)
       : kind(std::move(k)), overrides(o), timers(t) {}
 
-  Teuchos::ParameterList parameters() {
-    Teuchos::ParameterList p = default_parameters(kind);
+  Teuchos::ParameterList amg_list() const {
+    Teuchos::ParameterList p = amg_parameters();
     // Another smoother type from the parameter file takes none of our Chebyshev
     // parameters (Ifpack2 refuses unknown ones).
     for (const char* level : {"smoother", "coarse"}) {
@@ -123,29 +255,17 @@ struct MultigridPreconditioner::Impl {
         p.remove(params, false);
     }
     p.setParameters(overrides);
-    const auto& map = matrix->getRowMap();
-    if (kind != "gmg") {
-      p.sublist("user data").set("Nullspace", rigid_body_vectors(map, fine_level(layout.nodes, layout.h)));
-      return p;
-    }
-    const int max_levels = p.get("gmg: max levels", 10);
-    const int coarse_size = p.get("gmg: coarse size", 300);
-    p.remove("gmg: max levels", false);
-    p.remove("gmg: coarse size", false);
-    const std::vector<HierarchyLevel> levels =
-        build_grid_hierarchy(layout.nodes, layout.h, layout.fixed, max_levels, coarse_size);
-    level_maps.assign(1, map);
-    for (std::size_t l = 1; l < levels.size(); ++l) {
-      const Tpetra::global_size_t n = levels[l].prolongator.columns;
-      level_maps.push_back(Teuchos::rcp(new TpetraMapType(n, 0, map->getComm())));
-      auto P = prolongator_matrix(levels[l].prolongator, level_maps[l - 1], level_maps[l]);
-      Teuchos::ParameterList& level = p.sublist("level " + std::to_string(l));
-      level.set("P", MueLu::TpetraCrs_To_XpetraMatrix<Scalar, LO, GO, NO>(P));
-      level.set("Nullspace", MueLu::TpetraMultiVector_To_XpetraMultiVector<Scalar, LO, GO, NO>(
-                                 rigid_body_vectors(level_maps[l], levels[l])));
-    }
-    p.set("max levels", static_cast<int>(levels.size()));
+    p.sublist("user data")
+        .set("Nullspace", rigid_body_vectors(matrix->getRowMap(), fine_level(layout.nodes, layout.h)));
     return p;
+  }
+
+  Teuchos::RCP<GridVCycle> new_gmg() const {
+    Teuchos::ParameterList p = gmg_parameters();
+    p.setParameters(overrides);
+    const std::vector<HierarchyLevel> levels = build_grid_hierarchy(
+        layout.nodes, layout.h, layout.fixed, p.get<int>("max levels"), p.get<int>("coarse size"));
+    return Teuchos::rcp(new GridVCycle(matrix, levels, p));
   }
 };
 
@@ -162,44 +282,30 @@ void MultigridPreconditioner::set_layout(Teuchos::RCP<Tpetra::CrsMatrix<double>>
                                          const MultigridLayout& layout) {
   impl_->matrix = std::move(matrix);
   impl_->layout = layout;
-  impl_->fresh_layout = true;
+  impl_->amg_cached = Teuchos::ParameterList();
+  impl_->gmg = Teuchos::null;
 }
 
 void MultigridPreconditioner::compute() {
   Impl& m = *impl_;
-  // MueLu's reuse paths failed on these matrices (13.2: "tP" inserts into a static
-  // graph, "RP" leaves a singular coarse matrix after a few steps), so every numeric
-  // set-up builds the hierarchy anew; what is kept per layout is ours: the maps,
-  // the grid prolongators and the near-null spaces.
-  {
-    auto timer = m.timers.scope("multigrid_hierarchy_setup");
-    if (m.fresh_layout || m.cached_parameters.numParams() == 0) m.cached_parameters = m.parameters();
-    Teuchos::ParameterList params = m.cached_parameters;
-    if (m.kind == "amg") {
-      Teuchos::RCP<Tpetra::Operator<double>> op = m.matrix;
-      m.hierarchy = MueLu::CreateTpetraPreconditioner<Scalar, LO, GO, NO>(op, params);
-    } else {
-      // MueLu's easy interface drops user prolongators before its interpreter sees
-      // them; the interpreter must get the whole list to take "level N"'s P as given.
-      Teuchos::ParameterList serial, user_data;
-      MueLu::ExtractNonSerializableData(params, serial, user_data);
-      MueLu::ParameterListInterpreter<Scalar, LO, GO, NO> interpreter(params, m.matrix->getComm());
-      auto hierarchy = interpreter.CreateHierarchy();
-      hierarchy->setlib(Xpetra::UseTpetra);
-      MueLu::HierarchyUtils<Scalar, LO, GO, NO>::AddNonSerializableDataToHierarchy(interpreter, *hierarchy,
-                                                                                   user_data);
-      Teuchos::RCP<Xpetra::Matrix<Scalar, LO, GO, NO>> fine =
-          MueLu::TpetraCrs_To_XpetraMatrix<Scalar, LO, GO, NO>(m.matrix);
-      hierarchy->GetLevel(0)->Set("A", fine);
-      interpreter.SetupHierarchy(*hierarchy);
-      m.hierarchy = Teuchos::rcp(new MueLuOperator(hierarchy));
-    }
-    m.fresh_layout = false;
+  auto timer = m.timers.scope("multigrid_hierarchy_setup");
+  if (m.kind == "gmg") {
+    if (m.gmg.is_null()) m.gmg = m.new_gmg();
+    m.gmg->compute();
+    return;
   }
+  // MueLu 13.2's reuse options failed on these matrices ("tP" inserts into a static
+  // graph, "RP" left a singular coarse matrix after a few steps): the aggregation
+  // hierarchy is built anew at every numeric set-up.
+  if (m.amg_cached.numParams() == 0) m.amg_cached = m.amg_list();
+  Teuchos::ParameterList params = m.amg_cached;
+  Teuchos::RCP<Tpetra::Operator<double>> op = m.matrix;
+  m.amg = MueLu::CreateTpetraPreconditioner<Scalar, LO, GO, NO>(op, params);
 }
 
 Teuchos::RCP<Tpetra::Operator<double>> MultigridPreconditioner::node_block_operator() const {
-  return impl_->hierarchy;
+  if (impl_->kind == "gmg") return impl_->gmg;
+  return impl_->amg;
 }
 
 } // namespace ipg

@@ -1,12 +1,17 @@
-// Multigrid and the assembled product: the grid hierarchy's prolongator, the
-// node-block tangent, rigid-body modes, and iteration counts on a stiff problem.
+// Multigrid and the assembled product: the grid hierarchy's prolongator, the gmg
+// V-cycle's reused patterns, the node-block tangent, rigid-body modes, and iteration
+// counts on a stiff problem.
 #include "kernels/grid_hierarchy.hpp"
 #include "solvers/implicit_solver.hpp"
+#include "solvers/multigrid_preconditioner.hpp"
 #include "solvers/newmark_problem.hpp"
 #include "solvers/simulation.hpp"
 #include "test/test_helpers.hpp"
+#include <Tpetra_Core.hpp>
+#include <Tpetra_Vector.hpp>
 #include <cmath>
 #include <gtest/gtest.h>
+#include <map>
 #include <random>
 
 using namespace ipg;
@@ -65,7 +70,90 @@ IterationCounts run_steps(SceneDescription scene, int steps) {
   return counts;
 }
 
+// An SPD node-block matrix on `nodes`: a 27-point vector stencil (each component
+// coupled to its neighbours' same and other components) plus a mass shift.
+Teuchos::RCP<Tpetra::CrsMatrix<double>> node_block_stencil(const std::vector<NodeIndex3>& nodes) {
+  using GO = Tpetra::Map<>::global_ordinal_type;
+  std::map<NodeIndex3, GO> index;
+  for (std::size_t i = 0; i < nodes.size(); ++i)
+    index[nodes[i]] = static_cast<GO>(i);
+  auto comm = Tpetra::getDefaultComm();
+  auto map = Teuchos::rcp(new Tpetra::Map<>(3 * nodes.size(), 0, comm));
+  auto matrix = Teuchos::rcp(new Tpetra::CrsMatrix<double>(map, 81));
+  for (std::size_t i = 0; i < nodes.size(); ++i)
+    for (int a = 0; a < 3; ++a) {
+      std::vector<GO> columns;
+      std::vector<double> values;
+      double diagonal = 1.0; // the mass shift
+      for (int di = -1; di <= 1; ++di)
+        for (int dj = -1; dj <= 1; ++dj)
+          for (int dk = -1; dk <= 1; ++dk) {
+            const auto it = index.find({nodes[i][0] + di, nodes[i][1] + dj, nodes[i][2] + dk});
+            if (it == index.end() || it->second == static_cast<GO>(i)) continue;
+            const int offset[3] = {di, dj, dk};
+            for (int b = 0; b < 3; ++b) {
+              // Symmetric: the (a, b) coupling of i to j equals the (b, a) of j to i.
+              const double value = a == b ? -1.0 : -0.2 * offset[a] * offset[b];
+              columns.push_back(3 * it->second + b);
+              values.push_back(value);
+              diagonal += std::abs(value);
+            }
+          }
+      columns.push_back(3 * static_cast<GO>(i) + a);
+      values.push_back(diagonal);
+      matrix->insertGlobalValues(3 * static_cast<GO>(i) + a, columns, values);
+    }
+  matrix->fillComplete();
+  return matrix;
+}
+
 } // namespace
+
+// gmg keeps the coarse matrices' patterns over numeric set-ups: after the fine values
+// change, the reused V-cycle must equal one built from scratch on the new values
+// (lambda_max given, so that the power iterations' starting vectors do not matter).
+TEST(GridMultigrid, ReusedPatternsMatchFreshSetUp) {
+  const std::vector<NodeIndex3> nodes = ragged_box(12);
+  auto matrix = node_block_stencil(nodes);
+  MultigridLayout layout;
+  layout.nodes = nodes;
+  layout.fixed.assign(3 * nodes.size(), 0);
+  layout.h = 0.05;
+  Teuchos::ParameterList overrides;
+  overrides.set("coarse size", 30);
+  overrides.sublist("smoother").set("chebyshev: max eigenvalue", 4.0);
+  overrides.sublist("coarsest smoother").set("chebyshev: max eigenvalue", 4.0);
+  PhaseTimers timers;
+  MultigridPreconditioner reused("gmg", overrides, timers);
+  reused.set_layout(matrix, layout);
+  reused.compute();
+  Tpetra::Vector<double> b(matrix->getRowMap()), before(matrix->getRowMap()), after(matrix->getRowMap()),
+      fresh_result(matrix->getRowMap());
+  b.randomize();
+  reused.node_block_operator()->apply(b, before);
+  // New values on the same pattern: a row-dependent diagonal shift (still SPD).
+  matrix->resumeFill();
+  for (std::size_t r = 0; r < matrix->getNodeNumRows(); ++r) {
+    const auto row = matrix->getRowMap()->getGlobalElement(static_cast<int>(r));
+    const double shift[1] = {5.0 + 40.0 * static_cast<double>(r % 7)};
+    matrix->sumIntoGlobalValues(row, 1, shift, &row);
+  }
+  matrix->fillComplete();
+  reused.compute();
+  reused.node_block_operator()->apply(b, after);
+  MultigridPreconditioner fresh("gmg", overrides, timers);
+  fresh.set_layout(matrix, layout);
+  fresh.compute();
+  fresh.node_block_operator()->apply(b, fresh_result);
+  Tpetra::Vector<double> difference(fresh_result, Teuchos::Copy);
+  difference.update(1.0, after, -1.0);
+  const double scale = fresh_result.norm2(), reuse_error = difference.norm2();
+  difference.update(1.0, before, -1.0, after, 0.0); // the values did change the cycle
+  std::printf("|b| %.3e, |V b| %.3e; reused against fresh %.2e, before against after %.2e\n", b.norm2(), scale,
+              reuse_error, difference.norm2());
+  EXPECT_LT(reuse_error, 1e-12 * scale);
+  EXPECT_GT(difference.norm2(), 1e-2 * scale);
+}
 
 // Trilinear prolongation from 2h to h reproduces every linear field exactly, on
 // every level of the hierarchy, whatever the shape of the active node set; Dirichlet
