@@ -136,8 +136,9 @@ public:
 
   // After the fine matrix's values changed.
   void compute() {
+    bool new_pattern = false;
     for (std::size_t l = 1; l < levels_.size(); ++l)
-      galerkin_product(l);
+      new_pattern = galerkin_product(l, new_pattern);
     for (std::size_t l = 0; l < levels_.size(); ++l) {
       Level& level = levels_[l];
       const bool coarsest = l + 1 == levels_.size();
@@ -166,31 +167,59 @@ public:
   }
 
 private:
+  // Which stored values of a matrix are exactly zero: Tpetra's RAP leaves them out of
+  // a new product's pattern, so a kept pattern is valid only while they stay the same
+  // (its reuse kernel would abort inside a parallel region on a new entry).
+  struct ZeroEntries {
+    long count = -1;
+    double position_sum = 0;
+    bool operator==(const ZeroEntries& o) const { return count == o.count && position_sum == o.position_sum; }
+  };
+  static ZeroEntries zero_entries(const CrsMatrix& matrix) {
+    const auto values = matrix.getLocalMatrixDevice().values;
+    ZeroEntries z;
+    long count = 0;
+    double position_sum = 0;
+    Kokkos::parallel_reduce(
+        "gmg.zero_entries", Kokkos::RangePolicy<Kokkos::DefaultExecutionSpace>(0, values.extent(0)),
+        KOKKOS_LAMBDA(const std::size_t i, long& c, double& sum) {
+          if (values(i) == 0.0) {
+            ++c;
+            sum += static_cast<double>(i);
+          }
+        },
+        count, position_sum);
+    z.count = count;
+    z.position_sum = position_sum;
+    return z;
+  }
+
   struct Level {
     Teuchos::RCP<CrsMatrix> A, P, R; // P: from this level to the finer one, R = P^T (none on level 0)
     Teuchos::RCP<Chebyshev> smoother;
+    ZeroEntries finer_zeros; // the finer matrix's, when this level's pattern was built
     mutable Teuchos::RCP<MultiVector> residual, rhs, solution; // rhs and solution of this level (not level 0)
   };
 
-  // A_l = R_l A_(l-1) P_l: a new pattern for a new level, else the values only. Tpetra
-  // skips stored zeros when it builds a pattern; should a later step fill one, its
-  // reuse kernel refuses the new entry and the pattern is built again.
-  void galerkin_product(std::size_t l) {
+  // A_l = R_l A_(l-1) P_l: the values on the kept pattern while A_(l-1) is the same
+  // matrix with the same zero entries, else a new pattern (and a new smoother).
+  // Returns whether the pattern was new.
+  bool galerkin_product(std::size_t l, bool finer_is_new) {
     Level& level = levels_[l];
     const CrsMatrix& finer = *levels_[l - 1].A;
-    if (!level.A.is_null()) {
-      try {
-        level.A->resumeFill();
-        Tpetra::TripleMatrixMultiply::MultiplyRAP(*level.R, false, finer, false, *level.P, false, *level.A, true,
-                                                  "gmg");
-        return;
-      } catch (const std::runtime_error&) {
-        level.smoother = Teuchos::null; // its matrix is replaced
-      }
+    const ZeroEntries zeros = zero_entries(finer);
+    if (!level.A.is_null() && !finer_is_new && zeros == level.finer_zeros) {
+      level.A->resumeFill();
+      Tpetra::TripleMatrixMultiply::MultiplyRAP(*level.R, false, finer, false, *level.P, false, *level.A, true,
+                                                "gmg");
+      return false;
     }
+    level.finer_zeros = zeros;
+    level.smoother = Teuchos::null;
     level.A = Teuchos::rcp(new CrsMatrix(level.R->getRowMap(), 0));
     Tpetra::TripleMatrixMultiply::MultiplyRAP(*level.R, false, finer, false, *level.P, false, *level.A, true,
                                               "gmg");
+    return true;
   }
 
   static void ensure(Teuchos::RCP<MultiVector>& v, const Teuchos::RCP<const TpetraMapType>& map, std::size_t n) {

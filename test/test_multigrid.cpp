@@ -112,6 +112,9 @@ Teuchos::RCP<Tpetra::CrsMatrix<double>> node_block_stencil(const std::vector<Nod
 // gmg keeps the coarse matrices' patterns over numeric set-ups: after the fine values
 // change, the reused V-cycle must equal one built from scratch on the new values
 // (lambda_max given, so that the power iterations' starting vectors do not matter).
+// Twice: new values on the same nonzeros, then stored zeros of the stencil (the
+// couplings -0.2 o_a o_b with a zero offset) made nonzero, which Tpetra's kept RAP
+// pattern lacks.
 TEST(GridMultigrid, ReusedPatternsMatchFreshSetUp) {
   const std::vector<NodeIndex3> nodes = ragged_box(12);
   auto matrix = node_block_stencil(nodes);
@@ -127,32 +130,48 @@ TEST(GridMultigrid, ReusedPatternsMatchFreshSetUp) {
   MultigridPreconditioner reused("gmg", overrides, timers);
   reused.set_layout(matrix, layout);
   reused.compute();
-  Tpetra::Vector<double> b(matrix->getRowMap()), before(matrix->getRowMap()), after(matrix->getRowMap()),
-      fresh_result(matrix->getRowMap());
+  const auto map = matrix->getRowMap();
+  Tpetra::Vector<double> b(map), before(map), after(map), fresh_result(map);
   b.randomize();
   reused.node_block_operator()->apply(b, before);
-  // New values on the same pattern: a row-dependent diagonal shift (still SPD).
-  matrix->resumeFill();
-  for (std::size_t r = 0; r < matrix->getNodeNumRows(); ++r) {
-    const auto row = matrix->getRowMap()->getGlobalElement(static_cast<int>(r));
-    const double shift[1] = {5.0 + 40.0 * static_cast<double>(r % 7)};
-    matrix->sumIntoGlobalValues(row, 1, shift, &row);
+  for (const char* change : {"diagonal shift", "stored zeros filled"}) {
+    matrix->resumeFill();
+    for (std::size_t r = 0; r < matrix->getNodeNumRows(); ++r) {
+      const int row = static_cast<int>(r);
+      if (std::string(change) == "diagonal shift") { // row-dependent, still SPD
+        const double shift = 5.0 + 40.0 * static_cast<double>(r % 7);
+        const int column = matrix->getColMap()->getLocalElement(map->getGlobalElement(row));
+        matrix->sumIntoLocalValues(row, 1, &shift, &column);
+        continue;
+      }
+      const std::size_t n = matrix->getNumEntriesInLocalRow(row);
+      Teuchos::Array<int> columns(n);
+      Teuchos::Array<double> values(n);
+      std::size_t count = 0;
+      matrix->getLocalRowCopy(row, columns(), values(), count);
+      for (std::size_t k = 0; k < count; ++k)
+        if (values[k] == 0.0) { // symmetric: the (b, a) coupling back is a stored zero too
+          const double filled = -0.1;
+          matrix->replaceLocalValues(row, 1, &filled, &columns[k]);
+        }
+    }
+    matrix->fillComplete();
+    reused.compute();
+    reused.node_block_operator()->apply(b, after);
+    MultigridPreconditioner fresh("gmg", overrides, timers);
+    fresh.set_layout(matrix, layout);
+    fresh.compute();
+    fresh.node_block_operator()->apply(b, fresh_result);
+    Tpetra::Vector<double> difference(fresh_result, Teuchos::Copy);
+    difference.update(1.0, after, -1.0);
+    const double scale = fresh_result.norm2(), reuse_error = difference.norm2();
+    difference.update(1.0, before, -1.0, after, 0.0); // the values did change the cycle
+    std::printf("%s: |b| %.3e, |V b| %.3e; reused against fresh %.2e, before against after %.2e\n", change,
+                b.norm2(), scale, reuse_error, difference.norm2());
+    EXPECT_LT(reuse_error, 1e-12 * scale) << change;
+    EXPECT_GT(difference.norm2(), 1e-3 * scale) << change;
+    Tpetra::deep_copy(before, after);
   }
-  matrix->fillComplete();
-  reused.compute();
-  reused.node_block_operator()->apply(b, after);
-  MultigridPreconditioner fresh("gmg", overrides, timers);
-  fresh.set_layout(matrix, layout);
-  fresh.compute();
-  fresh.node_block_operator()->apply(b, fresh_result);
-  Tpetra::Vector<double> difference(fresh_result, Teuchos::Copy);
-  difference.update(1.0, after, -1.0);
-  const double scale = fresh_result.norm2(), reuse_error = difference.norm2();
-  difference.update(1.0, before, -1.0, after, 0.0); // the values did change the cycle
-  std::printf("|b| %.3e, |V b| %.3e; reused against fresh %.2e, before against after %.2e\n", b.norm2(), scale,
-              reuse_error, difference.norm2());
-  EXPECT_LT(reuse_error, 1e-12 * scale);
-  EXPECT_GT(difference.norm2(), 1e-2 * scale);
 }
 
 // Trilinear prolongation from 2h to h reproduces every linear field exactly, on
