@@ -177,20 +177,16 @@ private:
   };
   static ZeroEntries zero_entries(const CrsMatrix& matrix) {
     const auto values = matrix.getLocalMatrixDevice().values;
-    ZeroEntries z;
-    long count = 0;
-    double position_sum = 0;
+    ZeroEntries z{0, 0.0};
     Kokkos::parallel_reduce(
         "gmg.zero_entries", Kokkos::RangePolicy<Kokkos::DefaultExecutionSpace>(0, values.extent(0)),
-        KOKKOS_LAMBDA(const std::size_t i, long& c, double& sum) {
+        KOKKOS_LAMBDA(const std::size_t i, long& count, double& sum) {
           if (values(i) == 0.0) {
-            ++c;
+            ++count;
             sum += static_cast<double>(i);
           }
         },
-        count, position_sum);
-    z.count = count;
-    z.position_sum = position_sum;
+        z.count, z.position_sum);
     return z;
   }
 
@@ -208,18 +204,17 @@ private:
     Level& level = levels_[l];
     const CrsMatrix& finer = *levels_[l - 1].A;
     const ZeroEntries zeros = zero_entries(finer);
-    if (!level.A.is_null() && !finer_is_new && zeros == level.finer_zeros) {
+    const bool keep = !level.A.is_null() && !finer_is_new && zeros == level.finer_zeros;
+    if (keep) {
       level.A->resumeFill();
-      Tpetra::TripleMatrixMultiply::MultiplyRAP(*level.R, false, finer, false, *level.P, false, *level.A, true,
-                                                "gmg");
-      return false;
+    } else {
+      level.finer_zeros = zeros;
+      level.smoother = Teuchos::null;
+      level.A = Teuchos::rcp(new CrsMatrix(level.R->getRowMap(), 0));
     }
-    level.finer_zeros = zeros;
-    level.smoother = Teuchos::null;
-    level.A = Teuchos::rcp(new CrsMatrix(level.R->getRowMap(), 0));
     Tpetra::TripleMatrixMultiply::MultiplyRAP(*level.R, false, finer, false, *level.P, false, *level.A, true,
                                               "gmg");
-    return true;
+    return !keep;
   }
 
   static void ensure(Teuchos::RCP<MultiVector>& v, const Teuchos::RCP<const TpetraMapType>& map, std::size_t n) {
