@@ -125,7 +125,8 @@ struct ImplicitSettings {
   double forcing_initial_tolerance = 1e-2;  // Eisenstat-Walker: the first Newton iteration's
   // rtol: 1e-4 matched 1e-6's and 1e-9's errors against the reference to 4 digits on
   // the stiff, elastic, plastic and fluid scenes, with one Newton iteration less per
-  // step (benchmarks/README.md, "Newton tolerance").
+  // step; at E = 1e8 it gave 8 % more error in 0.4x the time (benchmarks/README.md,
+  // "Newton tolerance").
   double atol = 1e-10, rtol = 1e-4;
   // Newton iterations before a step is rejected; 0: 30, or 60 when a material is
   // plastic (a return map's kinks make Newton's tail linear: measured on sand and
