@@ -395,6 +395,10 @@ TEST(Mpi, ImplicitWithTheAssembledTangentMatchesOneRank) {
 TEST(Mpi, ImplicitWithSmoothedAggregationConvergesOnSeveralRanks) {
   SceneDescription scene = implicit_bar_scene();
   scene.implicit.preconditioner = "amg";
+  // The ranks' solutions differ by the Newton tolerance (other aggregates, other
+  // iterates): the bounds below were measured at 1e-6 (x 1.6e-8, v 7.1e-7 on 2 ranks;
+  // at the default 1e-4 they are 1.5e-6 and 6.9e-5).
+  scene.implicit.rtol = 1e-6;
   SimulationState spread(scene, false, MPI_COMM_WORLD);
   const SolveCounts spread_counts = implicit_steps(spread, 2);
   const Particles all = spread.particles_in_input_order();
