@@ -16,6 +16,18 @@ if(IPG_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# Our code for the build machine's instruction set (AVX2/AVX-512 and FMA here: the
+# explicit step 1.19x faster than the x86-64 baseline); Trilinos' libraries stay generic.
+# Off for binaries that must run on other CPUs.
+option(IPG_NATIVE_ARCH "Compile for the build machine's CPU (-march=native)" ON)
+if(IPG_NATIVE_ARCH)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native IPG_COMPILER_HAS_MARCH_NATIVE)
+  if(IPG_COMPILER_HAS_MARCH_NATIVE)
+    add_compile_options(-march=native)
+  endif()
+endif()
+
 # --- Dependencies -----------------------------------------------------------
 # Trilinos comes from scripts/setup_deps.sh (Debian's source package, built with
 # Kokkos' OpenMP backend); pass -DTrilinos_DIR or CMAKE_PREFIX_PATH.

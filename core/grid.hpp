@@ -51,7 +51,7 @@ struct Grid {
   // next block of its column), so a stencil of S^3 nodes from `base` is S^2 z-lines:
   // line[i][j] is the id of node base + (i, j, 0). Its x and y ranges touch at most two
   // blocks each, so four block lookups at most.
-  template <int S> KOKKOS_INLINE_FUNCTION void stencil_lines(const int base[3], int line[S][S]) const {
+  template <int S> KOKKOS_FORCEINLINE_FUNCTION void stencil_lines(const int base[3], int line[S][S]) const {
     const int bi = base[0] / kBlock, bj = base[1] / kBlock, bk = base[2] / kBlock, lk = base[2] % kBlock;
     BlockLayout layout[2][2];
     for (int a = 0; a <= (base[0] + S - 1) / kBlock - bi; ++a)

@@ -78,7 +78,7 @@ KOKKOS_INLINE_FUNCTION Mat3 operator*(double s, const Mat3& a) {
       r.m[i][j] = s * a.m[i][j];
   return r;
 }
-KOKKOS_INLINE_FUNCTION Mat3 operator*(const Mat3& a, const Mat3& b) {
+KOKKOS_FORCEINLINE_FUNCTION Mat3 operator*(const Mat3& a, const Mat3& b) {
   Mat3 r;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)

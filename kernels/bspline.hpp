@@ -56,7 +56,7 @@ template <class Shape> struct Stencil {
   double w[3][S];
   double dw[3][S]; // already divided by h
 
-  KOKKOS_INLINE_FUNCTION Stencil(const Vec3& x, double inv_h) {
+  KOKKOS_FORCEINLINE_FUNCTION Stencil(const Vec3& x, double inv_h) {
     for (int d = 0; d < 3; ++d) {
       Shape::weights_1d(x[d] * inv_h, base[d], w[d], dw[d]);
       for (int i = 0; i < S; ++i)

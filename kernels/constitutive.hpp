@@ -45,22 +45,28 @@ KOKKOS_INLINE_FUNCTION Mat3 cofactor_differential(const Mat3& f, const Mat3& df)
 // 3x3 inverses where the Jacobi SVD needs several sweeps of rotations. Returns false
 // (r untouched) when det F is not clearly positive: an inverted F needs the
 // inversion-aware SVD's proper rotation U V^T, not the orthogonal polar factor.
+// Once a step is below 1e-2 the optimal scale is 1 to second order, and the iteration
+// goes on unscaled (Higham's switch): no norms, no roots.
 KOKKOS_INLINE_FUNCTION bool newton_polar_rotation(const Mat3& f, Mat3& r) {
   Mat3 x = f;
-  const double scale = ddot(f, f);
+  const double scale = ddot(f, f), singular = 1e-12 * scale * kmath::sqrt(scale);
+  bool scaled = true;
   for (int iteration = 0; iteration < 20; ++iteration) {
     const Mat3 cof = cofactor(x); // det(X) X^-T
     const double det = x.m[0][0] * cof.m[0][0] + x.m[0][1] * cof.m[0][1] + x.m[0][2] * cof.m[0][2];
-    if (!(det > 1e-12 * scale * kmath::sqrt(scale))) return false;
-    const double g = kmath::sqrt(kmath::sqrt(ddot(cof, cof) / (det * det * ddot(x, x))));
-    const Mat3 next = (0.5 * g) * x + (0.5 / (g * det)) * cof;
+    if (!(det > singular)) return false;
+    const double inv_det = 1.0 / det;
+    const double g = scaled ? kmath::sqrt(kmath::sqrt(ddot(cof, cof) * inv_det * inv_det / ddot(x, x))) : 1.0;
+    const Mat3 next = (0.5 * g) * x + (0.5 * inv_det / g) * cof;
     const Mat3 step = next - x;
     x = next;
     // The error after a step is about the step squared.
-    if (ddot(step, step) < 1e-20) {
+    const double step_squared = ddot(step, step);
+    if (step_squared < 1e-20) {
       r = x;
       return true;
     }
+    scaled = step_squared >= 1e-4;
   }
   return false;
 }
@@ -93,6 +99,21 @@ struct FixedCorotated {
     }
     const double j = determinant(f);
     return 2.0 * mu * (f - r) + (lambda * (j - 1.0)) * cofactor(f);
+  }
+  // tau = P F^T = 2 mu (F - R) F^T + lambda (J - 1) J I (cof(F) F^T = J I).
+  KOKKOS_INLINE_FUNCTION static Mat3 kirchhoff(const Mat3& f, double mu, double lambda) {
+    Mat3 r;
+    if (!newton_polar_rotation(f, r)) {
+      Mat3 u, v;
+      Vec3 s;
+      svd3(f, u, s, v);
+      r = u * transpose(v);
+    }
+    const double j = determinant(f);
+    Mat3 tau = (2.0 * mu) * ((f - r) * transpose(f));
+    for (int d = 0; d < 3; ++d)
+      tau.m[d][d] += lambda * (j - 1.0) * j;
+    return tau;
   }
   // What the differential needs of F, computed once for many directions: R and
   // (tr S I - S)^-1 for the polar F = R S.
@@ -208,6 +229,14 @@ struct NeoHookean {
     const double j = determinant(f);
     const Mat3 f_inv_t = transpose(inverse(f));
     return mu * (f - f_inv_t) + (lambda * kmath::log(j)) * f_inv_t;
+  }
+  // tau = P F^T = mu (F F^T - I) + lambda log J I.
+  KOKKOS_INLINE_FUNCTION static Mat3 kirchhoff(const Mat3& f, double mu, double lambda) {
+    Mat3 tau = mu * (f * transpose(f));
+    const double diagonal = lambda * kmath::log(determinant(f)) - mu;
+    for (int d = 0; d < 3; ++d)
+      tau.m[d][d] += diagonal;
+    return tau;
   }
   struct Linearisation {
     Mat3 f_inv_t;

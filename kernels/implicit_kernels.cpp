@@ -497,39 +497,79 @@ template <class Shape, class Point>
 double internal_force_pass(const Grid grid, const Particles& particles, const ParticleBins* bins, int range_index,
                            const MaterialRange& range, const Point point, ImplicitGrid& ig, ImplicitParticles& ip,
                            const NewmarkParameters& nm, bool want_energy, double& energy) {
+  constexpr int S = Shape::support;
   auto x = particles.x;
   auto f_n = particles.F, f_trial = ip.F_trial, base = ip.base_gradient;
   auto volume0 = particles.volume0;
   auto du = ig.du, force = ig.force;
   const double c = nm.velocity_kinematics ? nm.deformation_scale() : 1.0;
   const bool with_base = nm.velocity_kinematics;
+  // F_trial = (I + c grad du [+ base]) F_n, -f_int_I = V0 P F_n^T grad w_I; du and the
+  // force are the grid's fields or a block's tiles.
+  auto particle = KOKKOS_LAMBDA(auto atomic, const int p, const auto& displacement, const auto& internal_force,
+                                const auto& lines, double& local_min, double& local_energy) {
+    const Stencil<Shape> st(row3(x, p), grid.inv_h);
+    int line[S][S];
+    lines.template stencil_lines<S>(st.base, line);
+    Mat3 incr = identity_mat3() + c * stencil_gradient(st, line, displacement);
+    if (with_base) incr = incr + mat3_at(base, p);
+    const Mat3 fn = mat3_at(f_n, p);
+    const Mat3 ft = incr * fn;
+    store_mat3(f_trial, p, ft);
+    const double j = determinant(ft);
+    if (j < local_min) local_min = j;
+    if (want_energy) local_energy += volume0(p) * point.energy(p, ft);
+    scatter_stencil_divergence<decltype(atomic)::value>(
+        st, line, volume0(p) * (point.trial_first_piola(p, ft) * transpose(fn)), internal_force);
+  };
   double min_j = 1e300;
-  reduce_each_scattering(
-      "ipg::implicit_internal_force", bins, range_index, range,
-      KOKKOS_LAMBDA(auto atomic, const int p, double& local_min, double& local_energy) {
-        constexpr bool kAtomic = decltype(atomic)::value;
-        const Stencil<Shape> st(row3(x, p), grid.inv_h);
-        Mat3 grad_du = zero_mat3();
-        for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
-          grad_du = grad_du + outer(row3(du, node), grad);
+  if (!bins) {
+    double sum = 0;
+    Kokkos::parallel_reduce(
+        "ipg::implicit_internal_force", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
+        KOKKOS_LAMBDA(const int p, double& local_min, double& local_energy) {
+          particle(std::true_type{}, p, du, force, grid, local_min, local_energy);
+        },
+        Kokkos::Min<double>(min_j), sum);
+    energy += sum;
+    return min_j;
+  }
+  // Block by block through tiles of du and the force, colour by colour; each block
+  // reduces its particles, then a static-schedule pass sums the blocks: the sum's
+  // rounding is then the same on every run at a thread count (a reduction over the
+  // dynamic schedule would depend on which thread took which block, and so would a line
+  // search deciding by it).
+  auto order = bins->order;
+  for (int colour = 0; colour < 8; ++colour) {
+    const BlockColour blocks(*bins, range_index, colour);
+    if (blocks.count() == 0) continue;
+    DeviceView<double* [2]> partial("ipg::block_partials", blocks.count()); // empty blocks: (min, 0)
+    Kokkos::deep_copy(Kokkos::subview(partial, Kokkos::ALL, 0), Kokkos::reduction_identity<double>::min());
+    for_each_tile(
+        "ipg::implicit_internal_force", grid, *bins, blocks.key(0), blocks.count(),
+        KOKKOS_LAMBDA(const BlockTile& tile, int q_begin, int q_end, int w) {
+          double du_tile[3 * BlockTile::nodes], force_tile[3 * BlockTile::nodes];
+          for (int n = 0; n < 3 * BlockTile::nodes; ++n)
+            du_tile[n] = force_tile[n] = 0;
+          tile.load(grid, du, du_tile, 3, 0);
+          double lm = Kokkos::reduction_identity<double>::min(), ls = 0;
+          for (int q = q_begin; q < q_end; ++q)
+            particle(std::false_type{}, order(q), TileVectors{du_tile}, TileVectors{force_tile}, tile, lm, ls);
+          tile.add_into(grid, force_tile, 3, 0, force);
+          partial(w, 0) = lm;
+          partial(w, 1) = ls;
         });
-        Mat3 incr = identity_mat3() + c * grad_du;
-        if (with_base) incr = incr + mat3_at(base, p);
-        const Mat3 fn = mat3_at(f_n, p);
-        const Mat3 ft = incr * fn;
-        store_mat3(f_trial, p, ft);
-        const double j = determinant(ft);
-        if (j < local_min) local_min = j;
-        if (want_energy) local_energy += volume0(p) * point.energy(p, ft);
-        // -f_int_I = V0 P F^T_n grad w_I
-        const Mat3 pft = volume0(p) * (point.trial_first_piola(p, ft) * transpose(fn));
-        for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
-          const Vec3 f = pft * grad;
-          for (int d = 0; d < 3; ++d)
-            scatter_add<kAtomic>(force(node, d), f[d]);
-        });
-      },
-      min_j, energy);
+    double m = min_j, sum = 0;
+    Kokkos::parallel_reduce(
+        "ipg::implicit_internal_force_blocks", Kokkos::RangePolicy<ExecSpace>(0, blocks.count()),
+        KOKKOS_LAMBDA(const int w, double& lm, double& ls) {
+          lm = partial(w, 0) < lm ? partial(w, 0) : lm;
+          ls += partial(w, 1);
+        },
+        Kokkos::Min<double>(m), sum);
+    min_j = m < min_j ? m : min_j;
+    energy += sum;
+  }
   return min_j;
 }
 
@@ -665,26 +705,42 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
   const double c = nm.deformation_scale();
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
-    // The tangent is per particle: one pass per material range only for the bins.
+    constexpr int S = Shape::support;
+    // dF = c grad(p) F_n, dP = A : dF, f_I += V0 dP F_n^T grad w_I; direction and force
+    // are the grid's fields or a block's tiles.
+    auto product = KOKKOS_LAMBDA(auto atomic, const int p, const auto& direction, const auto& product_force,
+                                 const auto& lines) {
+      const Stencil<Shape> st(row3(x, p), grid.inv_h);
+      int line[S][S];
+      lines.template stencil_lines<S>(st.base, line);
+      const Mat3 fn = mat3_at(f_n, p);
+      const Mat3 dp = tangent_times(tangent, p, c * (stencil_gradient(st, line, direction) * fn));
+      scatter_stencil_divergence<decltype(atomic)::value>(st, line, volume0(p) * (dp * transpose(fn)),
+                                                          product_force);
+    };
+    if (!bins) {
+      Kokkos::parallel_for(
+          "ipg::apply_hessian_particles", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+          KOKKOS_LAMBDA(const int p) { product(std::true_type{}, p, dir, force, grid); });
+      return;
+    }
+    // Block by block through tiles of the direction and the force, colour by colour.
+    auto order = bins->order;
     for (std::size_t r = 0; r < materials.size(); ++r)
-      for_each_scattering(
-          "ipg::apply_hessian_particles", bins, static_cast<int>(r), materials[r],
-          KOKKOS_LAMBDA(auto atomic, const int p) {
-            constexpr bool kAtomic = decltype(atomic)::value;
-            const Stencil<Shape> st(row3(x, p), grid.inv_h);
-            Mat3 grad_p = zero_mat3();
-            for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
-              grad_p = grad_p + outer(row3(dir, node), grad);
+      for (int colour = 0; colour < 8; ++colour) {
+        const BlockColour blocks(*bins, static_cast<int>(r), colour);
+        for_each_tile(
+            "ipg::apply_hessian_particles", grid, *bins, blocks.key(0), blocks.count(),
+            KOKKOS_LAMBDA(const BlockTile& tile, int q_begin, int q_end, int) {
+              double dir_tile[3 * BlockTile::nodes], force_tile[3 * BlockTile::nodes];
+              for (int n = 0; n < 3 * BlockTile::nodes; ++n)
+                dir_tile[n] = force_tile[n] = 0;
+              tile.load(grid, dir, dir_tile, 3, 0);
+              for (int q = q_begin; q < q_end; ++q)
+                product(std::false_type{}, order(q), TileVectors{dir_tile}, TileVectors{force_tile}, tile);
+              tile.add_into(grid, force_tile, 3, 0, force);
             });
-            const Mat3 fn = mat3_at(f_n, p);
-            const Mat3 dp = tangent_times(tangent, p, c * (grad_p * fn));
-            const Mat3 dpft = volume0(p) * (dp * transpose(fn));
-            for_stencil<Shape>(grid, st, [&](int node, int, int, int, double, const Vec3& grad) {
-              const Vec3 f = dpft * grad;
-              for (int d = 0; d < 3; ++d)
-                scatter_add<kAtomic>(force(node, d), f[d]);
-            });
-          });
+      }
   });
   if (ig.shared.vectors) ig.shared.vectors(ig.force);
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
@@ -1045,10 +1101,10 @@ void implicit_commit(const Grid& grid, ShapeFunction shape, Particles& particles
   options.store_acceleration = nm.carry_acceleration;
   if (nm.velocity_kinematics) {
     options.position_scale = dt;
-    g2p_apic(grid, shape, particles, v1, v1, v1, a1, options);
+    g2p_apic(grid, shape, particles, v1, v1, a1, options);
   } else {
     options.position_scale = 1.0;
-    g2p_apic(grid, shape, particles, v1, du, du, a1, options);
+    g2p_apic(grid, shape, particles, v1, du, a1, options);
   }
   Kokkos::deep_copy(particles.F, ip.F_trial);
   apply_return_map(particles, materials, dt);

@@ -21,7 +21,7 @@ template <class Model> struct ElasticPoint {
   DeviceView<double*> mu, lambda;
   explicit ElasticPoint(const Particles& particles) : mu(particles.mu), lambda(particles.lambda) {}
   KOKKOS_INLINE_FUNCTION Mat3 kirchhoff(int p, const Mat3& f) const {
-    return Model::first_piola(f, mu(p), lambda(p)) * transpose(f);
+    return Model::kirchhoff(f, mu(p), lambda(p));
   }
   KOKKOS_INLINE_FUNCTION double energy(int p, const Mat3& f) const { return Model::energy(f, mu(p), lambda(p)); }
   KOKKOS_INLINE_FUNCTION Mat3 trial_first_piola(int p, const Mat3& f) const {

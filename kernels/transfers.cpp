@@ -11,6 +11,35 @@ namespace {
 // The material point of grids without stress.
 struct NoStress {};
 
+// A node field of one particle's stencil in tensor-product form: node (i, j, k) holds
+// X[i] wy_j wz_k + wx_i Y[j] wz_k + wx_i wy_j Z[k] (wx, wy, wz: the B-spline weights).
+template <int S> struct AxisTerms {
+  Vec3 x[S], y[S], z[S];
+  // X[i] = wx_i u + scale[0][i] M_0, Y[j] = scale[1][j] M_1, Z[k] = scale[2][k] M_2 (M_c:
+  // column c of m).
+  KOKKOS_FORCEINLINE_FUNCTION void set(const double (&wx)[S], const Vec3& u, const double (&scale)[3][S],
+                                       const Mat3& m) {
+    for (int a = 0; a < S; ++a)
+      for (int d = 0; d < 3; ++d) {
+        x[a][d] = wx[a] * u[d] + scale[0][a] * m(d, 0);
+        y[a][d] = scale[1][a] * m(d, 1);
+        z[a][d] = scale[2][a] * m(d, 2);
+      }
+  }
+  KOKKOS_FORCEINLINE_FUNCTION void add(const AxisTerms& o, double s) {
+    for (int a = 0; a < S; ++a)
+      for (int d = 0; d < 3; ++d) {
+        x[a][d] += s * o.x[a][d];
+        y[a][d] += s * o.y[a][d];
+        z[a][d] += s * o.z[a][d];
+      }
+  }
+  // X[i] wy_j + wx_i Y[j]: the part of z-line (i, j) that scales with wz_k.
+  KOKKOS_FORCEINLINE_FUNCTION Vec3 line(int i, int j, double wx, double wy) const {
+    return vec3(wy * x[i][0] + wx * y[j][0], wy * x[i][1] + wx * y[j][1], wy * x[i][2] + wx * y[j][2]);
+  }
+};
+
 // One particle's P2G contributions (mass, APIC momentum, forces, ...); Point: the
 // material's kernels/material_point.hpp object, or NoStress.
 template <class Shape, class Point> struct P2GParticle {
@@ -33,49 +62,85 @@ template <class Shape, class Point> struct P2GParticle {
         gpm(fields.prescribed_mass), gp(fields.momentum), gf(fields.force), ga(fields.acceleration),
         gpp(fields.prescribed_momentum) {}
 
-  template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter(const int p) const { scatter<Atomic>(p, *this); }
+  template <bool Atomic> KOKKOS_INLINE_FUNCTION void scatter(const int p) const {
+    scatter<Atomic>(p, *this, grid);
+  }
 
-  // Scatters into t.gm, t.gp, ... (this particle's own fields, or ScatterView accessors).
-  template <bool Atomic, class Targets> KOKKOS_INLINE_FUNCTION void scatter(const int p, const Targets& t) const {
+  // Scatters into t.gm, t.gp, ... (this particle's own fields, ScatterView accessors or a
+  // tile's) at the node ids lines.stencil_lines gives (the grid's or a tile's).
+  // Every vector field is factored along the axes (AxisTerms): node (i, j, k) of the
+  // stencil receives X[i] wy_j wz_k + wx_i Y[j] wz_k + wx_i wy_j Z[k], two multiply-adds
+  // per component and node instead of the affine velocity and the stress times the
+  // weight gradient.
+  template <bool Atomic, class Targets, class Lines>
+  KOKKOS_INLINE_FUNCTION void scatter(const int p, const Targets& t, const Lines& lines) const {
     const Vec3 xp = row3(x, p);
     const Stencil<Shape> st(xp, grid.inv_h);
     const double mp = mass(p);
-    const Vec3 vp = row3(v, p);
+    const Vec3 mv = mp * row3(v, p);
     Mat3 cp = options.apic ? mat3_at(c_apic, p) : zero_mat3();
     if (options.rpic_damping > 0 && options.apic)
       cp = (1.0 - options.rpic_damping) * cp + (0.5 * options.rpic_damping) * (cp - transpose(cp));
-    Mat3 stress_term = zero_mat3(); // -V0 tau
-    if constexpr (!std::is_same<Point, NoStress>::value) {
-      if (options.stress_force) stress_term = (-volume0(p)) * point.kirchhoff(p, mat3_at(f_def, p));
+    const Mat3 mc = mp * cp;
+    // The stencil's weights times the node offsets x_i - x_p, per axis.
+    double wdx[3][S];
+    for (int d = 0; d < 3; ++d)
+      for (int a = 0; a < S; ++a)
+        wdx[d][a] = st.w[d][a] * ((st.base[d] + a) * grid.h - xp[d]);
+    // Momentum m_p (v_p + C_p (x_i - x_p)): X[i] = wx_i m v + wdx_i (m C)_0, Y[j] = wdy_j
+    // (m C)_1, Z[k] = wdz_k (m C)_2 (subscript: column).
+    AxisTerms<S> momentum;
+    momentum.set(st.w[0], mv, wdx, mc);
+    // Force -V0 tau grad w + w f_ext: X[i] = dwx_i s_0 + wx_i f_ext, Y[j] = dwy_j s_1, Z[k]
+    // = dwz_k s_2 (s = -V0 tau); added to the momentum times force_in_momentum, or apart.
+    const bool separate_force = options.separate_force();
+    AxisTerms<S> force, scattered = momentum;
+    if (options.forces()) {
+      Mat3 stress_term = zero_mat3(); // -V0 tau
+      if constexpr (!std::is_same<Point, NoStress>::value) {
+        if (options.stress_force) stress_term = (-volume0(p)) * point.kirchhoff(p, mat3_at(f_def, p));
+      }
+      const Vec3 fe = options.external_force ? row3(fext, p) : zero_vec3();
+      force.set(st.w[0], fe, st.dw, stress_term);
+      if (!separate_force) scattered.add(force, options.force_in_momentum);
     }
+    const Vec3 ma = options.acceleration ? mp * row3(a, p) : zero_vec3();
     const bool is_prescribed = options.prescribed && prescribed(p) != 0;
+    // Prescribed momentum m_p (v_prescribed + C_p (x_i - x_p)): the momentum's Y and Z.
+    Vec3 prescribed_x[S];
+    if (is_prescribed) {
+      const Vec3 mpv = mp * row3(pv, p);
+      for (int a = 0; a < S; ++a)
+        for (int d = 0; d < 3; ++d)
+          prescribed_x[a][d] = st.w[0][a] * mpv[d] + wdx[0][a] * mc(d, 0);
+    }
     int line[S][S];
-    grid.stencil_lines<S>(st.base, line);
+    lines.template stencil_lines<S>(st.base, line);
     for (int i = 0; i < S; ++i)
       for (int j = 0; j < S; ++j) {
+        const double wx = st.w[0][i], wy = st.w[1][j], wxy = wx * wy, mxy = mp * wxy;
+        const Vec3 momentum_line = scattered.line(i, j, wx, wy);
+        const Vec3 force_line = separate_force ? force.line(i, j, wx, wy) : zero_vec3();
+        Vec3 prescribed_line = zero_vec3();
+        if (is_prescribed)
+          for (int d = 0; d < 3; ++d)
+            prescribed_line[d] = wy * prescribed_x[i][d] + wx * momentum.y[j][d];
         for (int k = 0; k < S; ++k) {
           const int node = line[i][j] + k;
-          const double w = st.weight(i, j, k);
-          const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
-                               (st.base[2] + k) * grid.h - xp[2]);
-          const Vec3 affine = vp + cp * dx;
-          scatter_add<Atomic>(t.gm(node), w * mp);
+          const double wz = st.w[2][k];
+          scatter_add<Atomic>(t.gm(node), mxy * wz);
           for (int d = 0; d < 3; ++d)
-            scatter_add<Atomic>(t.gp(node, d), w * mp * affine[d]);
-          if (options.stress_force || options.external_force) {
-            Vec3 f = zero_vec3();
-            if (options.stress_force) f = stress_term * st.gradient(i, j, k);
-            if (options.external_force) f = f + w * row3(fext, p);
+            scatter_add<Atomic>(t.gp(node, d), wz * momentum_line[d] + wxy * scattered.z[k][d]);
+          if (separate_force)
             for (int d = 0; d < 3; ++d)
-              scatter_add<Atomic>(t.gf(node, d), f[d]);
-          }
+              scatter_add<Atomic>(t.gf(node, d), wz * force_line[d] + wxy * force.z[k][d]);
           if (options.acceleration)
             for (int d = 0; d < 3; ++d)
-              scatter_add<Atomic>(t.ga(node, d), w * mp * a(p, d));
+              scatter_add<Atomic>(t.ga(node, d), (wxy * wz) * ma[d]);
           if (is_prescribed) {
-            scatter_add<Atomic>(t.gpm(node), w * mp);
+            scatter_add<Atomic>(t.gpm(node), mxy * wz);
             for (int d = 0; d < 3; ++d)
-              scatter_add<Atomic>(t.gpp(node, d), w * mp * (pv(p, d) + (affine[d] - vp[d])));
+              scatter_add<Atomic>(t.gpp(node, d), wz * prescribed_line[d] + wxy * momentum.z[k][d]);
           }
         }
       }
@@ -96,7 +161,7 @@ template <class Shape, class Point>
 void p2g_scatter_view(const P2GParticle<Shape, Point>& body, const MaterialRange& range, GridFields& fields,
                       const P2GOptions& options) {
   using namespace Kokkos::Experimental;
-  const int n = fields.nodes, forces = options.stress_force || options.external_force ? n : 0;
+  const int n = fields.nodes, forces = options.separate_force() ? n : 0;
   const int accelerations = options.acceleration ? n : 0, prescribed = options.prescribed ? n : 0;
   auto mass = leading(fields.mass, n), pmass = leading(fields.prescribed_mass, prescribed);
   auto momentum = leading(fields.momentum, n), force = leading(fields.force, forces);
@@ -110,7 +175,7 @@ void p2g_scatter_view(const P2GParticle<Shape, Point>& body, const MaterialRange
       KOKKOS_LAMBDA(const int p) {
         const P2GTargets<decltype(s_gm.access()), decltype(s_gp.access())> t{
             s_gm.access(), s_gpm.access(), s_gp.access(), s_gf.access(), s_ga.access(), s_gpp.access()};
-        body.template scatter<false>(p, t);
+        body.template scatter<false>(p, t, body.grid);
       });
   contribute(mass, s_gm);
   contribute(pmass, s_gpm);
@@ -120,12 +185,63 @@ void p2g_scatter_view(const P2GParticle<Shape, Point>& body, const MaterialRange
   contribute(pmomentum, s_gpp);
 }
 
+// A tile's node fields, C per node: mass, momentum and (C = 14) force, acceleration,
+// prescribed mass and prescribed momentum.
+template <int C> struct TileTargets {
+  double* data;
+  KOKKOS_INLINE_FUNCTION double& gm(int n) const { return data[n * C]; }
+  KOKKOS_INLINE_FUNCTION double& gp(int n, int d) const { return data[n * C + 1 + d]; }
+  KOKKOS_INLINE_FUNCTION double& gf(int n, int d) const { return data[n * C + 4 + d]; }
+  KOKKOS_INLINE_FUNCTION double& ga(int n, int d) const { return data[n * C + 7 + d]; }
+  KOKKOS_INLINE_FUNCTION double& gpm(int n) const { return data[n * C + 10]; }
+  KOKKOS_INLINE_FUNCTION double& gpp(int n, int d) const { return data[n * C + 11 + d]; }
+};
+
+// P2G block by block: each block's particles scatter into a zeroed tile, which is then
+// added to the grid; blocks of one colour share no node, so without atomics.
+template <int C, class Shape, class Point>
+void p2g_tiles(const P2GParticle<Shape, Point>& body, const ParticleBins& bins, int range_index) {
+  const P2GOptions options = body.options;
+  const bool force = options.separate_force();
+  auto order = bins.order;
+  for (int colour = 0; colour < 8; ++colour) {
+    const BlockColour blocks(bins, range_index, colour);
+    for_each_tile(
+        "ipg::p2g_apic", body.grid, bins, blocks.key(0), blocks.count(),
+        KOKKOS_LAMBDA(const BlockTile& tile, int q_begin, int q_end, int) {
+          double data[BlockTile::nodes * C];
+          for (int n = 0; n < BlockTile::nodes * C; ++n)
+            data[n] = 0;
+          const TileTargets<C> t{data};
+          for (int q = q_begin; q < q_end; ++q)
+            body.template scatter<false>(order(q), t, tile);
+          const Grid& grid = body.grid;
+          tile.add_into(grid, data, C, 0, body.gm);
+          tile.add_into(grid, data, C, 1, body.gp);
+          if (C == 4) return;
+          if (force) tile.add_into(grid, data, C, 4, body.gf);
+          if (options.acceleration) tile.add_into(grid, data, C, 7, body.ga);
+          if (options.prescribed) {
+            tile.add_into(grid, data, C, 10, body.gpm);
+            tile.add_into(grid, data, C, 11, body.gpp);
+          }
+        });
+  }
+}
+
 template <class Shape, class Point>
 void p2g_range(const Grid grid, const Particles& particles, int range_index, const MaterialRange& range,
                GridFields& fields, const P2GOptions options, const ParticleBins* bins, const Point& point) {
   const P2GParticle<Shape, Point> body(grid, particles, fields, options, point);
   if (!bins && options.scatter_view) {
     p2g_scatter_view(body, range, fields, options);
+    return;
+  }
+  if (bins) {
+    if (options.separate_force() || options.acceleration || options.prescribed)
+      p2g_tiles<14>(body, *bins, range_index);
+    else
+      p2g_tiles<4>(body, *bins, range_index);
     return;
   }
   for_each_scattering(
@@ -171,7 +287,7 @@ void clear_grid(GridFields& fields, const P2GOptions& options) {
   auto clear = [&](const auto& view) { Kokkos::deep_copy(Kokkos::subview(view, used, Kokkos::ALL), 0.0); };
   Kokkos::deep_copy(Kokkos::subview(fields.mass, used), 0.0);
   clear(fields.momentum);
-  if (options.stress_force || options.external_force) clear(fields.force);
+  if (options.separate_force()) clear(fields.force);
   if (options.acceleration) clear(fields.acceleration);
   if (options.prescribed) {
     Kokkos::deep_copy(Kokkos::subview(fields.prescribed_mass, used), 0.0);
@@ -229,9 +345,12 @@ void rank_blocks_by_colour(const Grid& grid, ParticleBins& bins) {
   const int count = grid.active_blocks, nb = grid.blocks_per_axis;
   auto blocks = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(),
                                                     Kokkos::subview(grid.slot_block, std::make_pair(0, count)));
-  if (static_cast<int>(bins.slot_rank.extent(0)) < count)
+  if (static_cast<int>(bins.slot_rank.extent(0)) < count) {
     bins.slot_rank = DeviceView<int*>("bins.slot_rank", grid.slot_block.extent(0));
+    bins.rank_slot = DeviceView<int*>("bins.rank_slot", grid.slot_block.extent(0));
+  }
   auto rank = Kokkos::create_mirror_view(bins.slot_rank);
+  auto slot_of = Kokkos::create_mirror_view(bins.rank_slot);
   auto colour_of = [&](int s) {
     const int b = blocks(s);
     return ((b / (nb * nb)) & 1) | (((b / nb) % nb & 1) << 1) | ((b % nb & 1) << 2);
@@ -240,10 +359,14 @@ void rank_blocks_by_colour(const Grid& grid, ParticleBins& bins) {
   for (int colour = 0; colour < 8; ++colour) {
     bins.colour_begin[colour] = next;
     for (int s = 0; s < count; ++s)
-      if (colour_of(s) == colour) rank(s) = next++;
+      if (colour_of(s) == colour) {
+        slot_of(next) = s;
+        rank(s) = next++;
+      }
   }
   bins.colour_begin[8] = next;
   Kokkos::deep_copy(bins.slot_rank, rank);
+  Kokkos::deep_copy(bins.rank_slot, slot_of);
   bins.active_blocks = count;
   bins.layout_version = grid.layout_version;
 }
@@ -333,7 +456,7 @@ void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,
 void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const Vec3& gravity, double damping,
                           bool prescribed, const GridBoundaryList& boundaries, int boundary_count) {
   auto gm = fields.mass, gpm = fields.prescribed_mass;
-  auto gp = fields.momentum, gf = fields.force, gpp = fields.prescribed_momentum;
+  auto gp = fields.momentum, gpp = fields.prescribed_momentum;
   const double damp = damping < 1.0 ? damping : 1.0;
   Kokkos::parallel_for(
       "ipg::grid_update_explicit", Kokkos::RangePolicy<ExecSpace>(0, grid.node_count()),
@@ -346,7 +469,7 @@ void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const
         }
         double vel[3];
         for (int d = 0; d < 3; ++d)
-          vel[d] = damp * ((gp(node, d) + dt * gf(node, d)) / m + dt * gravity[d]);
+          vel[d] = damp * (gp(node, d) / m + dt * gravity[d]);
         // A node governed by prescribed particles (they carry at least half its
         // mass) moves with them; the same rule makes it Dirichlet in the implicit solver.
         if (prescribed && gpm(node) >= 0.5 * m)
@@ -361,72 +484,150 @@ void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const
 }
 
 namespace {
-// Aliased: position_field and deformation_field are `velocity` (the explicit step),
-// read once per node.
-template <class Shape, bool Aliased>
-void g2p_shape(const Grid grid, Particles& particles, const DeviceView<double* [3]>& velocity,
-               const DeviceView<double* [3]>& position_field, const DeviceView<double* [3]>& deformation_field,
-               const DeviceView<double* [3]>& acceleration, const G2POptions options) {
-  constexpr int S = Shape::support;
-  auto x = particles.x, v = particles.v, a = particles.a;
-  auto c_apic = particles.C, f_def = particles.F;
-  const double c_factor = Shape::inverse_D_factor * grid.inv_h * grid.inv_h;
-  Kokkos::parallel_for(
-      "ipg::g2p_apic", Kokkos::RangePolicy<ExecSpace>(0, particles.count), KOKKOS_LAMBDA(const int p) {
-        const Vec3 xp = row3(x, p);
-        const Stencil<Shape> st(xp, grid.inv_h);
-        Vec3 vp = zero_vec3(), dxp = zero_vec3(), ap = zero_vec3();
-        Mat3 b = zero_mat3(), grad = zero_mat3();
-        int line[S][S];
-        grid.stencil_lines<S>(st.base, line);
-        for (int i = 0; i < S; ++i)
-          for (int j = 0; j < S; ++j) {
-            for (int k = 0; k < S; ++k) {
-              const int node = line[i][j] + k;
-              const double w = st.weight(i, j, k);
-              const Vec3 vi = row3(velocity, node);
-              const Vec3 dx = vec3((st.base[0] + i) * grid.h - xp[0], (st.base[1] + j) * grid.h - xp[1],
-                                   (st.base[2] + k) * grid.h - xp[2]);
-              vp = vp + w * vi;
-              b = b + w * outer(vi, dx);
-              if (!Aliased) dxp = dxp + w * row3(position_field, node);
-              if (options.update_F)
-                grad = grad + outer(Aliased ? vi : row3(deformation_field, node), st.gradient(i, j, k));
-              if (options.store_acceleration) ap = ap + w * row3(acceleration, node);
-            }
+// The node fields G2P reads, at grid node ids.
+struct GridSource {
+  DeviceView<double*[3]> velocity, motion, acceleration;
+  KOKKOS_INLINE_FUNCTION double vel(int n, int d) const { return velocity(n, d); }
+  KOKKOS_INLINE_FUNCTION double mot(int n, int d) const { return motion(n, d); }
+  KOKKOS_INLINE_FUNCTION double acc(int n, int d) const { return acceleration(n, d); }
+};
+
+// The same in a tile, C per node: velocity, and (C = 9) motion and acceleration.
+template <int C> struct TileSource {
+  double* data;
+  KOKKOS_INLINE_FUNCTION double vel(int n, int d) const { return data[n * C + d]; }
+  KOKKOS_INLINE_FUNCTION double mot(int n, int d) const { return data[n * C + (C == 9 ? 3 : 0) + d]; }
+  KOKKOS_INLINE_FUNCTION double acc(int n, int d) const { return data[n * C + (C == 9 ? 6 : 0) + d]; }
+};
+
+// One particle's gather, factored along the axes: each stencil z-line (i, j) first sums
+// its nodes' values weighted by wz_k, wz_k (z_k - z_p) and dwz_k, then the line's sums
+// enter v_p, B_p = sum w v (x_i - x_p)^T and grad = sum v grad w^T with the x and y
+// factors: three multiply-adds per node and component instead of seven.
+// Aliased: the motion field is the velocity (the explicit step), read once per node.
+template <class Shape, bool Aliased> struct G2PParticle {
+  static constexpr int S = Shape::support;
+  Grid grid;
+  G2POptions options;
+  DeviceView<double*[3]> x, a;      // read (a: written with store_acceleration)
+  DeviceView<double* [3][3]> f_def; // read
+  ParticleKinematics out;           // written
+
+  template <class Source, class Lines>
+  KOKKOS_INLINE_FUNCTION void gather(const int p, const Source& source, const Lines& lines) const {
+    const double c_factor = Shape::inverse_D_factor * grid.inv_h * grid.inv_h;
+    const Vec3 xp = row3(x, p);
+    const Stencil<Shape> st(xp, grid.inv_h);
+    double wdx[3][S];
+    for (int d = 0; d < 3; ++d)
+      for (int n = 0; n < S; ++n)
+        wdx[d][n] = st.w[d][n] * ((st.base[d] + n) * grid.h - xp[d]);
+    Vec3 vp = zero_vec3(), dxp = zero_vec3(), ap = zero_vec3();
+    Mat3 b = zero_mat3(), grad = zero_mat3();
+    int line[S][S];
+    lines.template stencil_lines<S>(st.base, line);
+    for (int i = 0; i < S; ++i)
+      for (int j = 0; j < S; ++j) {
+        // Sums along the z-line: of the velocity (weights wz, wz dz), of the motion
+        // (wz, dwz) and of the acceleration (wz).
+        Vec3 v_w = zero_vec3(), v_wd = zero_vec3(), u_w = zero_vec3(), u_dw = zero_vec3(), a_w = zero_vec3();
+        for (int k = 0; k < S; ++k) {
+          const int node = line[i][j] + k;
+          const double wz = st.w[2][k], wdz = wdx[2][k], dwz = st.dw[2][k];
+          for (int d = 0; d < 3; ++d) {
+            const double vi = source.vel(node, d);
+            v_w[d] += wz * vi;
+            v_wd[d] += wdz * vi;
+            const double ui = Aliased ? vi : source.mot(node, d);
+            if (!Aliased) u_w[d] += wz * ui;
+            if (options.update_F) u_dw[d] += dwz * ui;
+            if (options.store_acceleration) a_w[d] += wz * source.acc(node, d);
           }
-        if (options.acceleration_only) {
-          for (int d = 0; d < 3; ++d)
-            a(p, d) = ap[d];
-          return;
         }
-        if (Aliased) dxp = vp;
+        if (Aliased) u_w = v_w;
+        const double wx = st.w[0][i], wy = st.w[1][j], wxy = wx * wy;
+        const double bx = wdx[0][i] * wy, by = wx * wdx[1][j];
+        const double gx = st.dw[0][i] * wy, gy = wx * st.dw[1][j];
         for (int d = 0; d < 3; ++d) {
-          v(p, d) = vp[d];
-          x(p, d) += options.position_scale * dxp[d];
-          if (options.store_acceleration) a(p, d) = ap[d];
+          vp[d] += wxy * v_w[d];
+          b(d, 0) += bx * v_w[d];
+          b(d, 1) += by * v_w[d];
+          b(d, 2) += wxy * v_wd[d];
+          if (!Aliased) dxp[d] += wxy * u_w[d];
+          if (options.update_F) {
+            grad(d, 0) += gx * u_w[d];
+            grad(d, 1) += gy * u_w[d];
+            grad(d, 2) += wxy * u_dw[d];
+          }
+          if (options.store_acceleration) ap[d] += wxy * a_w[d];
         }
-        const Mat3 cp = options.apic ? c_factor * b : zero_mat3();
-        for (int r = 0; r < 3; ++r)
-          for (int c = 0; c < 3; ++c)
-            c_apic(p, r, c) = cp(r, c);
-        if (options.update_F) {
-          const Mat3 fn = (identity_mat3() + options.deformation_scale * grad) * mat3_at(f_def, p);
-          for (int r = 0; r < 3; ++r)
-            for (int c = 0; c < 3; ++c)
-              f_def(p, r, c) = fn(r, c);
-        }
+      }
+    if (options.acceleration_only) {
+      for (int d = 0; d < 3; ++d)
+        a(p, d) = ap[d];
+      return;
+    }
+    if (Aliased) dxp = vp;
+    for (int d = 0; d < 3; ++d) {
+      out.v(p, d) = vp[d];
+      out.x(p, d) = x(p, d) + options.position_scale * dxp[d];
+      if (options.store_acceleration) a(p, d) = ap[d];
+    }
+    store_mat3(out.C, p, options.apic ? c_factor * b : zero_mat3());
+    if (options.update_F)
+      store_mat3(out.F, p, (identity_mat3() + options.deformation_scale * grad) * mat3_at(f_def, p));
+    else if (out.F.data() != f_def.data())
+      store_mat3(out.F, p, mat3_at(f_def, p));
+  }
+};
+
+// G2P block by block: each block copies the node fields its particles read into a
+// tile (blocks in any order: a gather writes particle data only).
+template <int C, class Shape, bool Aliased>
+void g2p_tiles(const G2PParticle<Shape, Aliased>& body, const GridSource& source, const ParticleBins& bins) {
+  auto order = bins.order;
+  const Grid grid = body.grid;
+  const bool store_acceleration = body.options.store_acceleration;
+  for_each_tile(
+      "ipg::g2p_apic", grid, bins, 0, static_cast<int>(bins.offsets.extent(0)) - 1,
+      KOKKOS_LAMBDA(const BlockTile& tile, int q_begin, int q_end, int) {
+        double data[BlockTile::nodes * C];
+        for (int n = 0; n < BlockTile::nodes * C; ++n)
+          data[n] = 0;
+        tile.load(grid, source.velocity, data, C, 0);
+        if (C == 9 && !Aliased) tile.load(grid, source.motion, data, C, 3);
+        if (C == 9 && store_acceleration) tile.load(grid, source.acceleration, data, C, 6);
+        const TileSource<C> t{data};
+        for (int q = q_begin; q < q_end; ++q)
+          body.gather(order(q), t, tile);
       });
+}
+
+template <class Shape, bool Aliased>
+void g2p_shape(const Grid& grid, Particles& particles, const GridSource& source, const G2POptions& options,
+               const ParticleBins* bins, const ParticleKinematics& out) {
+  const G2PParticle<Shape, Aliased> body{grid, options, particles.x, particles.a, particles.F, out};
+  if (bins) {
+    if (Aliased && !options.store_acceleration)
+      g2p_tiles<3>(body, source, *bins);
+    else
+      g2p_tiles<9>(body, source, *bins);
+    return;
+  }
+  Kokkos::parallel_for(
+      "ipg::g2p_apic", Kokkos::RangePolicy<ExecSpace>(0, particles.count),
+      KOKKOS_LAMBDA(const int p) { body.gather(p, source, body.grid); });
 }
 } // namespace
 
 void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles, const DeviceView<double* [3]>& velocity,
-              const DeviceView<double* [3]>& position_field, const DeviceView<double* [3]>& deformation_field,
-              const DeviceView<double* [3]>& acceleration, const G2POptions& options) {
-  const bool aliased = position_field.data() == velocity.data() && deformation_field.data() == velocity.data();
+              const DeviceView<double* [3]>& motion, const DeviceView<double* [3]>& acceleration,
+              const G2POptions& options, const ParticleBins* bins, const ParticleKinematics* into) {
+  const GridSource source{velocity, motion, acceleration};
+  const bool aliased = motion.data() == velocity.data();
+  const ParticleKinematics out = into ? *into : ParticleKinematics(particles);
   auto run = [&](auto shape_tag, auto aliased_tag) {
-    g2p_shape<decltype(shape_tag), decltype(aliased_tag)::value>(grid, particles, velocity, position_field,
-                                                                 deformation_field, acceleration, options);
+    g2p_shape<decltype(shape_tag), decltype(aliased_tag)::value>(grid, particles, source, options, bins, out);
   };
   if (shape == ShapeFunction::CubicBSpline)
     aliased ? run(CubicBSpline{}, std::true_type{}) : run(CubicBSpline{}, std::false_type{});

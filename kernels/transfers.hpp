@@ -6,6 +6,7 @@
 #include "core/math3.hpp"
 #include "core/particles.hpp"
 #include "core/scene.hpp"
+#include "kernels/bspline.hpp"
 #include <type_traits>
 #include <vector>
 
@@ -17,6 +18,12 @@ struct P2GOptions {
   bool acceleration = false;   // implicit: m_I a_I = sum w m_p a_p
   bool prescribed = false;     // enforce_particle_translation is active
   bool apic = true;            // false: PIC (C ignored)
+  // > 0: the forces are added to the momentum times this (the explicit step's dt,
+  // which needs only p + dt f) instead of into the force field.
+  double force_in_momentum = 0;
+  KOKKOS_INLINE_FUNCTION bool forces() const { return stress_force || external_force; }
+  // Whether P2G writes the force field.
+  KOKKOS_INLINE_FUNCTION bool separate_force() const { return forces() && !(force_in_momentum > 0); }
   // PhysGaussian's rpic_damping r: P2G uses (1 - r) C + r/2 (C - C^T), damping C's
   // non-rigid part toward the rigid rotation (RPIC); r < -0.001 means PIC.
   double rpic_damping = 0.0;
@@ -46,6 +53,7 @@ struct ParticleBins {
   int colour_begin[9] = {0}; // the blocks of colour c have ranks [colour_begin[c], colour_begin[c + 1])
   long long layout_version = -1;
   DeviceView<int*> slot_rank; // grid block slot -> rank in colour order
+  DeviceView<int*> rank_slot; // and back
   // Particles of key (range * active_blocks + rank) are order[offsets(key), offsets(key + 1)).
   DeviceView<int*> offsets, order;
   DeviceView<int*> key;             // scratch: each particle's key
@@ -57,6 +65,91 @@ struct ParticleBins {
 void bin_particles(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
                    ParticleBins& bins);
 
+// The nodes within reach of the particles of one grid block: a stencil reaches one node
+// back and two ahead of its particle's cell (either B-spline), so (kBlock + 3)^3 nodes
+// from node kBlock b - 1 on along each axis. The block's particles scatter into (or
+// gather from) a copy of them in a small array, with plain index arithmetic on
+// cache-resident memory, and the copy meets the grid once per block.
+struct BlockTile {
+  static constexpr int side = Grid::kBlock + 3, nodes = side * side * side;
+  int origin[3]; // grid node of tile node 0
+  KOKKOS_INLINE_FUNCTION BlockTile(const Grid& grid, int slot) {
+    const int b = grid.slot_block(slot), nb = grid.blocks_per_axis;
+    origin[0] = b / (nb * nb) * Grid::kBlock - 1;
+    origin[1] = b / nb % nb * Grid::kBlock - 1;
+    origin[2] = b % nb * Grid::kBlock - 1;
+  }
+  // As Grid::stencil_lines, in tile indices.
+  template <int S> KOKKOS_FORCEINLINE_FUNCTION void stencil_lines(const int base[3], int line[S][S]) const {
+    const int first = ((base[0] - origin[0]) * side + base[1] - origin[1]) * side + base[2] - origin[2];
+    for (int i = 0; i < S; ++i)
+      for (int j = 0; j < S; ++j)
+        line[i][j] = first + (i * side + j) * side;
+  }
+  // data[t * stride + offset + d] = field(node, d) (one component for a scalar field)
+  // at the tile nodes t that are grid nodes.
+  template <class View>
+  KOKKOS_INLINE_FUNCTION void load(const Grid& grid, const View& field, double* data, int stride,
+                                   int offset) const {
+    for_each_run(grid, [&](int first, int node, int count) {
+      for (int n = 0; n < count; ++n)
+        for (int d = 0; d < components<View>(); ++d)
+          data[(first + n) * stride + offset + d] = entry(field, node + n, d);
+    });
+  }
+  // field(node, d) += data[t * stride + offset + d] at the same nodes.
+  template <class View>
+  KOKKOS_INLINE_FUNCTION void add_into(const Grid& grid, const double* data, int stride, int offset,
+                                       const View& field) const {
+    for_each_run(grid, [&](int first, int node, int count) {
+      for (int n = 0; n < count; ++n)
+        for (int d = 0; d < components<View>(); ++d)
+          entry(field, node + n, d) += data[(first + n) * stride + offset + d];
+    });
+  }
+  template <class View> static constexpr int components() { return View::rank == 1 ? 1 : 3; }
+  template <class View> KOKKOS_FORCEINLINE_FUNCTION static auto& entry(const View& field, int node, int d) {
+    if constexpr (View::rank == 1)
+      return field(node);
+    else
+      return field(node, d);
+  }
+  // Calls f(tile_node, grid_node, count) for each run of count tile nodes along z that
+  // lie in one active block (consecutive ids in both numberings). Nodes outside them
+  // are in no stencil.
+  template <class F> KOKKOS_INLINE_FUNCTION void for_each_run(const Grid& grid, const F& f) const {
+    for (int a = 0; a < side; ++a)
+      for (int b = 0; b < side; ++b) {
+        const int i = origin[0] + a, j = origin[1] + b;
+        if (i < 0 || j < 0 || i > grid.n || j > grid.n) continue;
+        const int last = origin[2] + side - 1 < grid.n ? origin[2] + side - 1 : grid.n;
+        for (int k = origin[2] < 0 ? 0 : origin[2]; k <= last;) {
+          const int block_end = (k / Grid::kBlock + 1) * Grid::kBlock - 1,
+                    end = block_end < last ? block_end : last;
+          if (grid.block_slot(grid.block_id(i / Grid::kBlock, j / Grid::kBlock, k / Grid::kBlock)) >= 0)
+            f((a * side + b) * side + k - origin[2], grid.node_index(i, j, k), end - k + 1);
+          k = end + 1;
+        }
+      }
+  }
+};
+
+// Calls body(tile, q_begin, q_end, w) per non-empty block w of `bins`' keys [first_key,
+// first_key + count) (one material's), blocks in parallel; q indexes bins.order.
+template <class Body>
+void for_each_tile(const char* label, const Grid& grid, const ParticleBins& bins, int first_key, int count,
+                   const Body& body) {
+  auto offsets = bins.offsets, rank_slot = bins.rank_slot;
+  const int blocks = bins.active_blocks;
+  Kokkos::parallel_for(
+      label, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, count),
+      KOKKOS_LAMBDA(const int w) {
+        const int key = first_key + w;
+        if (offsets(key) == offsets(key + 1)) return;
+        body(BlockTile(grid, rank_slot(key % blocks)), offsets(key), offsets(key + 1), w);
+      });
+}
+
 // Adds v into a node field entry (or a ScatterView's proxy for it), atomically when
 // other threads may write it.
 template <bool Atomic, class Target> KOKKOS_INLINE_FUNCTION void scatter_add(Target&& target, double v) {
@@ -64,6 +157,62 @@ template <bool Atomic, class Target> KOKKOS_INLINE_FUNCTION void scatter_add(Tar
     Kokkos::atomic_add(&target, v);
   else
     target += v;
+}
+
+// A tile's 3-vector node field, as a (node, component) accessor.
+struct TileVectors {
+  double* data;
+  KOKKOS_FORCEINLINE_FUNCTION double& operator()(int n, int d) const { return data[3 * n + d]; }
+};
+
+// sum over the stencil nodes n of u_n grad w_n^T, factored along the axes: each z-line
+// first sums u weighted by wz and dwz (two multiply-adds per node and component), then
+// takes its x and y factors. line: the stencil's z-line starts (Grid or BlockTile
+// stencil_lines).
+template <class Shape, class Field>
+KOKKOS_FORCEINLINE_FUNCTION Mat3 stencil_gradient(const Stencil<Shape>& st,
+                                                  const int (&line)[Shape::support][Shape::support],
+                                                  const Field& u) {
+  constexpr int S = Shape::support;
+  Mat3 g = zero_mat3();
+  for (int i = 0; i < S; ++i)
+    for (int j = 0; j < S; ++j) {
+      double along_w[3] = {0, 0, 0}, along_dw[3] = {0, 0, 0};
+      for (int k = 0; k < S; ++k)
+        for (int d = 0; d < 3; ++d) {
+          const double value = u(line[i][j] + k, d);
+          along_w[d] += st.w[2][k] * value;
+          along_dw[d] += st.dw[2][k] * value;
+        }
+      const double gx = st.dw[0][i] * st.w[1][j], gy = st.w[0][i] * st.dw[1][j], wxy = st.w[0][i] * st.w[1][j];
+      for (int d = 0; d < 3; ++d) {
+        g(d, 0) += gx * along_w[d];
+        g(d, 1) += gy * along_w[d];
+        g(d, 2) += wxy * along_dw[d];
+      }
+    }
+  return g;
+}
+
+// field_n += M grad w_n over the stencil nodes: M grad w = wz (dwx wy M_0 + wx dwy M_1) +
+// dwz wx wy M_2 (M_c: column c), the bracket once per z-line.
+template <bool Atomic, class Shape, class Field>
+KOKKOS_FORCEINLINE_FUNCTION void scatter_stencil_divergence(const Stencil<Shape>& st,
+                                                            const int (&line)[Shape::support][Shape::support],
+                                                            const Mat3& m, const Field& field) {
+  constexpr int S = Shape::support;
+  for (int i = 0; i < S; ++i)
+    for (int j = 0; j < S; ++j) {
+      const double gx = st.dw[0][i] * st.w[1][j], gy = st.w[0][i] * st.dw[1][j], wxy = st.w[0][i] * st.w[1][j];
+      double in_plane[3], along[3];
+      for (int d = 0; d < 3; ++d) {
+        in_plane[d] = gx * m(d, 0) + gy * m(d, 1);
+        along[d] = wxy * m(d, 2);
+      }
+      for (int k = 0; k < S; ++k)
+        for (int d = 0; d < 3; ++d)
+          scatter_add<Atomic>(field(line[i][j] + k, d), st.w[2][k] * in_plane[d] + st.dw[2][k] * along[d]);
+    }
 }
 
 // The blocks of one colour (parity per axis) of one material range: two blocks apart,
@@ -110,55 +259,6 @@ void for_all_scattering(const char* label, const ParticleBins* bins, const std::
     for_each_scattering(label, bins, static_cast<int>(m), materials[m], body);
 }
 
-// for_each_scattering with a minimum and a sum reduced over the particles:
-// body(atomic, p, min, sum).
-template <class Body>
-void reduce_each_scattering(const char* label, const ParticleBins* bins, int range_index,
-                            const MaterialRange& range, const Body& body, double& min_value, double& sum) {
-  auto add = [&](double m, double s) {
-    min_value = m < min_value ? m : min_value;
-    sum += s;
-  };
-  if (!bins) {
-    double m = min_value, s = 0;
-    Kokkos::parallel_reduce(
-        label, Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
-        KOKKOS_LAMBDA(const int p, double& lm, double& ls) { body(std::true_type{}, p, lm, ls); },
-        Kokkos::Min<double>(m), s);
-    add(m, s);
-    return;
-  }
-  // Each block reduces its particles on its own, then a static-schedule pass sums
-  // the blocks: the sum's rounding is then the same on every run at a thread count
-  // (a reduction over the dynamic schedule would depend on which thread took which
-  // block, and so would a line search deciding by it).
-  auto offsets = bins->offsets, order = bins->order;
-  for (int colour = 0; colour < 8; ++colour) {
-    const BlockColour blocks(*bins, range_index, colour);
-    if (blocks.count() == 0) continue;
-    DeviceView<double* [2]> partial(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::block_partials"),
-                                    blocks.count());
-    Kokkos::parallel_for(
-        label, ColourPolicy(0, blocks.count()), KOKKOS_LAMBDA(const int w) {
-          const int key = blocks.key(w);
-          double lm = Kokkos::reduction_identity<double>::min(), ls = 0;
-          for (int q = offsets(key); q < offsets(key + 1); ++q)
-            body(std::false_type{}, order(q), lm, ls);
-          partial(w, 0) = lm;
-          partial(w, 1) = ls;
-        });
-    double m = min_value, s = 0;
-    Kokkos::parallel_reduce(
-        label, Kokkos::RangePolicy<ExecSpace>(0, blocks.count()),
-        KOKKOS_LAMBDA(const int w, double& lm, double& ls) {
-          lm = partial(w, 0) < lm ? partial(w, 0) : lm;
-          ls += partial(w, 1);
-        },
-        Kokkos::Min<double>(m), s);
-    add(m, s);
-  }
-}
-
 // Zeroes the grid fields P2G accumulates into (their first fields.nodes entries).
 void clear_grid(GridFields& fields, const P2GOptions& options);
 
@@ -182,7 +282,8 @@ struct GridBoundary {
 using GridBoundaryList = DeviceView<GridBoundary*>;
 
 // Explicit grid update: v = (p + dt f) / m + dt g, damping, prescribed-particle
-// nodes, boundary conditions. Overwrites `momentum` with velocity.
+// nodes, boundary conditions. `momentum` holds p + dt f (P2G with force_in_momentum =
+// dt) and is overwritten with the velocity.
 void grid_update_explicit(const Grid& grid, GridFields& fields, double dt, const Vec3& gravity, double damping,
                           bool prescribed, const GridBoundaryList& boundaries, int boundary_count);
 
@@ -193,8 +294,8 @@ void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,
                            int boundary_count);
 
 struct G2POptions {
-  // Particle position advances by position_scale * sum w field_x; F by
-  // (I + deformation_scale * sum field_F grad w^T) F.
+  // Particle position advances by position_scale * sum w motion_I; F by
+  // (I + deformation_scale * sum motion_I grad w^T) F.
   double position_scale = 1.0;
   double deformation_scale = 1.0;
   bool apic = true;
@@ -203,11 +304,23 @@ struct G2POptions {
   bool acceleration_only = false; // gather a_p only (consistent initial acceleration)
 };
 
-// Gathers grid velocity (and optional acceleration) to particles, updates C, F, x.
-// `position_field` and `deformation_field` may alias `velocity` (explicit: dt v).
+// Where G2P writes x, v, C and F: arrays other than the particles' own (G2P reads x and
+// F from the particles) keep the state at t without a copy of it.
+struct ParticleKinematics {
+  DeviceView<double*[3]> x, v;
+  DeviceView<double*[3][3]> C, F;
+  explicit ParticleKinematics(const Particles& p) : x(p.x), v(p.v), C(p.C), F(p.F) {}
+  ParticleKinematics() = default;
+};
+
+// Gathers grid velocity (and optional acceleration) to particles, updates C, F, x from
+// `motion`, which may alias `velocity` (explicit: dt v; implicit: du or dt v). With
+// `bins` (built at the particles' current positions) block by block through tiles.
+// Writes into `into` (sized like the particles) when given, else in place.
 void g2p_apic(const Grid& grid, ShapeFunction shape, Particles& particles, const DeviceView<double* [3]>& velocity,
-              const DeviceView<double* [3]>& position_field, const DeviceView<double* [3]>& deformation_field,
-              const DeviceView<double* [3]>& acceleration, const G2POptions& options);
+              const DeviceView<double* [3]>& motion, const DeviceView<double* [3]>& acceleration,
+              const G2POptions& options, const ParticleBins* bins = nullptr,
+              const ParticleKinematics* into = nullptr);
 
 // Grid acceleration f / m + g from P2G's mass and force (into fields.acceleration).
 void grid_acceleration(const Grid& grid, GridFields& fields, const Vec3& gravity);

@@ -5,17 +5,17 @@
 
 namespace ipg {
 
-KOKKOS_INLINE_FUNCTION Vec3 row3(const DeviceView<double* [3]>& view, int i) {
+KOKKOS_FORCEINLINE_FUNCTION Vec3 row3(const DeviceView<double* [3]>& view, int i) {
   return vec3(view(i, 0), view(i, 1), view(i, 2));
 }
-KOKKOS_INLINE_FUNCTION Mat3 mat3_at(const DeviceView<double* [3][3]>& view, int i) {
+KOKKOS_FORCEINLINE_FUNCTION Mat3 mat3_at(const DeviceView<double* [3][3]>& view, int i) {
   Mat3 r;
   for (int a = 0; a < 3; ++a)
     for (int b = 0; b < 3; ++b)
       r(a, b) = view(i, a, b);
   return r;
 }
-KOKKOS_INLINE_FUNCTION void store_mat3(const DeviceView<double* [3][3]>& view, int i, const Mat3& m) {
+KOKKOS_FORCEINLINE_FUNCTION void store_mat3(const DeviceView<double* [3][3]>& view, int i, const Mat3& m) {
   for (int a = 0; a < 3; ++a)
     for (int b = 0; b < 3; ++b)
       view(i, a, b) = m(a, b);

@@ -2,6 +2,7 @@
 #include <cmath>
 #include <string>
 #include <type_traits>
+#include <utility>
 
 namespace ipg {
 
@@ -17,12 +18,14 @@ StepOutcome ExplicitSolver::step(double t, double dt) {
     auto timer = timers_.scope("migration");
     state_.distribute();
   }
-  save_state();
+  const bool copy_kinematics = pieces > 1;
+  save_state(copy_kinematics);
   for (int i = 0; i < pieces; ++i) {
     StepOutcome one = single_step(t + i * sub, sub);
     total.clamped_mass += one.clamped_mass;
     if (!one.converged) {
-      restore_state();
+      if (!copy_kinematics) swap_kinematics(); // back to the state at t
+      restore_state(copy_kinematics);
       total.converged = false;
       total.failure = one.failure;
       break;
@@ -31,29 +34,47 @@ StepOutcome ExplicitSolver::step(double t, double dt) {
   return total;
 }
 
-void ExplicitSolver::save_state() {
+namespace {
+template <class View> void copy_into(View& saved, const View& live, const char* label) {
+  if (saved.extent(0) != live.extent(0))
+    saved = View(Kokkos::view_alloc(Kokkos::WithoutInitializing, std::string(label)), live.extent(0));
+  Kokkos::deep_copy(saved, live);
+}
+template <class View> void size_like(View& spare, const View& live, const char* label) {
+  if (spare.extent(0) != live.extent(0))
+    spare = View(Kokkos::view_alloc(Kokkos::WithoutInitializing, std::string(label)), live.extent(0));
+}
+} // namespace
+
+void ExplicitSolver::save_state(bool kinematics) {
   auto timer = timers_.scope("particle_ops");
   const Particles& p = state_.particles;
-  const auto copy = [](auto& saved, const auto& live, const char* label) {
-    if (saved.extent(0) != live.extent(0))
-      saved = std::decay_t<decltype(saved)>(Kokkos::view_alloc(Kokkos::WithoutInitializing, std::string(label)),
-                                            live.extent(0));
-    Kokkos::deep_copy(saved, live);
-  };
-  copy(saved_x_, p.x, "explicit.saved_x");
-  copy(saved_v_, p.v, "explicit.saved_v");
-  copy(saved_C_, p.C, "explicit.saved_C");
-  copy(saved_F_, p.F, "explicit.saved_F");
-  copy(saved_plastic_, p.plastic, "explicit.saved_plastic");
+  if (kinematics) {
+    copy_into(saved_x_, p.x, "explicit.saved_x");
+    copy_into(saved_v_, p.v, "explicit.saved_v");
+    copy_into(saved_C_, p.C, "explicit.saved_C");
+    copy_into(saved_F_, p.F, "explicit.saved_F");
+  }
+  if (p.has_plastic_state) copy_into(saved_plastic_, p.plastic, "explicit.saved_plastic");
 }
 
-void ExplicitSolver::restore_state() {
+void ExplicitSolver::restore_state(bool kinematics) {
   Particles& p = state_.particles;
-  Kokkos::deep_copy(p.x, saved_x_);
-  Kokkos::deep_copy(p.v, saved_v_);
-  Kokkos::deep_copy(p.C, saved_C_);
-  Kokkos::deep_copy(p.F, saved_F_);
-  Kokkos::deep_copy(p.plastic, saved_plastic_);
+  if (kinematics) {
+    Kokkos::deep_copy(p.x, saved_x_);
+    Kokkos::deep_copy(p.v, saved_v_);
+    Kokkos::deep_copy(p.C, saved_C_);
+    Kokkos::deep_copy(p.F, saved_F_);
+  }
+  if (p.has_plastic_state) Kokkos::deep_copy(p.plastic, saved_plastic_);
+}
+
+void ExplicitSolver::swap_kinematics() {
+  Particles& p = state_.particles;
+  std::swap(p.x, spare_.x);
+  std::swap(p.v, spare_.v);
+  std::swap(p.C, spare_.C);
+  std::swap(p.F, spare_.F);
 }
 
 StepOutcome ExplicitSolver::single_step(double t, double dt) {
@@ -68,6 +89,7 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
   P2GOptions options;
   options.stress_force = true;
   options.external_force = particle_state.impulse;
+  options.force_in_momentum = dt; // the grid update needs p + dt f only
   options.prescribed = particle_state.prescribed;
   options.scatter_view = s.scene.scatter == "scatter_view";
   options.set_transfer(s.scene.rpic_damping);
@@ -87,10 +109,9 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     auto timer = timers_.scope("shared_nodes");
     GridFields& f = s.fields;
     if (particle_state.prescribed)
-      s.domain->sum_shared_nodes(s.grid,
-                                 {{f.mass, f.prescribed_mass}, {f.momentum, f.force, f.prescribed_momentum}, {}});
+      s.domain->sum_shared_nodes(s.grid, {{f.mass, f.prescribed_mass}, {f.momentum, f.prescribed_momentum}, {}});
     else
-      s.domain->sum_shared_nodes(s.grid, {{f.mass}, {f.momentum, f.force}, {}});
+      s.domain->sum_shared_nodes(s.grid, {{f.mass}, {f.momentum}, {}});
   }
   {
     auto timer = timers_.scope("grid_update");
@@ -106,8 +127,13 @@ StepOutcome ExplicitSolver::single_step(double t, double dt) {
     G2POptions g2p;
     g2p.position_scale = dt;
     g2p.deformation_scale = dt;
-    g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum, s.fields.momentum,
-             s.fields.acceleration, g2p);
+    size_like(spare_.x, s.particles.x, "explicit.spare_x");
+    size_like(spare_.v, s.particles.v, "explicit.spare_v");
+    size_like(spare_.C, s.particles.C, "explicit.spare_C");
+    size_like(spare_.F, s.particles.F, "explicit.spare_F");
+    g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum,
+             s.fields.acceleration, g2p, bins, &spare_);
+    swap_kinematics();
     apply_return_map(s.particles, s.materials, dt);
     outcome.clamped_mass = clamp_particles_to_grid(s.grid, s.particles);
     Kokkos::fence();

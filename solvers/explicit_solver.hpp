@@ -1,5 +1,6 @@
 #pragma once
 // The explicit APIC MPM step (METHOD.md section 2), PhysGaussian's baseline.
+#include "kernels/transfers.hpp"
 #include "solvers/simulation_state.hpp"
 #include "solvers/time_integrator.hpp"
 
@@ -17,11 +18,15 @@ public:
 
 private:
   StepOutcome single_step(double t, double dt);
-  // The particle state a step changes (x, v, C, F, plastic state), copied before each
-  // step so that a failed one leaves the state at t, as the contract says.
-  void save_state();
-  void restore_state();
+  // A failed step leaves the state at t, as the contract says. G2P writes x, v, C and F
+  // into spare_, which then trades places with the particles' arrays: the state at t
+  // stays in spare_ until the next step, so a single step keeps it without a copy.
+  // Sub-steps copy it (with the plastic state, which the return map changes in place).
+  void save_state(bool kinematics);
+  void restore_state(bool kinematics);
+  void swap_kinematics();
   SimulationState& state_;
+  ParticleKinematics spare_;
   DeviceView<double*[3]> saved_x_, saved_v_;
   DeviceView<double*[3][3]> saved_C_, saved_F_;
   DeviceView<double*> saved_plastic_;

@@ -84,7 +84,7 @@ bool NewmarkProblem::begin_step(double t, double dt) {
     G2POptions gather;
     gather.acceleration_only = true;
     gather.store_acceleration = true;
-    g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum, s.fields.momentum,
+    g2p_apic(s.grid, s.scene.shape_function, s.particles, s.fields.momentum, s.fields.momentum,
              s.fields.acceleration, gather);
     acceleration_initialised_ = true;
   }

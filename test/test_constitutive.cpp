@@ -50,7 +50,30 @@ template <class Model> void check_differential_against_fd() {
   EXPECT_LT(worst, 1e-6);
 }
 
+// The explicit P2G's closed-form Kirchhoff stress is P F^T, for stretched, sheared and
+// strongly compressed F (the fixed corotated one also through the SVD fallback of an
+// inverted F).
+template <class Model> void check_kirchhoff_is_first_piola_times_ft(bool inverted_too) {
+  std::mt19937 rng(17);
+  const double mu = 3.0e5, lambda = 7.0e5;
+  for (double amplitude : {1e-4, 0.3, 0.9})
+    for (int trial = 0; trial < 50; ++trial) {
+      Mat3 f = random_deformation(rng, amplitude);
+      if (trial % 5 == 0) f = f * diagonal_mat3(vec3(3.0, 1.0, 0.1));
+      if (!(determinant(f) > 0) && !inverted_too) continue;
+      const Mat3 expected = Model::first_piola(f, mu, lambda) * transpose(f);
+      const Mat3 diff = Model::kirchhoff(f, mu, lambda) - expected;
+      EXPECT_LE(std::sqrt(ddot(diff, diff)), 1e-12 * (std::sqrt(ddot(expected, expected)) + mu))
+          << "amplitude " << amplitude << " det " << determinant(f);
+    }
+}
+
 } // namespace
+
+TEST(Constitutive, KirchhoffIsFirstPiolaTimesFTransposed) {
+  check_kirchhoff_is_first_piola_times_ft<FixedCorotated>(true);
+  check_kirchhoff_is_first_piola_times_ft<NeoHookean>(false);
+}
 
 TEST(Constitutive, FixedCorotatedStressIsEnergyGradient) {
   check_stress_is_energy_gradient<FixedCorotated>();
@@ -88,7 +111,7 @@ TEST(Constitutive, NewtonPolarRotationIsThePolarFactor) {
     for (int trial = 0; trial < 200; ++trial) {
       Mat3 f = random_deformation(rng, amplitude);
       if (trial % 10 == 0) f = f * diagonal_mat3(vec3(5.0, 1.0, 0.2)); // strongly anisotropic
-      Mat3 u, v, r;
+      Mat3 u, v, r = zero_mat3(); // r is set only when the iteration converges
       Vec3 sigma;
       svd3(f, u, sigma, v);
       const bool done = newton_polar_rotation(f, r);

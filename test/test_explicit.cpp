@@ -132,12 +132,21 @@ TEST(Explicit, ExplodingButFiniteStateFailsTheStep) {
     Kokkos::deep_copy(state.particles.v, v);
   };
   set_speed(3.0 * state.grid.h / dt);
-  const std::vector<double> before = test_support::host_positions(state.particles);
+  // Every array the step writes comes back (G2P wrote them into spare arrays).
+  auto host = [](const auto& view) {
+    auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
+    return std::vector<double>(h.data(), h.data() + h.size());
+  };
+  const Particles& p = state.particles;
+  const std::vector<double> before = host(p.x), v_before = host(p.v), c_before = host(p.C), f_before = host(p.F);
   ExplicitSolver solver(state);
   const StepOutcome outcome = solver.step(0.0, dt);
   EXPECT_FALSE(outcome.converged);
   EXPECT_NE(outcome.failure.find("exploded"), std::string::npos) << outcome.failure;
-  EXPECT_EQ(test_support::host_positions(state.particles), before);
+  EXPECT_EQ(host(p.x), before);
+  EXPECT_EQ(host(p.v), v_before);
+  EXPECT_EQ(host(p.C), c_before);
+  EXPECT_EQ(host(p.F), f_before);
   // The same body at half a cell per step is a valid step.
   set_speed(0.5 * state.grid.h / dt);
   EXPECT_TRUE(solver.step(0.0, dt).converged);

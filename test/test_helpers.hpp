@@ -41,6 +41,21 @@ inline Particles random_particles(int n, double lo, double hi, unsigned seed, do
   return p;
 }
 
+// A copy of the particles' kinematic state (x, v, C, F, a) and masses, for comparing
+// two kernels on the same input.
+inline Particles copy_particles(const Particles& p) {
+  Particles q;
+  q.allocate(p.count);
+  Kokkos::deep_copy(q.x, p.x);
+  Kokkos::deep_copy(q.v, p.v);
+  Kokkos::deep_copy(q.C, p.C);
+  Kokkos::deep_copy(q.F, p.F);
+  Kokkos::deep_copy(q.a, p.a);
+  Kokkos::deep_copy(q.mass, p.mass);
+  Kokkos::deep_copy(q.volume0, p.volume0);
+  return q;
+}
+
 // A host copy of the particle positions, x[3 p + d] (never an alias of the device data).
 inline std::vector<double> host_positions(const Particles& p) {
   auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);

@@ -65,7 +65,7 @@ TEST_P(Transfers, ApicReproducesAffineVelocityField) {
   // Zero the particle state first so the test cannot pass by leaving it alone.
   Kokkos::deep_copy(p.v, 0.0);
   Kokkos::deep_copy(p.C, 0.0);
-  g2p_apic(grid, GetParam(), p, fields.momentum, fields.momentum, fields.momentum, fields.acceleration, g2p);
+  g2p_apic(grid, GetParam(), p, fields.momentum, fields.momentum, fields.acceleration, g2p);
   auto v2 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.v);
   auto c2 = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.C);
   double worst_v = 0, worst_c = 0;
@@ -93,7 +93,7 @@ TEST_P(Transfers, TransfersConserveAngularMomentum) {
   G2POptions g2p;
   g2p.position_scale = 0.0;
   g2p.update_F = false;
-  g2p_apic(grid, GetParam(), p, fields.momentum, fields.momentum, fields.momentum, fields.acceleration, g2p);
+  g2p_apic(grid, GetParam(), p, fields.momentum, fields.momentum, fields.acceleration, g2p);
   const MomentumTotals after = particle_momentum(p, GetParam(), grid.h);
   const double scale = std::abs(before.angular[0]) + std::abs(before.angular[1]) + std::abs(before.angular[2]);
   ASSERT_GT(scale, 1.0);
@@ -127,19 +127,29 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
           f(i, a, b) += u(rng);
       }
     }
+    auto prescribed = Kokkos::create_mirror_view(p.prescribed);
+    auto prescribed_velocity = Kokkos::create_mirror_view(p.prescribed_velocity);
+    for (int i = 0; i < n; ++i) {
+      prescribed(i) = i % 7 == 0;
+      for (int a = 0; a < 3; ++a)
+        prescribed_velocity(i, a) = u(rng);
+    }
     Kokkos::deep_copy(p.F, f);
     Kokkos::deep_copy(p.external_force, fext);
     Kokkos::deep_copy(p.mu, mu);
     Kokkos::deep_copy(p.lambda, lambda);
+    Kokkos::deep_copy(p.prescribed, prescribed);
+    Kokkos::deep_copy(p.prescribed_velocity, prescribed_velocity);
   }
   std::vector<MaterialRange> ranges = test_support::one_range(n);
   ranges.push_back(ranges[0]);
   ranges[0].end = ranges[1].begin = 1200;
   ranges[1].model = ElasticModel::NeoHookean;
 
-  GridFields atomic = fitted_fields(grid, GetParam(), p), coloured, scattered;
+  GridFields atomic = fitted_fields(grid, GetParam(), p), coloured, scattered, fused;
   coloured.fit(grid);
   scattered.fit(grid);
+  fused.fit(grid);
   ParticleBins bins;
   bin_particles(grid, p, ranges, bins);
   const int blocks = grid.active_blocks, nb = grid.blocks_per_axis;
@@ -178,6 +188,7 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
 
   P2GOptions options;
   options.external_force = true;
+  options.prescribed = true;
   clear_grid(atomic, options);
   clear_grid(coloured, options);
   clear_grid(scattered, options);
@@ -186,6 +197,15 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
   P2GOptions scatter_view = options;
   scatter_view.scatter_view = true;
   p2g_apic(grid, GetParam(), p, ranges, scattered, scatter_view);
+  // The explicit step's P2G: the forces into the momentum times dt, mass and momentum
+  // only (the tiles' short form).
+  P2GOptions fused_options;
+  fused_options.external_force = true;
+  const double dt = 1e-3;
+  fused_options.force_in_momentum = dt;
+  clear_grid(fused, fused_options);
+  Kokkos::deep_copy(fused.force, 0.0);
+  p2g_apic(grid, GetParam(), p, ranges, fused, fused_options, &bins);
   auto compare = [](auto a_view, auto b_view, const char* what) {
     auto a = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), a_view);
     auto b = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), b_view);
@@ -200,9 +220,41 @@ TEST_P(Transfers, ColouredScatterMatchesAtomicScatter) {
   compare(atomic.mass, coloured.mass, "mass");
   compare(atomic.momentum, coloured.momentum, "momentum");
   compare(atomic.force, coloured.force, "force");
+  compare(atomic.prescribed_mass, coloured.prescribed_mass, "prescribed mass");
+  compare(atomic.prescribed_momentum, coloured.prescribed_momentum, "prescribed momentum");
   compare(atomic.mass, scattered.mass, "ScatterView mass");
   compare(atomic.momentum, scattered.momentum, "ScatterView momentum");
   compare(atomic.force, scattered.force, "ScatterView force");
+  compare(atomic.prescribed_momentum, scattered.prescribed_momentum, "ScatterView prescribed momentum");
+  compare(atomic.mass, fused.mass, "fused mass");
+  DeviceView<double* [3]> expected("expected", atomic.momentum.extent(0));
+  auto p_atomic = atomic.momentum, f_atomic = atomic.force;
+  Kokkos::parallel_for(
+      "expected", Kokkos::RangePolicy<ExecSpace>(0, static_cast<int>(expected.extent(0))), KOKKOS_LAMBDA(int i) {
+        for (int d = 0; d < 3; ++d)
+          expected(i, d) = p_atomic(i, d) + dt * f_atomic(i, d);
+      });
+  compare(expected, fused.momentum, "fused momentum + dt force");
+  auto fused_force = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), fused.force);
+  for (std::size_t i = 0; i < fused_force.size(); ++i)
+    ASSERT_EQ(fused_force.data()[i], 0.0) << "the fused P2G wrote the force field";
+
+  // G2P through tiles gathers what the direct G2P does: with the motion aliasing the
+  // velocity (explicit) and apart, with accelerations (implicit).
+  for (const bool aliased : {true, false}) {
+    Particles direct = test_support::copy_particles(p), tiled = test_support::copy_particles(p);
+    G2POptions g2p;
+    g2p.position_scale = g2p.deformation_scale = dt;
+    g2p.store_acceleration = !aliased;
+    const DeviceView<double* [3]> motion = aliased ? atomic.momentum : atomic.force;
+    g2p_apic(grid, GetParam(), direct, atomic.momentum, motion, atomic.prescribed_momentum, g2p);
+    g2p_apic(grid, GetParam(), tiled, atomic.momentum, motion, atomic.prescribed_momentum, g2p, &bins);
+    compare(direct.x, tiled.x, "G2P x");
+    compare(direct.v, tiled.v, "G2P v");
+    compare(direct.C, tiled.C, "G2P C");
+    compare(direct.F, tiled.F, "G2P F");
+    if (!aliased) compare(direct.a, tiled.a, "G2P a");
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Shapes, Transfers,
