@@ -89,7 +89,9 @@ struct FixedCorotated {
       e += (s[i] - 1.0) * (s[i] - 1.0);
     return mu * e + 0.5 * lambda * (j - 1.0) * (j - 1.0);
   }
-  KOKKOS_INLINE_FUNCTION static Mat3 first_piola(const Mat3& f, double mu, double lambda) {
+  // R: the polar factor, or the SVD's proper rotation U V^T for an inverted or
+  // near-singular F.
+  KOKKOS_INLINE_FUNCTION static Mat3 rotation(const Mat3& f) {
     Mat3 r;
     if (!newton_polar_rotation(f, r)) {
       Mat3 u, v;
@@ -97,20 +99,16 @@ struct FixedCorotated {
       svd3(f, u, s, v);
       r = u * transpose(v);
     }
+    return r;
+  }
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola(const Mat3& f, double mu, double lambda) {
     const double j = determinant(f);
-    return 2.0 * mu * (f - r) + (lambda * (j - 1.0)) * cofactor(f);
+    return 2.0 * mu * (f - rotation(f)) + (lambda * (j - 1.0)) * cofactor(f);
   }
   // tau = P F^T = 2 mu (F - R) F^T + lambda (J - 1) J I (cof(F) F^T = J I).
   KOKKOS_INLINE_FUNCTION static Mat3 kirchhoff(const Mat3& f, double mu, double lambda) {
-    Mat3 r;
-    if (!newton_polar_rotation(f, r)) {
-      Mat3 u, v;
-      Vec3 s;
-      svd3(f, u, s, v);
-      r = u * transpose(v);
-    }
     const double j = determinant(f);
-    Mat3 tau = (2.0 * mu) * ((f - r) * transpose(f));
+    Mat3 tau = (2.0 * mu) * ((f - rotation(f)) * transpose(f));
     for (int d = 0; d < 3; ++d)
       tau.m[d][d] += lambda * (j - 1.0) * j;
     return tau;

@@ -35,14 +35,13 @@ StepOutcome ExplicitSolver::step(double t, double dt) {
 }
 
 namespace {
-template <class View> void copy_into(View& saved, const View& live, const char* label) {
-  if (saved.extent(0) != live.extent(0))
-    saved = View(Kokkos::view_alloc(Kokkos::WithoutInitializing, std::string(label)), live.extent(0));
-  Kokkos::deep_copy(saved, live);
-}
 template <class View> void size_like(View& spare, const View& live, const char* label) {
   if (spare.extent(0) != live.extent(0))
     spare = View(Kokkos::view_alloc(Kokkos::WithoutInitializing, std::string(label)), live.extent(0));
+}
+template <class View> void copy_into(View& saved, const View& live, const char* label) {
+  size_like(saved, live, label);
+  Kokkos::deep_copy(saved, live);
 }
 } // namespace
 
