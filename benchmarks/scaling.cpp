@@ -8,14 +8,18 @@
 // particle_steps_per_second particle-products per second).
 //   scaling N [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter coloured|atomic|scatter_view]
 //           [--n-grid N] [--grid sparse|dense] [--kernel residual|jacobian_product|assembly]
-//           [--order sorted|filled|shuffled|shuffled_sorted] [--mpi] --kokkos-threads=T
+//           [--order sorted|filled|shuffled|shuffled_sorted] [--mix F] [--resort-breaks B]
+//           [--material jelly|metal|sand|foam|plasticine|snow|fluid] [--mpi] --kokkos-threads=T
 // Under mpiexec the run is spread over the ranks (either integrator) and rank 0 prints the
 // row for all of them (particles and active nodes summed, peak memory summed); --mpi
 // appends the columns ranks,migrated_particles_per_step,communicated_bytes_per_step.
 // --n-grid keeps the cell size and the body and enlarges the domain around them;
 // --order: sorted (the default: grid-block order), filled (the filling's order, not
 // sorted), shuffled (random, as a 3DGS model's may be, not sorted), shuffled_sorted
-// (random, then sorted as a run does it).
+// (random, then sorted as a run does it); --mix F swaps a fraction F of the stored
+// particles with random partners after that (the order a flow leaves behind), and
+// --resort-breaks sets when a step sorts them again (0: never; the scene's default
+// otherwise). The bins' order breaks per particle at the last step go to stderr.
 #include "benchmarks/bench_common.hpp"
 #include "core/thread_placement.hpp"
 #include "solvers/integrator_factory.hpp"
@@ -79,10 +83,19 @@ void stretch(Particles& particles, const ShapeSource& cube) {
   Kokkos::deep_copy(particles.C, C);
 }
 
-void shuffle(Particles& particles) {
+// All particles shuffled, or (fraction < 1) that fraction swapped with random partners.
+void shuffle(Particles& particles, double fraction = 1.0) {
   std::vector<int> order(particles.count);
   std::iota(order.begin(), order.end(), 0);
-  std::shuffle(order.begin(), order.end(), std::mt19937(12345));
+  std::mt19937 random(12345);
+  if (fraction >= 1.0) {
+    std::shuffle(order.begin(), order.end(), random);
+  } else {
+    std::uniform_int_distribution<int> pick(0, particles.count - 1);
+    const long long swaps = std::llround(0.5 * fraction * particles.count);
+    for (long long i = 0; i < swaps; ++i)
+      std::swap(order[pick(random)], order[pick(random)]);
+  }
   DeviceView<int*> device_order("order", particles.count);
   auto host = Kokkos::create_mirror_view(device_order);
   for (int p = 0; p < particles.count; ++p)
@@ -148,15 +161,19 @@ int main(int argc, char** argv) {
       rest.push_back(argv[i]);
   const bench::Flags flags(
       static_cast<int>(rest.size()), rest.data(),
-      {"integrator", "dt", "scatter", "n-grid", "grid", "kernel", "order", "mpi"},
+      {"integrator", "dt", "scatter", "n-grid", "grid", "kernel", "order", "mix", "resort-breaks", "material",
+       "mpi"},
       "PARTICLES [STEPS] [--integrator explicit|implicit] [--dt S] [--scatter "
       "coloured|atomic|scatter_view] [--n-grid N] [--grid sparse|dense] [--kernel "
-      "residual|jacobian_product|assembly] [--order sorted|filled|shuffled|shuffled_sorted] [--kokkos-threads=T]");
+      "residual|jacobian_product|assembly] [--order sorted|filled|shuffled|shuffled_sorted] [--mix F] "
+      "[--resort-breaks B] [--material NAME] [--kokkos-threads=T]");
   if (target <= 0 || steps <= 0) flags.fail("PARTICLES and STEPS must be positive");
   try {
     const double n_grid = flags.number("n-grid", 0);
     if (n_grid < 0 || n_grid > 2048 || n_grid != std::floor(n_grid)) flags.fail("--n-grid must be in [1, 2048]");
     SceneDescription scene = cube_scene(target, static_cast<int>(n_grid));
+    scene.materials[0].name = flags.get("material", "jelly"); // validate_scene checks it
+    scene.materials[0].yield_stress = 1e3;                    // the stretched cube yields
     const std::string grid = flags.get("grid", "sparse"), kernel = flags.get("kernel", "");
     if (grid != "sparse" && grid != "dense") flags.fail("--grid must be sparse or dense");
     if (!kernel.empty() && kernel != "residual" && kernel != "jacobian_product" && kernel != "assembly")
@@ -177,11 +194,16 @@ int main(int argc, char** argv) {
     if (order != "sorted" && order != "filled" && order != "shuffled" && order != "shuffled_sorted")
       flags.fail("--order must be sorted, filled, shuffled or shuffled_sorted");
     scene.sort_particles = order == "sorted";
+    const double mix = flags.number("mix", 0);
+    if (!(mix >= 0 && mix <= 1)) flags.fail("--mix must be in [0, 1]");
+    scene.resort_breaks = flags.number("resort-breaks", scene.resort_breaks);
+    if (!(scene.resort_breaks >= 0)) flags.fail("--resort-breaks must be >= 0");
     validate_scene(scene);
     SimulationState state(scene);
     stretch(state.particles, scene.shapes.front());
     if (order == "shuffled" || order == "shuffled_sorted") shuffle(state.particles);
     if (order == "shuffled_sorted") state.sort_particles();
+    if (mix > 0) shuffle(state.particles, mix);
     std::unique_ptr<TimeIntegrator> integrator = make_integrator(state);
     const double dt = scene.substep_dt;
     integrator->step(0.0, dt); // warm-up: first touch of the grid, solver set-up
@@ -227,6 +249,9 @@ int main(int argc, char** argv) {
     if (state.domain) MPI_Barrier(state.domain->comm());
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     print_row(integrator->name(), seconds / steps, newton, gmres);
+    if (state.is_root())
+      std::fprintf(stderr, "order breaks per particle %.4f at the last step, %d sorts\n",
+                   static_cast<double>(state.bins.order_breaks) / std::max(1, state.particles.count), state.sorts);
     if (std::getenv("IPG_SCALING_PHASES")) // per-step phase times, to stderr
       for (const auto& [phase, total] : integrator->timers().seconds())
         std::fprintf(stderr, "phase %s %.3e s/step\n", phase.c_str(), total / (steps + 1));

@@ -11,6 +11,7 @@ void Particles::allocate(int n, int n_colour) {
   C = decltype(C)("particles.C", n);
   F = decltype(F)("particles.F", n);
   plastic = decltype(plastic)();
+  plastic_stress = decltype(plastic_stress)();
   has_plastic_state = false;
   volume0 = decltype(volume0)("particles.volume0", n);
   mass = decltype(mass)("particles.mass", n);
@@ -31,6 +32,7 @@ void Particles::allocate(int n, int n_colour) {
 
 void Particles::allocate_plastic_state() {
   plastic = decltype(plastic)("particles.plastic", count);
+  plastic_stress = decltype(plastic_stress)("particles.plastic_stress", count);
   has_plastic_state = true;
 }
 

@@ -17,7 +17,10 @@ struct Particles {
   DeviceView<double* [3][3]> F;   // elastic deformation gradient
   // Plastic state (kernels/plasticity.hpp); allocated only when a material has a return map.
   DeviceView<double*> plastic;
-  bool has_plastic_state = false; // plastic is allocated (it may have no rows on a rank)
+  // The Kirchhoff stress of the committed F_E (xx, yy, zz, yz, xz, xy), written by the
+  // return map from its own SVD so that the next P2G does not decompose F_E again.
+  DeviceView<double* [6]> plastic_stress;
+  bool has_plastic_state = false; // plastic and plastic_stress are allocated (maybe 0 rows)
   DeviceView<double*> volume0, mass;
   DeviceView<double*> mu, lambda; // Lame parameters (regions may override per particle)
   DeviceView<int*> material;
@@ -33,7 +36,7 @@ struct Particles {
   DeviceView<int*> id;
 
   void allocate(int n, int n_colour = 3);
-  void allocate_plastic_state(); // zeroed
+  void allocate_plastic_state(); // zeroed (the stress of F = I)
   // Reorders every per-particle array (id too): particle q becomes the old particle
   // order(q); order may pick a subset (count becomes order's length).
   void permute(const DeviceView<int*>& order);
@@ -41,7 +44,7 @@ struct Particles {
 
 // Calls visit(name, a.f, b.f, ...) for every per-particle array f of the given particle
 // sets, so that code moving whole particles (permutation, migration, gathering) cannot
-// miss one. "plastic" exists only where has_plastic_state.
+// miss one. The plastic arrays (is_plastic_array) exist only where has_plastic_state.
 template <class Visit, class... Sets> void for_each_particle_array(const Visit& visit, Sets&... sets) {
   visit("x", sets.x...);
   visit("v", sets.v...);
@@ -49,6 +52,7 @@ template <class Visit, class... Sets> void for_each_particle_array(const Visit& 
   visit("C", sets.C...);
   visit("F", sets.F...);
   visit("plastic", sets.plastic...);
+  visit("plastic_stress", sets.plastic_stress...);
   visit("volume0", sets.volume0...);
   visit("mass", sets.mass...);
   visit("mu", sets.mu...);
@@ -61,6 +65,10 @@ template <class Visit, class... Sets> void for_each_particle_array(const Visit& 
   visit("prescribed", sets.prescribed...);
   visit("prescribed_velocity", sets.prescribed_velocity...);
   visit("id", sets.id...);
+}
+
+inline bool is_plastic_array(const std::string& name) {
+  return name == "plastic" || name == "plastic_stress";
 }
 
 // Particles [begin, end) share one material (particles are built material by

@@ -240,8 +240,11 @@ struct SceneDescription {
   // Every grid block active (a dense grid, for comparisons) instead of the blocks the
   // particles reach.
   bool dense_grid = false;
-  // Particles stored in grid-block order at the start (outputs stay in input order).
+  // Particles stored in grid-block order at the start (outputs stay in input order),
+  // and sorted again at a step's start once the bins' order breaks (jumps in memory)
+  // exceed resort_breaks per particle (0: never again).
   bool sort_particles = true;
+  double resort_breaks = 0.1;
   // Physics
   Vec3d gravity{0, 0, 0};
   double grid_v_damping_scale = 1.1; // >= 1: no damping

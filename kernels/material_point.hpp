@@ -2,7 +2,8 @@
 // One material's constitutive law as the particle kernels call it: a small object
 // captured by value, made per material range outside the particle loop, so that a
 // kernel is instantiated per law and an elastic scene runs no plasticity code.
-//  - kirchhoff(p, F): tau of a committed (elastic) F, for the explicit P2G;
+//  - kirchhoff(p, F): tau of a committed (elastic) F, for the explicit P2G (a plastic
+//    point's was stored by the return map that committed F: no second SVD);
 //  - trial_first_piola(p, F), trial_tangent(p, F, clamp, A): the stress of a trial F
 //    after the return map (with the committed plastic state) and its derivative, for
 //    the implicit residual and Jacobian;
@@ -48,11 +49,12 @@ template <class Law> struct PlasticPoint {
   static constexpr bool viscous = std::is_same_v<Law, WeaklyCompressibleFluid>;
   DeviceView<double*> mu, lambda, state;
   DeviceView<double*[3][3]> committed_f, c_apic;
+  DeviceView<double* [6]> stress;
   PlasticParameters parameters;
   double dt;
   PlasticPoint(const Particles& particles, const MaterialRange& range, double step)
       : mu(particles.mu), lambda(particles.lambda), state(particles.plastic), committed_f(particles.F),
-        c_apic(particles.C), parameters(range.plastic), dt(step) {}
+        c_apic(particles.C), stress(particles.plastic_stress), parameters(range.plastic), dt(step) {}
   KOKKOS_INLINE_FUNCTION PlasticPointState at(int p) const {
     return PlasticPointState{mu(p), lambda(p), state(p)};
   }
@@ -62,10 +64,7 @@ template <class Law> struct PlasticPoint {
     return parameters.fluid_viscosity * kmath::cbrt(kmath::fabs(determinant(mat3_at(committed_f, p)))) / dt;
   }
   KOKKOS_INLINE_FUNCTION Mat3 kirchhoff(int p, const Mat3& f) const {
-    Mat3 u, v;
-    Vec3 s;
-    svd3(f, u, s, v);
-    Mat3 tau = u * diagonal_mat3(Law::kirchhoff(s, parameters, at(p))) * transpose(u);
+    Mat3 tau = symmetric_at(stress, p);
     if (has_viscosity())
       tau = tau + (parameters.fluid_viscosity * determinant(f)) * twice_deviatoric_symmetric(mat3_at(c_apic, p));
     return tau;
@@ -93,12 +92,18 @@ template <class Law> struct PlasticPoint {
             a[3 * i + j][3 * k + l] +=
                 c * ((i == k && j == l) + (i == l && j == k) - (i == j && k == l ? 2.0 / 3.0 : 0.0));
   }
-  // Commits the return map of F: returns F_E and stores the new plastic state.
+  // Commits the return map of F: returns F_E and stores the new plastic state and F_E's stress.
   KOKKOS_INLINE_FUNCTION Mat3 commit(int p, const Mat3& f) const {
     double next = 0;
-    const Mat3 elastic = plastic_return<Law>(f, parameters, at(p), dt, next);
+    Mat3 tau;
+    const Mat3 elastic = plastic_return<Law>(f, parameters, at(p), dt, next, tau);
     state(p) = next;
+    store_symmetric(stress, p, tau);
     return elastic;
+  }
+  // Stores the stress of the committed F_E (when F was set without a return map).
+  KOKKOS_INLINE_FUNCTION void refresh_stress(int p, const Mat3& f_e) const {
+    store_symmetric(stress, p, elastic_state_kirchhoff<Law>(f_e, parameters, at(p)));
   }
 };
 

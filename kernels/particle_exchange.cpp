@@ -15,7 +15,7 @@ template <class View> int element_width(const View& view) {
 }
 
 bool present(const char* name, const Particles& particles) {
-  return std::string(name) != "plastic" || particles.has_plastic_state;
+  return !is_plastic_array(name) || particles.has_plastic_state;
 }
 
 } // namespace

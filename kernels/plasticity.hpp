@@ -253,14 +253,28 @@ KOKKOS_INLINE_FUNCTION Mat3 plastic_first_piola(const Mat3& f, const PlasticPara
   return u * diagonal_mat3(trial_principal_stress<Law>(s, q, m, dt)) * transpose(v);
 }
 
-// F_E = U diag(s_E) V^T and the new state: what a step commits.
+// F_E = U diag(s_E) V^T and the new state: what a step commits; with it the Kirchhoff
+// stress of F_E, U diag(tau(s_E)) U^T, from the same decomposition.
 template <class Law>
 KOKKOS_INLINE_FUNCTION Mat3 plastic_return(const Mat3& f, const PlasticParameters& q, const PlasticPointState& m,
-                                           double dt, double& state_out) {
+                                           double dt, double& state_out, Mat3& elastic_kirchhoff) {
   Mat3 u, v;
   Vec3 s;
   svd3(f, u, s, v);
-  return u * diagonal_mat3(Law::return_map(s, q, m, dt, state_out)) * transpose(v);
+  const Vec3 s_e = Law::return_map(s, q, m, dt, state_out);
+  const PlasticPointState returned{m.mu, m.lambda, state_out};
+  elastic_kirchhoff = u * diagonal_mat3(Law::kirchhoff(s_e, q, returned)) * transpose(u);
+  return u * diagonal_mat3(s_e) * transpose(v);
+}
+
+// The Kirchhoff stress of a committed F_E with its committed state (no return map).
+template <class Law>
+KOKKOS_INLINE_FUNCTION Mat3 elastic_state_kirchhoff(const Mat3& f_e, const PlasticParameters& q,
+                                                    const PlasticPointState& m) {
+  Mat3 u, v;
+  Vec3 s;
+  svd3(f_e, u, s, v);
+  return u * diagonal_mat3(Law::kirchhoff(s, q, m)) * transpose(u);
 }
 
 // dP/dF of plastic_first_piola (the consistent tangent), optionally projected onto

@@ -4,6 +4,7 @@
 #include "kernels/material_point.hpp"
 #include "kernels/view_access.hpp"
 #include <Kokkos_ScatterView.hpp>
+#include <stdexcept>
 
 namespace ipg {
 namespace {
@@ -372,8 +373,36 @@ void rank_blocks_by_colour(const Grid& grid, ParticleBins& bins) {
 }
 } // namespace
 
+void particles_by_id(const Particles& particles, long long total, DeviceView<int*>& at_id,
+                     DeviceView<int*>& by_id) {
+  const int n = particles.count;
+  if (static_cast<int>(by_id.extent(0)) != n)
+    by_id = DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::particles_by_id"), n);
+  auto id = particles.id;
+  auto out = by_id;
+  if (total == n) { // the ids are a permutation of [0, n)
+    Kokkos::parallel_for(
+        "ipg::particles_by_id", Kokkos::RangePolicy<ExecSpace>(0, n),
+        KOKKOS_LAMBDA(const int p) { out(id(p)) = p; });
+    return;
+  }
+  if (static_cast<long long>(at_id.extent(0)) != total)
+    at_id = DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::particle_at_id"), total);
+  auto at = at_id;
+  Kokkos::deep_copy(at, -1);
+  Kokkos::parallel_for(
+      "ipg::particle_at_id", Kokkos::RangePolicy<ExecSpace>(0, n), KOKKOS_LAMBDA(const int p) { at(id(p)) = p; });
+  Kokkos::parallel_scan(
+      "ipg::particles_by_id", Kokkos::RangePolicy<ExecSpace, Kokkos::IndexType<long long>>(0, total),
+      KOKKOS_LAMBDA(const long long i, int& running, const bool final) {
+        if (at(i) < 0) return;
+        if (final) out(running) = at(i);
+        ++running;
+      });
+}
+
 void bin_particles(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
-                   ParticleBins& bins) {
+                   ParticleBins& bins, const DeviceView<int*>& visit) {
   if (bins.layout_version != grid.layout_version) rank_blocks_by_colour(grid, bins);
   const int blocks = grid.active_blocks, keys = blocks * static_cast<int>(materials.size());
   const int chunks = ExecSpace().concurrency(), n = particles.count;
@@ -405,16 +434,23 @@ void bin_particles(const Grid& grid, const Particles& particles, const std::vect
           key(p) = first + rank(table(grid.block_id(b[0], b[1], b[2])));
         });
   }
-  // A stable counting sort: each chunk of consecutive particles counts its keys, every
-  // (key, chunk) gets its slice, each chunk fills its slices in particle order.
+  // A stable counting sort: each chunk of consecutive particles (in visiting order)
+  // counts its keys, every (key, chunk) gets its slice, each chunk fills its slices in
+  // visiting order.
   auto chunk_begin = KOKKOS_LAMBDA(const int c) {
     return static_cast<int>((static_cast<long long>(n) * c) / chunks);
+  };
+  if (visit.extent(0) != 0 && static_cast<int>(visit.extent(0)) != n)
+    throw std::logic_error("bin_particles: the visiting order is not of these particles");
+  const bool as_stored = visit.extent(0) == 0;
+  auto visited = KOKKOS_LAMBDA(const int i) {
+    return as_stored ? i : visit(i);
   };
   Kokkos::deep_copy(position, 0);
   Kokkos::parallel_for(
       "ipg::bin_count", Kokkos::RangePolicy<ExecSpace>(0, chunks), KOKKOS_LAMBDA(const int c) {
-        for (int p = chunk_begin(c); p < chunk_begin(c + 1); ++p)
-          position(c, key(p)) += 1;
+        for (int i = chunk_begin(c); i < chunk_begin(c + 1); ++i)
+          position(c, key(visited(i))) += 1;
       });
   Kokkos::parallel_scan(
       "ipg::bin_offsets", Kokkos::RangePolicy<ExecSpace>(0, keys),
@@ -431,9 +467,16 @@ void bin_particles(const Grid& grid, const Particles& particles, const std::vect
       });
   Kokkos::parallel_for(
       "ipg::bin_fill", Kokkos::RangePolicy<ExecSpace>(0, chunks), KOKKOS_LAMBDA(const int c) {
-        for (int p = chunk_begin(c); p < chunk_begin(c + 1); ++p)
+        for (int i = chunk_begin(c); i < chunk_begin(c + 1); ++i) {
+          const int p = visited(i);
           order(position(c, key(p))++) = p;
+        }
       });
+  int breaks = 0;
+  Kokkos::parallel_reduce(
+      "ipg::bin_order_breaks", Kokkos::RangePolicy<ExecSpace>(0, n > 0 ? n - 1 : 0),
+      KOKKOS_LAMBDA(const int q, int& sum) { sum += order(q + 1) != order(q) + 1; }, breaks);
+  bins.order_breaks = breaks;
 }
 
 void apply_grid_boundaries(const Grid& grid, const DeviceView<double*>& mass,
@@ -799,6 +842,17 @@ void apply_return_map(Particles& particles, const std::vector<MaterialRange>& ma
         Kokkos::parallel_for(
             "ipg::apply_return_map", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
             KOKKOS_LAMBDA(const int p) { store_mat3(f, p, point.commit(p, mat3_at(f, p))); });
+    });
+}
+
+void refresh_plastic_stress(Particles& particles, const std::vector<MaterialRange>& materials) {
+  auto f = particles.F;
+  for (const MaterialRange& range : materials)
+    with_material_point(particles, range, 0.0, [&](const auto& point) {
+      if constexpr (std::decay_t<decltype(point)>::plastic)
+        Kokkos::parallel_for(
+            "ipg::refresh_plastic_stress", Kokkos::RangePolicy<ExecSpace>(range.begin, range.end),
+            KOKKOS_LAMBDA(const int p) { point.refresh_stress(p, mat3_at(f, p)); });
     });
 }
 

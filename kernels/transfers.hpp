@@ -58,12 +58,21 @@ struct ParticleBins {
   DeviceView<int*> offsets, order;
   DeviceView<int*> key;             // scratch: each particle's key
   DeviceView<int**> chunk_position; // scratch: (thread chunk, key) slice cursors
+  // Places q where order(q + 1) != order(q) + 1: 0 when the particles are stored in
+  // bin order, growing as they move across blocks (each break is a jump in memory).
+  int order_breaks = 0;
 };
 
 // Bins the particles at their current positions into the blocks of a grid fitted to
-// them.
+// them. Within a bin the particles are in the order of `visit` (a permutation of the
+// stored particles; empty: as stored): in ascending id, every sum over a bin comes out
+// the same whatever order the particles are stored in.
 void bin_particles(const Grid& grid, const Particles& particles, const std::vector<MaterialRange>& materials,
-                   ParticleBins& bins);
+                   ParticleBins& bins, const DeviceView<int*>& visit = {});
+// The stored particles in ascending id (ids below total; on one rank all of [0, total)).
+// `at_id` is scratch of `total` entries (unused when the particles are all of them).
+void particles_by_id(const Particles& particles, long long total, DeviceView<int*>& at_id,
+                     DeviceView<int*>& by_id);
 
 // The nodes within reach of the particles of one grid block: a stencil reaches one node
 // back and two ahead of its particle's cell (either B-spline), so (kBlock + 3)^3 nodes
@@ -346,8 +355,10 @@ double max_particle_speed(const Particles& particles);
 namespace ipg {
 // The plastic return map of every plastic material's particles: F becomes F_E and
 // the plastic state advances (after the explicit G2P, or when an implicit step is
-// committed). Elastic materials are skipped.
+// committed), and F_E's stress is stored for the next P2G. Elastic materials are skipped.
 void apply_return_map(Particles& particles, const std::vector<MaterialRange>& materials, double dt);
+// The stored stress of plastic particles recomputed from F (for an F set otherwise).
+void refresh_plastic_stress(Particles& particles, const std::vector<MaterialRange>& materials);
 bool has_plastic_material(const std::vector<MaterialRange>& materials);
 
 // Total elastic energy sum V0 Psi(F) and kinetic energy (translational plus APIC's

@@ -14,9 +14,9 @@ StepOutcome ExplicitSolver::step(double t, double dt) {
   }
   StepOutcome total;
   const double sub = dt / pieces;
-  if (state_.domain) {
-    auto timer = timers_.scope("migration");
-    state_.distribute();
+  {
+    auto timer = timers_.scope("migration_sort");
+    state_.begin_step();
   }
   const bool copy_kinematics = pieces > 1;
   save_state(copy_kinematics);
@@ -54,7 +54,10 @@ void ExplicitSolver::save_state(bool kinematics) {
     copy_into(saved_C_, p.C, "explicit.saved_C");
     copy_into(saved_F_, p.F, "explicit.saved_F");
   }
-  if (p.has_plastic_state) copy_into(saved_plastic_, p.plastic, "explicit.saved_plastic");
+  if (p.has_plastic_state) {
+    copy_into(saved_plastic_, p.plastic, "explicit.saved_plastic");
+    copy_into(saved_plastic_stress_, p.plastic_stress, "explicit.saved_plastic_stress");
+  }
 }
 
 void ExplicitSolver::restore_state(bool kinematics) {
@@ -65,7 +68,10 @@ void ExplicitSolver::restore_state(bool kinematics) {
     Kokkos::deep_copy(p.C, saved_C_);
     Kokkos::deep_copy(p.F, saved_F_);
   }
-  if (p.has_plastic_state) Kokkos::deep_copy(p.plastic, saved_plastic_);
+  if (p.has_plastic_state) {
+    Kokkos::deep_copy(p.plastic, saved_plastic_);
+    Kokkos::deep_copy(p.plastic_stress, saved_plastic_stress_);
+  }
 }
 
 void ExplicitSolver::swap_kinematics() {

@@ -30,6 +30,7 @@ private:
   DeviceView<double*[3]> saved_x_, saved_v_;
   DeviceView<double*[3][3]> saved_C_, saved_F_;
   DeviceView<double*> saved_plastic_;
+  DeviceView<double* [6]> saved_plastic_stress_;
   double initial_cfl_dt_; // for messages: a diverged state has no CFL estimate
   int substeps_ = 0;
 };

@@ -52,9 +52,9 @@ bool NewmarkProblem::any_rank(bool value) const {
 bool NewmarkProblem::begin_step(double t, double dt) {
   SimulationState& s = state_;
   newmark_.dt = dt;
-  if (s.domain) {
-    auto timer = timers_.scope("migration");
-    s.distribute();
+  {
+    auto timer = timers_.scope("migration_sort");
+    s.begin_step();
     if (static_cast<int>(particles_.F_trial.extent(0)) != s.particles.count)
       particles_.allocate(s.particles.count);
   }

@@ -138,10 +138,28 @@ double SimulationState::cfl_dt() const {
 
 namespace ipg {
 
+void SimulationState::bin() {
+  particles_by_id(particles, domain ? global_particle_count : particles.count, at_id_, by_id_);
+  bin_particles(grid, particles, materials, bins, by_id_); // material ranges stay where they are
+}
+
 void SimulationState::sort_particles() {
   fit_grid_to_particles(grid, scene.shape_function, particles);
-  bin_particles(grid, particles, materials, bins); // material ranges stay where they are
-  particles.permute(bins.order);                   // the model's particle_seed stays indexed by id
+  bin();
+  particles.permute(bins.order); // the model's particle_seed stays indexed by id
+  bins.order_breaks = 0;
+  if (boundaries) {
+    boundaries->select_local(particles);
+    ++sorts;
+  }
+}
+
+void SimulationState::begin_step() {
+  distribute();
+  const bool binned = scene.scatter == "coloured" && static_cast<int>(bins.order.extent(0)) == particles.count;
+  if (scene.sort_particles && scene.resort_breaks > 0 && binned &&
+      bins.order_breaks > scene.resort_breaks * particles.count)
+    sort_particles();
 }
 
 const ParticleBins* SimulationState::fit_grid() {
@@ -151,7 +169,7 @@ const ParticleBins* SimulationState::fit_grid() {
     grid.activate_all();
   fields.fit(grid);
   if (scene.scatter != "coloured") return nullptr;
-  bin_particles(grid, particles, materials, bins);
+  bin();
   return &bins;
 }
 

@@ -46,14 +46,24 @@ struct SimulationState {
   // CFL-limited explicit step: cfl * h / (c + |v|_max).
   double cfl_dt() const;
   // Stores the particles in the order the coloured scatter visits them (material range,
-  // then grid block, input order within a block), so that P2G reads memory in order;
-  // particles.id keeps each one's input index. The constructor does it before the
-  // boundary conditions select particles (sorting later would need those remapped).
+  // then grid block, ascending id within a block), so that the transfers read memory in
+  // order; particles.id keeps each one's input index and the boundary conditions'
+  // particle lists are found again. The bins visit particles in id order, so the
+  // storage order changes no result.
   void sort_particles();
+  // Every step starts with it, before an integrator saves anything: migration
+  // (distribute) and, when the particles have moved across enough blocks since they
+  // were sorted (scene.resort_breaks), sorting them again.
+  void begin_step();
   // Fits the sparse grid (and the grid fields) to the particles where they are now and
   // bins them for the coloured P2G; returns the bins to pass to p2g_apic (null when the
-  // scene asks for another scatter). Every step starts with it.
+  // scene asks for another scatter). Every step calls it after begin_step.
   const ParticleBins* fit_grid();
+  int sorts = 0; // sort_particles calls after the constructor's
+
+private:
+  DeviceView<int*> by_id_, at_id_; // the stored particles in ascending id; scratch
+  void bin();                      // bins at the current positions, visiting in id order
 };
 
 } // namespace ipg

@@ -1,4 +1,5 @@
 #include "solvers/state_checkpoint.hpp"
+#include "kernels/transfers.hpp"
 #include <cstdio>
 #include <stdexcept>
 
@@ -17,7 +18,10 @@ template <class Particle, class Visit> void for_each_evolving(Particle& p, const
   visit("a", p.a);
   visit("C", p.C);
   visit("F", p.F);
-  if (p.has_plastic_state) visit("plastic", p.plastic);
+  if (p.has_plastic_state) {
+    visit("plastic", p.plastic);
+    visit("plastic_stress", p.plastic_stress);
+  }
 }
 
 std::vector<int> host_ids(const Particles& p) {
@@ -63,8 +67,15 @@ void restore_particle_state(const Checkpoint& c, SimulationState& state) {
                              std::to_string(ids == c.integer_arrays.end() ? 0 : ids->second.size()) + " against " +
                              std::to_string(total) + ")");
   const std::vector<int> local = host_ids(state.particles);
-  for_each_evolving(state.particles,
-                    [&](const char* name, const auto& view) { restore_rows(c, name, local, total, view); });
+  bool stress_missing = false;
+  for_each_evolving(state.particles, [&](const char* name, const auto& view) {
+    // Checkpoints written before the stress was stored: it follows from F.
+    if (std::string(name) == "plastic_stress" && !c.real_arrays.count(name))
+      stress_missing = true;
+    else
+      restore_rows(c, name, local, total, view);
+  });
+  if (stress_missing) refresh_plastic_stress(state.particles, state.materials);
 }
 
 std::string run_signature(const SimulationState& state, const std::string& integrator) {

@@ -1,3 +1,4 @@
+#include "kernels/transfers.hpp"
 #include "solvers/explicit_solver.hpp"
 #include "test/test_helpers.hpp"
 #include <cmath>
@@ -5,12 +6,7 @@
 
 using namespace ipg;
 
-namespace {
-std::vector<double> host_positions(const Particles& p) {
-  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-  return std::vector<double>(x.data(), x.data() + 3 * p.count);
-}
-} // namespace
+using test_support::host_positions;
 
 // Symplectic Euler free fall: x_n = x0 + v0 t + g/2 t (t + dt), which tends to the
 // analytic x0 + v0 t + g t^2 / 2 at first order in dt.
@@ -121,35 +117,55 @@ TEST(Explicit, DivergenceIsReportedNotHidden) {
 
 TEST(Explicit, ExplodingButFiniteStateFailsTheStep) {
   // A body that would cross more than a cell in one step: finite, but past what
-  // explicit MPM can represent. The step fails with the reason and keeps the state.
-  SceneDescription scene = test_support::cube_scene(1e4, 1e-3);
-  SimulationState state(scene);
-  const double dt = 1e-3;
-  auto v = Kokkos::create_mirror_view(state.particles.v);
-  auto set_speed = [&](double speed) { // the whole body: APIC would average out one particle
+  // explicit MPM can represent. The step fails with the reason and keeps the state,
+  // elastic or plastic (a stretched metal body whose return map would yield).
+  for (const char* material : {"jelly", "metal"}) {
+    SceneDescription scene = test_support::cube_scene(1e4, 1e-3);
+    scene.materials[0].name = material;
+    scene.materials[0].yield_stress = 10;
+    SimulationState state(scene);
+    const double dt = 1e-3;
+    auto v = Kokkos::create_mirror_view(state.particles.v);
+    auto set_speed = [&](double speed) { // the whole body: APIC would average out one particle
+      for (int p = 0; p < state.particles.count; ++p)
+        v(p, 0) = speed;
+      Kokkos::deep_copy(state.particles.v, v);
+    };
+    set_speed(3.0 * state.grid.h / dt);
+    auto f = Kokkos::create_mirror_view(state.particles.F);
     for (int p = 0; p < state.particles.count; ++p)
-      v(p, 0) = speed;
-    Kokkos::deep_copy(state.particles.v, v);
-  };
-  set_speed(3.0 * state.grid.h / dt);
-  // Every array the step writes comes back (G2P wrote them into spare arrays).
-  auto host = [](const auto& view) {
-    auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
-    return std::vector<double>(h.data(), h.data() + h.size());
-  };
-  const Particles& p = state.particles;
-  const std::vector<double> before = host(p.x), v_before = host(p.v), c_before = host(p.C), f_before = host(p.F);
-  ExplicitSolver solver(state);
-  const StepOutcome outcome = solver.step(0.0, dt);
-  EXPECT_FALSE(outcome.converged);
-  EXPECT_NE(outcome.failure.find("exploded"), std::string::npos) << outcome.failure;
-  EXPECT_EQ(host(p.x), before);
-  EXPECT_EQ(host(p.v), v_before);
-  EXPECT_EQ(host(p.C), c_before);
-  EXPECT_EQ(host(p.F), f_before);
-  // The same body at half a cell per step is a valid step.
-  set_speed(0.5 * state.grid.h / dt);
-  EXPECT_TRUE(solver.step(0.0, dt).converged);
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b)
+          f(p, a, b) = a == b ? 1.02 : (a < b ? 0.01 : 0.0);
+    Kokkos::deep_copy(state.particles.F, f);
+    refresh_plastic_stress(state.particles, state.materials);
+    // Every array the step writes comes back (G2P wrote them into spare arrays).
+    auto host = [](const auto& view) {
+      auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
+      return std::vector<double>(h.data(), h.data() + h.size());
+    };
+    const Particles& p = state.particles;
+    const std::vector<double> before = host(p.x), v_before = host(p.v), c_before = host(p.C), f_before = host(p.F),
+                              plastic_before = host(p.plastic), stress_before = host(p.plastic_stress);
+    EXPECT_EQ(!plastic_before.empty(), std::string(material) == "metal");
+    ExplicitSolver solver(state);
+    const StepOutcome outcome = solver.step(0.0, dt);
+    EXPECT_FALSE(outcome.converged) << material;
+    EXPECT_NE(outcome.failure.find("exploded"), std::string::npos) << outcome.failure;
+    EXPECT_EQ(host(p.x), before) << material;
+    EXPECT_EQ(host(p.v), v_before) << material;
+    EXPECT_EQ(host(p.C), c_before) << material;
+    EXPECT_EQ(host(p.F), f_before) << material;
+    EXPECT_EQ(host(p.plastic), plastic_before) << material;
+    EXPECT_EQ(host(p.plastic_stress), stress_before) << material;
+    // The same body at half a cell per step is a valid step; the metal yields in it.
+    set_speed(0.5 * state.grid.h / dt);
+    EXPECT_TRUE(solver.step(0.0, dt).converged) << material;
+    if (!plastic_before.empty()) {
+      EXPECT_NE(host(p.plastic), plastic_before);
+      EXPECT_NE(host(p.plastic_stress), stress_before);
+    }
+  }
 }
 
 TEST(Explicit, AutoSubstepKeepsStiffBodyStable) {

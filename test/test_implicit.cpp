@@ -431,18 +431,20 @@ TEST(Implicit, DirichletNodesMoveExactlyAsPrescribed) {
   const std::vector<double> x = host_positions(state.particles);
   auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.v);
   auto c = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.C);
+  auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.id);
   int checked = 0;
   const double t = steps * 2e-3, inner = 0.2 - 2.0 * state.grid.h - 0.3 * 0.3 * t;
-  for (int i = 0; i < state.particles.count; ++i) {
+  for (int q = 0; q < state.particles.count; ++q) {
+    const int i = id(q); // host_positions are in input order
     bool deep_inside = true;
     for (int d = 0; d < 3; ++d)
       deep_inside = deep_inside && std::abs(x0[3 * i + d] - cuboid.point[d]) < inner;
     if (!deep_inside) continue;
     ++checked;
     for (int d = 0; d < 3; ++d) {
-      EXPECT_NEAR(v(i, d), cuboid.velocity[d], 1e-12);
+      EXPECT_NEAR(v(q, d), cuboid.velocity[d], 1e-12);
       for (int e = 0; e < 3; ++e)
-        EXPECT_NEAR(c(i, d, e), 0.0, 1e-9);
+        EXPECT_NEAR(c(q, d, e), 0.0, 1e-9);
       EXPECT_NEAR(x[3 * i + d] - x0[3 * i + d], cuboid.velocity[d] * (t - 0.5 * 2e-3), 2e-2 * 0.3 * t);
     }
   }

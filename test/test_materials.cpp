@@ -1,5 +1,6 @@
 // Whole runs of the plastic materials: every material runs in both integrators, and
 // a sand column collapses, comes to rest and runs out farther the taller it is.
+#include "kernels/transfers.hpp"
 #include "solvers/integrator_factory.hpp"
 #include "solvers/simulation_state.hpp"
 #include "test/test_helpers.hpp"
@@ -111,6 +112,19 @@ TEST_P(BothIntegrators, EveryMaterialRuns) {
     EXPECT_TRUE(finite) << name;
     const bool plastic = std::string(name) != "jelly";
     EXPECT_EQ(state.particles.plastic.extent(0) != 0, plastic) << name << ": plastic state only where needed";
+    if (plastic) {
+      // The stress the return map stored (from its own SVD) is F_E's, as recomputed.
+      const auto stored = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.plastic_stress);
+      refresh_plastic_stress(state.particles, state.materials);
+      const auto fresh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.plastic_stress);
+      double largest = 0, difference = 0;
+      for (std::size_t i = 0; i < fresh.size(); ++i) {
+        largest = std::max(largest, std::abs(fresh.data()[i]));
+        difference = std::max(difference, std::abs(fresh.data()[i] - stored.data()[i]));
+      }
+      EXPECT_GT(largest, 0.0) << name;
+      EXPECT_LE(difference, 1e-9 * largest) << name << ": stored stress is stale";
+    }
     std::printf("%-10s ok, %d steps, %.2f Newton per step\n", name, steps, double(newton) / steps);
   }
 }

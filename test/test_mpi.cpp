@@ -225,7 +225,7 @@ TEST(Mpi, ParticleJumpingRanksArrivesWhole) {
     Kokkos::deep_copy(after.v, av);
     for_each_particle_array(
         [&](const char* name, const auto& a, const auto& b) {
-          if (std::string(name) == "plastic" && !after.has_plastic_state) return;
+          if (is_plastic_array(name) && !after.has_plastic_state) return;
           const auto ha = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), a);
           const auto hb = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), b);
           ASSERT_EQ(ha.size(), hb.size()) << name;

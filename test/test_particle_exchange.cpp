@@ -57,9 +57,9 @@ void expect_particle_equal(const Particles& a, int row_a, const Particles& b, in
 
 TEST(ParticleExchange, RowsRoundTripEveryArray) {
   const Particles p = rich_particles(500, 3);
-  // x v a, C F, plastic, volume0 mass mu lambda material, cov0, opacity, colour,
-  // external_force, prescribed, prescribed_velocity, id
-  EXPECT_EQ(particle_row_width(p), 9 + 18 + 1 + 5 + 9 + 1 + 4 + 3 + 1 + 3 + 1);
+  // x v a, C F, plastic, plastic_stress, volume0 mass mu lambda material, cov0, opacity,
+  // colour, external_force, prescribed, prescribed_velocity, id
+  EXPECT_EQ(particle_row_width(p), 9 + 18 + 1 + 6 + 5 + 9 + 1 + 4 + 3 + 1 + 3 + 1);
   const std::vector<int> picked = {499, 0, 17, 17, 250};
   DeviceView<int*> rows("rows", picked.size());
   auto host = Kokkos::create_mirror_view(rows);

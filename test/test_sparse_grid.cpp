@@ -86,7 +86,13 @@ SceneDescription moving_cube(Integrator integrator) {
   return scene;
 }
 
-std::tuple<std::vector<double>, long long> run(SceneDescription scene, bool dense, int steps, bool sorted = true) {
+struct Run {
+  std::vector<double> positions;
+  long long layouts = 0;
+  int sorts = 0; // re-sorts after the start
+};
+
+Run run(SceneDescription scene, bool dense, int steps, bool sorted = true) {
   scene.dense_grid = dense;
   scene.sort_particles = sorted;
   SimulationState state(scene);
@@ -96,7 +102,7 @@ std::tuple<std::vector<double>, long long> run(SceneDescription scene, bool dens
     EXPECT_TRUE(outcome.converged) << outcome.failure;
     if (!outcome.converged) break;
   }
-  return {positions(state.particles), state.grid.layout_version};
+  return {positions(state.particles), state.grid.layout_version, state.sorts};
 }
 
 template <class Shape> void check_fit(ShapeFunction shape) {
@@ -154,23 +160,30 @@ TEST_P(SparseGrid, FitActivatesExactlyTheBlocksStencilsReach) {
 INSTANTIATE_TEST_SUITE_P(Shapes, SparseGrid,
                          ::testing::Values(ShapeFunction::QuadraticBSpline, ShapeFunction::CubicBSpline));
 
-// Same particles, same order of every sum: the sparse run equals the dense one.
+// Same particles, same order of every sum: the sparse run equals the dense one bit for bit.
 // The default run (sparse grid, particles sorted into block order) against a dense
-// grid with the particles in input order, compared particle id by particle id.
+// grid with the particles in input order, compared particle id by particle id. The
+// bins visit particles in id order, so however they are stored (in input order, sorted
+// once, sorted again at every step whose bins are out of order) the result is the same
+// to the last bit.
 void expect_same_trajectory(Integrator integrator, const char* label) {
   const SceneDescription scene = moving_cube(integrator);
-  const auto [sparse, sparse_layouts] = run(scene, false, 100);
-  const auto [dense, dense_layouts] = run(scene, true, 100, false);
-  const auto [unsorted, unsorted_layouts] = run(scene, false, 100, false);
-  const double difference = max_relative_difference(dense, sparse);
+  SceneDescription resorting = scene;
+  resorting.resort_breaks = 1e-9; // at the first particle out of place
+  const Run sparse = run(scene, false, 100), dense = run(scene, true, 100, false),
+            unsorted = run(scene, false, 100, false), resorted = run(resorting, false, 100);
+  const double difference = max_relative_difference(dense.positions, sparse.positions);
   std::printf("%s, 100 steps: max relative position difference %.3e against dense unsorted, %.3e against "
-              "sparse unsorted; %lld sparse layouts\n",
-              label, difference, max_relative_difference(unsorted, sparse), sparse_layouts);
-  EXPECT_GT(sparse_layouts, 3); // the body did cross blocks
-  EXPECT_EQ(dense_layouts, 1);
-  EXPECT_EQ(unsorted_layouts, sparse_layouts);
-  EXPECT_LE(difference, 1e-12);
-  EXPECT_LE(max_relative_difference(unsorted, sparse), 1e-12);
+              "sparse unsorted, %.3e against %d re-sorts; %lld sparse layouts\n",
+              label, difference, max_relative_difference(unsorted.positions, sparse.positions),
+              max_relative_difference(resorted.positions, sparse.positions), resorted.sorts, sparse.layouts);
+  EXPECT_GT(sparse.layouts, 3); // the body did cross blocks
+  EXPECT_EQ(dense.layouts, 1);
+  EXPECT_EQ(unsorted.layouts, sparse.layouts);
+  EXPECT_EQ(difference, 0.0);
+  EXPECT_GT(resorted.sorts, 3);
+  EXPECT_TRUE(unsorted.positions == sparse.positions);
+  EXPECT_TRUE(resorted.positions == sparse.positions);
 }
 
 TEST(SparseGridRun, ExplicitTrajectoryEqualsDenseUnsortedRun) {
@@ -204,6 +217,21 @@ TEST(SparseGridRun, SortingIsAPermutationInBlockOrder) {
   for (int q = 0; q < sorted.particles.count; ++q)
     moved += id(q) != q;
   EXPECT_GT(moved, sorted.particles.count / 2); // the filling's order is not block order
+  EXPECT_EQ(sorted.bins.order_breaks, 0);
+
+  // Particles mixed across blocks (every tenth moved 0.3 m): out of order until sorted again.
+  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), sorted.particles.x);
+  for (int q = 0; q < sorted.particles.count; q += 10)
+    x(q, 0) += 0.3;
+  Kokkos::deep_copy(sorted.particles.x, x);
+  const std::vector<double> mixed = positions(sorted.particles);
+  sorted.fit_grid();
+  EXPECT_GT(sorted.bins.order_breaks, sorted.particles.count / 20);
+  sorted.sort_particles();
+  sorted.fit_grid();
+  EXPECT_EQ(sorted.bins.order_breaks, 0);
+  EXPECT_EQ(positions(sorted.particles), mixed);
+  EXPECT_EQ(sorted.sorts, 1);
 
   // A dense run stays dense although sorting fitted the grid to the particles.
   scene.sort_particles = true;
