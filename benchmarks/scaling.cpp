@@ -252,6 +252,13 @@ int main(int argc, char** argv) {
     if (state.is_root())
       std::fprintf(stderr, "order breaks per particle %.4f at the last step, %d sorts\n",
                    static_cast<double>(state.bins.order_breaks) / std::max(1, state.particles.count), state.sorts);
+    if (std::getenv("IPG_SCALING_PHASES") && !state.domain) { // what sorting again costs
+      const auto sort_start = std::chrono::steady_clock::now();
+      state.sort_particles();
+      Kokkos::fence();
+      std::fprintf(stderr, "sort_particles %.3e s\n",
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - sort_start).count());
+    }
     if (std::getenv("IPG_SCALING_PHASES")) // per-step phase times, to stderr
       for (const auto& [phase, total] : integrator->timers().seconds())
         std::fprintf(stderr, "phase %s %.3e s/step\n", phase.c_str(), total / (steps + 1));

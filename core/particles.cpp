@@ -1,4 +1,5 @@
 #include "core/particles.hpp"
+#include <stdexcept>
 
 namespace ipg {
 
@@ -64,6 +65,35 @@ template <class View> void permute_view(View& view, const DeviceView<int*>& orde
   view = out;
 }
 } // namespace
+
+void Particles::permute_in_place(const DeviceView<int*>& order, DeviceView<double*>& scratch) {
+  if (static_cast<int>(order.extent(0)) != count)
+    throw std::logic_error("Particles::permute_in_place: the order is not a permutation of all particles");
+  for_each_particle_array(
+      [&](const char*, auto& view) {
+        using Value = typename std::decay_t<decltype(view)>::value_type;
+        if (view.extent(0) != static_cast<std::size_t>(count) || count == 0) return; // not allocated
+        const std::size_t width = view.size() / count;
+        const std::size_t doubles = (view.size() * sizeof(Value) + sizeof(double) - 1) / sizeof(double);
+        if (scratch.extent(0) < doubles)
+          scratch = DeviceView<double*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "ipg::permute_scratch"),
+                                        doubles);
+        Value* data = view.data();
+        Value* copy = reinterpret_cast<Value*>(scratch.data());
+        Kokkos::parallel_for(
+            "ipg::permute_gather", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int q) {
+              const Value* from = data + static_cast<std::size_t>(order(q)) * width;
+              for (std::size_t e = 0; e < width; ++e)
+                copy[q * width + e] = from[e];
+            });
+        Kokkos::parallel_for(
+            "ipg::permute_store", Kokkos::RangePolicy<ExecSpace>(0, count), KOKKOS_LAMBDA(const int q) {
+              for (std::size_t e = 0; e < width; ++e)
+                data[q * width + e] = copy[q * width + e];
+            });
+      },
+      *this);
+}
 
 void Particles::permute(const DeviceView<int*>& order) {
   for_each_particle_array([&](const char*, auto& view) { permute_view(view, order, count); }, *this);

@@ -40,6 +40,10 @@ struct Particles {
   // Reorders every per-particle array (id too): particle q becomes the old particle
   // order(q); order may pick a subset (count becomes order's length).
   void permute(const DeviceView<int*>& order);
+  // The same for a permutation of all particles, in the arrays themselves (their views
+  // stay, so whoever shares them sees the new order) through `scratch`, kept by the
+  // caller: no fresh memory to fault in, which costs more than the copying here.
+  void permute_in_place(const DeviceView<int*>& order, DeviceView<double*>& scratch);
 };
 
 // Calls visit(name, a.f, b.f, ...) for every per-particle array f of the given particle

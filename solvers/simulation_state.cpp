@@ -146,7 +146,7 @@ void SimulationState::bin() {
 void SimulationState::sort_particles() {
   fit_grid_to_particles(grid, scene.shape_function, particles);
   bin();
-  particles.permute(bins.order); // the model's particle_seed stays indexed by id
+  particles.permute_in_place(bins.order, permute_scratch_); // the model's particle_seed stays indexed by id
   bins.order_breaks = 0;
   if (boundaries) {
     boundaries->select_local(particles);

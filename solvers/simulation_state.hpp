@@ -63,7 +63,8 @@ struct SimulationState {
 
 private:
   DeviceView<int*> by_id_, at_id_; // the stored particles in ascending id; scratch
-  void bin();                      // bins at the current positions, visiting in id order
+  DeviceView<double*> permute_scratch_;
+  void bin(); // bins at the current positions, visiting in id order
 };
 
 } // namespace ipg
