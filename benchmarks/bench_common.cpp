@@ -107,14 +107,11 @@ RecordedRun run_recorded(const SceneDescription& scene, double wall_limit_second
   options.initialise = initialise;
   options.on_step = on_step;
   options.on_frame = [&run](const SimulationState& state, int, double t) {
+    // In input order: runs sort their particles again as they move, each when it needs to.
     const Particles& p = state.particles;
-    auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
     run.frames.times.push_back(t);
-    run.frames.positions.emplace_back(x.data(), x.data() + 3 * p.count);
-    if (run.frames.mass.empty()) {
-      auto mass = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.mass);
-      run.frames.mass.assign(mass.data(), mass.data() + p.count);
-    }
+    run.frames.positions.push_back(host_rows_by_id(p.x, p));
+    if (run.frames.mass.empty()) run.frames.mass = host_rows_by_id(p.mass, p);
   };
   run.summary = run_simulation(scene, options);
   return run;

@@ -9,14 +9,12 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
+// In input order (row i: particle id i): the run sorts the stored particles again.
 std::vector<double> host_positions(const Particles& p) {
-  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-  return std::vector<double>(x.data(), x.data() + 3 * p.count);
+  return host_rows_by_id(p.x, p);
 }
-
 std::vector<double> host_mass(const Particles& p) {
-  auto m = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.mass);
-  return std::vector<double>(m.data(), m.data() + p.count);
+  return host_rows_by_id(p.mass, p);
 }
 
 // The grid spacing must tile the domain exactly: features sit on node planes.
@@ -99,12 +97,14 @@ BarResult run_bar(const BarSetup& setup) {
     Kokkos::deep_copy(C, 0.0);
     const double speed = kAmplitude * omega, k = kPi / (2 * kLength);
     shape_of.resize(p.count);
-    for (int i = 0; i < p.count; ++i) {
+    const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
+    for (int q = 0; q < p.count; ++q) { // q as stored, i = its id
+      const int i = id(q);
       const double xi = rest[3 * i] - kFixedX;
       shape_of[i] = std::sin(k * xi);
       modal_mass += mass[i] * shape_of[i] * shape_of[i];
-      v(i, 0) = speed * shape_of[i];
-      C(i, 0, 0) = speed * k * std::cos(k * xi);
+      v(q, 0) = speed * shape_of[i];
+      C(q, 0, 0) = speed * k * std::cos(k * xi);
     }
     Kokkos::deep_copy(p.v, v);
     Kokkos::deep_copy(p.C, C);
@@ -266,12 +266,14 @@ RigidResult run_rigid(const RigidSetup& setup) {
     auto v = Kokkos::create_mirror_view(p.v);
     auto C = Kokkos::create_mirror_view(p.C);
     Kokkos::deep_copy(C, 0.0);
-    for (int i = 0; i < p.count; ++i) {
-      v(i, 0) = -omega * (rest[3 * i + 1] - body.center[1]);
-      v(i, 1) = omega * (rest[3 * i] - body.center[0]);
-      v(i, 2) = 0;
-      C(i, 0, 1) = -omega;
-      C(i, 1, 0) = omega;
+    const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
+    for (int q = 0; q < p.count; ++q) { // q as stored, rest in input order
+      const int i = id(q);
+      v(q, 0) = -omega * (rest[3 * i + 1] - body.center[1]);
+      v(q, 1) = omega * (rest[3 * i] - body.center[0]);
+      v(q, 2) = 0;
+      C(q, 0, 1) = -omega;
+      C(q, 1, 0) = omega;
     }
     Kokkos::deep_copy(p.v, v);
     Kokkos::deep_copy(p.C, C);

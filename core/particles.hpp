@@ -2,6 +2,7 @@
 // Particles (one per Gaussian) as a structure of Kokkos Views.
 #include "core/plasticity_parameters.hpp"
 #include "core/types.hpp"
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -69,6 +70,19 @@ template <class Visit, class... Sets> void for_each_particle_array(const Visit& 
   visit("prescribed", sets.prescribed...);
   visit("prescribed_velocity", sets.prescribed_velocity...);
   visit("id", sets.id...);
+}
+
+// A host copy of a per-particle array in input order, flat (row i: the particle of id i),
+// whatever order the particles are stored in; for the particles of one rank.
+template <class View>
+std::vector<typename View::non_const_value_type> host_rows_by_id(const View& view, const Particles& particles) {
+  const auto stored = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
+  const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.id);
+  std::vector<typename View::non_const_value_type> out(stored.size());
+  const std::size_t row = stored.extent(0) > 0 ? stored.size() / stored.extent(0) : 0;
+  for (std::size_t q = 0; q < stored.extent(0); ++q)
+    std::copy_n(stored.data() + q * row, row, out.data() + static_cast<std::size_t>(id(q)) * row);
+  return out;
 }
 
 inline bool is_plastic_array(const std::string& name) {

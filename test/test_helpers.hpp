@@ -60,13 +60,7 @@ inline Particles copy_particles(const Particles& p) {
 // Positions in input order (row i: the particle of id i), however a run stores them
 // (it sorts them again as they move); on one rank.
 inline std::vector<double> host_positions(const Particles& p) {
-  auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.x);
-  auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.id);
-  std::vector<double> out(3 * static_cast<std::size_t>(p.count));
-  for (int q = 0; q < p.count; ++q)
-    for (int d = 0; d < 3; ++d)
-      out[3 * static_cast<std::size_t>(id(q)) + d] = x(q, d);
-  return out;
+  return host_rows_by_id(p.x, p);
 }
 
 // The mean displacement along `axis` between two host_positions copies.
