@@ -138,7 +138,8 @@ struct ImplicitSettings {
   // potential, newmark kinematics only), or auto (energy where it exists).
   std::string merit = "auto";
   // When the preconditioner is rebuilt: once per step (lagged over its Newton
-  // iterations) or at every Newton iteration.
+  // iterations), at every Newton iteration, or lagged over steps (assembled
+  // preconditioners: while the layout and dt stay and GMRES counts do not grow).
   std::string preconditioner_update = "step";
   std::string parameter_file; // optional XML/YAML ParameterList for NOX/Belos/Ifpack2/MueLu
   int max_step_halvings = 8;

@@ -241,6 +241,15 @@ struct ImplicitLinearSolver::Impl {
   AssembledTangent product_matrix;        // exact tangent on the free DOFs, built on first use per layout
   bool use_assembled_product = false;
   double gmres_per_solve = 20; // running mean, for choose_product
+  // Lagged preconditioner updates (reuse_preconditioner): whether one was built on
+  // the current layout, when, and for which step size.
+  bool preconditioner_built = false;
+  long builds = 0;
+  int preconditioner_age = 0; // Newton solves since the build
+  double preconditioner_dt = 0;
+  // GMRES iterations of the Newton solve that built it (-1: that solve is running),
+  // and of the current Newton solve so far.
+  int iterations_of_build_solve = -1, iterations_this_solve = 0;
   // choose_product's cost model. First guesses measured here (2 threads, quadratic
   // B-splines, 53k particles): a matrix-free product 0.13 us per particle, an
   // assembled one 0.4 ns per nonzero, an assembly 2.8 us per particle (21 products).
@@ -333,6 +342,7 @@ void ImplicitLinearSolver::rebuild_layout() {
   m.product = m.matrix_free;
   m.product_matrix.clear();
   m.preconditioner = Teuchos::null;
+  m.preconditioner_built = false;
   m.ifpack2 = Teuchos::null;
   m.preconditioner_matrix.clear();
   const std::string& kind = m.settings.preconditioner;
@@ -434,6 +444,38 @@ void ImplicitLinearSolver::update_preconditioner() {
   else
     m.ifpack2->compute(); // numeric factorisation / eigenvalue estimate
   Kokkos::fence();
+  m.preconditioner_built = true;
+  ++m.builds;
+  m.preconditioner_age = 0;
+  m.preconditioner_dt = m.problem.time_step();
+  m.iterations_of_build_solve = -1;
+}
+
+namespace {
+// Lagged updates: a preconditioner serves at most this many Newton solves (steps,
+// without contact passes), and is rebuilt once a Newton solve took more than
+// kLagGrowth times (plus kLagSlack) the GMRES iterations of the one that built it
+// (measured on stiff_impulse: with 1.5 and 1.0 alike the extra iterations cost what
+// the saved set-ups did, so "step" stays the default).
+constexpr int kMaxLagSolves = 8;
+constexpr double kLagGrowth = 1.0;
+constexpr int kLagSlack = 2;
+} // namespace
+
+bool ImplicitLinearSolver::reuse_preconditioner(double dt) {
+  Impl& m = *impl_;
+  const int previous = m.iterations_this_solve;
+  m.iterations_this_solve = 0;
+  if (m.iterations_of_build_solve < 0) m.iterations_of_build_solve = previous;
+  ++m.preconditioner_age;
+  const bool grown = previous > kLagGrowth * m.iterations_of_build_solve + kLagSlack;
+  // The mass term scales with 1/dt^2: a halved step needs a new preconditioner.
+  return m.settings.preconditioner_update == "lagged" && m.info.assembled && m.preconditioner_built &&
+         dt == m.preconditioner_dt && m.preconditioner_age < kMaxLagSolves && !grown;
+}
+
+long ImplicitLinearSolver::preconditioner_builds() const {
+  return impl_->builds;
 }
 
 void ImplicitLinearSolver::update_product() {
@@ -468,6 +510,7 @@ LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVecto
     result.converged = status == Belos::Converged;
   }
   m.gmres_per_solve = 0.5 * (m.gmres_per_solve + result.iterations);
+  m.iterations_this_solve += result.iterations;
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const double inner = m.phase("jacobian_products") + m.phase("preconditioner_apply") - inner_before;
   m.timers.add("krylov_overhead", elapsed - inner);

@@ -42,6 +42,13 @@ public:
   // numeric set-up) and, with the assembled product, the product matrix.
   void update_preconditioner();
   void update_product();
+  // Whether the preconditioner built at an earlier step may serve this one
+  // (`preconditioner_update: lagged`): an assembled preconditioner on an unchanged
+  // layout and step size, younger than kMaxLagSolves Newton solves, whose last Newton
+  // solve took not many more GMRES iterations than the one that built it. Call once
+  // per Newton solve, before its first iteration.
+  bool reuse_preconditioner(double dt);
+  long preconditioner_builds() const; // numeric set-ups so far
   // Solves H x = b to relative tolerance `tolerance` (x holds the initial guess).
   LinearSolveResult solve(const TpetraVector& b, TpetraVector& x, double tolerance);
   // The running GMRES mean and the measured costs choose_product decides by.

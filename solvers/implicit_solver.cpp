@@ -113,7 +113,7 @@ struct SolveContext {
   int steepest_descent_fallbacks = 0;
   double min_J = 1;
   std::vector<double> residual_history; // |G| at each Newton iterate
-  bool preconditioner_ready = false;    // built this step (lagged updates)
+  bool preconditioner_ready = false;    // built this solve, or an earlier one still serves (lagged updates)
   // The energy merit is used while E can resolve the predicted decrease; near
   // convergence at small dt, E's round-off exceeds it and 1/2 |G|^2 takes over.
   bool energy_resolves_decrease = true;
@@ -172,8 +172,9 @@ public:
   }
   ReturnType computeJacobian() override {
     if (is_jacobian_) return Ok;
-    // With lagged updates the preconditioner is built at the step's first Newton
-    // iteration only; the Jacobian product is always the current one.
+    // Except with "newton" updates, the preconditioner is built at a solve's first
+    // Newton iteration at most (not at all while an earlier step's serves, "lagged");
+    // the Jacobian product is always the current one.
     const bool rebuild = context_.settings->preconditioner_update == "newton" || !context_.preconditioner_ready;
     context_.problem->setup_jacobian(context_.linear->exchange().overlap(x_->tpetra()),
                                      rebuild ? context_.settings->preconditioner : "none");
@@ -379,6 +380,7 @@ public:
 
   StepOutcome step(double t, double dt) override {
     StepOutcome outcome;
+    const long builds_before = linear_->preconditioner_builds();
     bool changed = problem_.begin_step(t, dt);
     // Contact with separate or frictional colliders: solve, re-check the active set
     // at the solution, re-solve (from that solution when the layout stays) until it
@@ -398,6 +400,7 @@ public:
       else
         Tpetra::deep_copy(x0, *warm_start);
       solution = solve(x0, outcome);
+      outcome.preconditioner_builds = static_cast<int>(linear_->preconditioner_builds() - builds_before);
       if (!outcome.converged) return outcome; // particles untouched: the caller retries
       if (!contacts || pass + 1 >= kContactPasses) break;
       if (problem_.update_contact_set(linear_->exchange().overlap(*solution)) == 0) break;
@@ -433,7 +436,7 @@ public:
     context.energy_merit =
         settings_.merit == "energy" || (settings_.merit == "auto" && settings_.kinematics == "newmark" &&
                                         !has_plastic_material(state_.materials) && !problem_.has_friction());
-    context.preconditioner_ready = false;
+    context.preconditioner_ready = linear_->reuse_preconditioner(problem_.time_step());
     auto group = Teuchos::rcp(new NewmarkGroup(context, x0));
     group->computeF();
     const double initial_norm = group->getNormF();

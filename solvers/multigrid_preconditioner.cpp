@@ -27,11 +27,14 @@ Teuchos::ParameterList chebyshev_smoother() {
   p.set("chebyshev: degree", 4);
   p.set("chebyshev: ratio eigenvalue", 7.0);
   p.set("chebyshev: zero starting solution", true);
-  // Ifpack2's default 10 power iterations sometimes underestimate lambda_max by more
-  // than its 1.1 boost: the smoother then amplifies the top modes and GMRES stalls
+  // lambda_max of D^-1 A by Lanczos (Ifpack2's "cg") rather than power iterations:
+  // Ifpack2's default 10 power iterations sometimes underestimated lambda_max by more
+  // than its 1.1 boost, so that the smoother amplified the top modes and GMRES stalled
   // (stiff_impulse, 27 per cell, k = 20: one step took 2597 GMRES iterations, 28 with
-  // 40 power iterations, for 0.03 s more set-up per step).
-  p.set("chebyshev: eigenvalue max iterations", 40);
+  // 40 power iterations); 10 Lanczos steps estimate it as well as 40 power
+  // iterations (8.3 against 8.2 on that scene's fine level) at a quarter of the cost.
+  p.set("eigen-analysis: type", "cg");
+  p.set("chebyshev: eigenvalue max iterations", 10);
   return p;
 }
 
@@ -59,8 +62,9 @@ Teuchos::ParameterList gmg_parameters() {
   p.set("max levels", 10);
   p.set("coarse size", 300);
   p.set("smoothing", "both"); // both | post (pre- and post-smoothing, or post only)
-  // Power iterations for lambda_max when a smoother's vector is warm (its previous
-  // step's, same layout); a new layout's smoothers start cold with the smoother's own.
+  // With "eigen-analysis: type" "power method" in a smoother list: power iterations
+  // for lambda_max when a smoother's vector is warm (its previous step's, same layout);
+  // a new layout's smoothers start cold with the smoother's own count.
   p.set("warm eigenvalue iterations", 10);
   p.set("smoother", chebyshev_smoother());
   // The coarsest matrix may be semi-definite (see kernels/grid_hierarchy.cpp), so it
@@ -143,13 +147,17 @@ public:
       Level& level = levels_[l];
       const bool coarsest = l + 1 == levels_.size();
       Teuchos::ParameterList params = options_.sublist(coarsest ? "coarsest smoother" : "smoother");
-      params.set("chebyshev: eigenvalue keep vectors", true);
+      // Power iterations restart from their last vector; Lanczos ("cg") would restart
+      // from its last residual, which lacks the top modes, so it starts afresh.
+      const bool power = params.get<std::string>("eigen-analysis: type", "power method") != "cg";
+      params.set("chebyshev: eigenvalue keep vectors", power);
       if (level.smoother.is_null()) {
         level.smoother = Teuchos::rcp(new Chebyshev(level.A));
         level.smoother->setParameters(params);
         level.smoother->initialize();
       } else {
-        params.set("chebyshev: eigenvalue max iterations", options_.get<int>("warm eigenvalue iterations"));
+        if (power)
+          params.set("chebyshev: eigenvalue max iterations", options_.get<int>("warm eigenvalue iterations"));
         level.smoother->setParameters(params);
       }
       level.smoother->compute();

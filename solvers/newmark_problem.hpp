@@ -53,6 +53,7 @@ public:
   std::vector<NodeIndex3> free_node_coordinates() const; // integer (i, j, k) per free node
   std::vector<char> fixed_components() const;            // 3 per free node
   double grid_spacing() const;
+  double time_step() const { return newmark_.dt; }
   int stencil_reach() const { return tangent_reach(state_.scene.shape_function); }
   int particle_count() const { return state_.particles.count; }
   // For the distributed maps, per unknown of a layout (free DOFs, or 3 per free node):

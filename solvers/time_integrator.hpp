@@ -46,6 +46,7 @@ struct StepOutcome {
   double residual_ratio = 0; // final ||R|| / ||R0||
   double residual_norm = 0;
   int steepest_descent_fallbacks = 0;
+  int preconditioner_builds = 0;        // numeric set-ups of an assembled preconditioner
   std::vector<double> residual_history; // |R| per Newton iterate, then the final one
 };
 

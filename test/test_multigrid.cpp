@@ -384,3 +384,38 @@ TEST(Multigrid, IterationsStayLowOnStiffProblem) {
     EXPECT_GT(counts["block_jacobi"].per_newton(), 5.0 * counts[kind].per_newton()) << kind;
   }
 }
+
+// preconditioner_update "lagged": gmg's set-up from an earlier step serves later
+// steps while the layout and dt stay (fewer builds than steps, where "step" builds
+// once per step), and the steps still converge to the same solution.
+TEST(Multigrid, LaggedPreconditionerServesLaterSteps) {
+  const int steps = 6;
+  std::vector<double> positions[2];
+  int builds[2] = {0, 0};
+  const char* modes[2] = {"step", "lagged"};
+  for (int m = 0; m < 2; ++m) {
+    SceneDescription scene = stiff_bar(1e6, 5e-3);
+    scene.implicit.preconditioner = "gmg";
+    scene.implicit.preconditioner_update = modes[m];
+    scene.implicit.rtol = 1e-9;
+    SimulationState state(scene);
+    auto solver = make_implicit_solver(state);
+    for (int n = 0; n < steps; ++n) {
+      const StepOutcome out = solver->step(n * 5e-3, 5e-3);
+      ASSERT_TRUE(out.converged) << modes[m] << ": " << out.failure;
+      builds[m] += out.preconditioner_builds;
+    }
+    positions[m] = host_rows_by_id(state.particles.x, state.particles);
+  }
+  double worst = 0, extent = 0;
+  for (std::size_t i = 0; i < positions[0].size(); ++i) {
+    worst = std::max(worst, std::abs(positions[0][i] - positions[1][i]));
+    extent = std::max(extent, std::abs(positions[0][i]));
+  }
+  std::printf("lagged vs per-step preconditioner: %d vs %d builds in %d steps, max position difference %.2e\n",
+              builds[1], builds[0], steps, worst);
+  EXPECT_EQ(builds[0], steps);
+  EXPECT_GE(builds[1], 1);
+  EXPECT_LT(builds[1], builds[0]);
+  EXPECT_LT(worst, 1e-8 * extent);
+}
