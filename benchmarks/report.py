@@ -7,6 +7,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -179,6 +180,8 @@ if stiff:
 
 # --- Multigrid: iterations against dt and E, time to error at three densities ---------
 def short(method):
+    # A parameter file is named by its file name: gmg,gmg_both_smoothing.
+    method = re.sub(r"parameter_file=(?:[^,]*/)?([^/,]+?)\.(?:xml|yaml)", r"\1", method)
     return method.replace("implicit:preconditioner=", "").replace("implicit", "implicit (default)")
 
 

@@ -75,8 +75,9 @@ stiffness() {
 multigrid() {
   # Preconditioners against dt and E (GMRES per Newton and where the time goes).
   local ks="1,5,20,100,200" E="1e4,1e6,1e8" frames=(--frames 1) mg_timeout="${MG_TIMEOUT:-90}"
+  local both="implicit:preconditioner=gmg,parameter_file=$ROOT/benchmarks/gmg_both_smoothing.xml"
   local pcs=(--method implicit:preconditioner=block_jacobi --method implicit:preconditioner=amg
-    --method implicit:preconditioner=gmg)
+    --method implicit:preconditioner=gmg --method "$both")
   quick && ks="1,20" && E="1e4,1e7"
   log "multigrid: GMRES per Newton against k on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/k" --ks "$ks" --timeout "$mg_timeout" \
@@ -84,7 +85,8 @@ multigrid() {
   # amg is left out here: its set-up (1-2 s per step on this scene) times out at small k.
   log "multigrid: GMRES per Newton against E at k = 10 on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E" --ks 10 --E "$E" --timeout "$mg_timeout" \
-    --method implicit:preconditioner=block_jacobi --method implicit:preconditioner=gmg "${frames[@]}" "${K[@]}"
+    --method implicit:preconditioner=block_jacobi --method implicit:preconditioner=gmg --method "$both" \
+    "${frames[@]}" "${K[@]}"
 }
 
 density() {

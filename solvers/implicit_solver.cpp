@@ -408,11 +408,7 @@ public:
       changed = problem_.classify();
     }
     // The converged state must not invert any particle.
-    TpetraVector g(linear_->map());
-    InternalForceResult r;
-    linear_->exchange().apply(*solution, g, [&](const ConstFreeVector& x, const FreeVector& out) {
-      r = problem_.gradient(x, out, false);
-    });
+    const InternalForceResult r = problem_.trial_check(linear_->exchange().overlap(*solution));
     if (!(r.min_J > 0)) {
       outcome.converged = false;
       outcome.failure = "inverted particle (min det F = " + std::to_string(r.min_J) + ")";

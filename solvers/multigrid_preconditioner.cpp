@@ -61,7 +61,11 @@ Teuchos::ParameterList gmg_parameters() {
   Teuchos::ParameterList p;
   p.set("max levels", 10);
   p.set("coarse size", 300);
-  p.set("smoothing", "both"); // both | post (pre- and post-smoothing, or post only)
+  // post: smoothing after the coarse correction only (both: before and after). Post
+  // needs about 40 % more GMRES iterations but 5 instead of 9 fine-matrix passes per
+  // cycle, and was faster at every density measured (stiff_impulse, k = 20-200: 7-20 %
+  // at 1 and 8 particles per cell, 4 % at 64).
+  p.set("smoothing", "post");
   // With "eigen-analysis: type" "power method" in a smoother list: power iterations
   // for lambda_max when a smoother's vector is warm (its previous step's, same layout);
   // a new layout's smoothers start cold with the smoother's own count.

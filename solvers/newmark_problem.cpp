@@ -175,6 +175,7 @@ int NewmarkProblem::update_contact_set(const ConstFreeVector& x) {
                       particles_, newmark_, x, scratch_, false, true);
     Kokkos::deep_copy(trial_x_, x);
     trial_valid_ = true;
+    trial_from_gradient_ = false;
   }
   auto timer = timers_.scope("dof_setup");
   const int changed = update_contacts(grid_, newmark_, x, 1e-3);
@@ -198,7 +199,14 @@ InternalForceResult NewmarkProblem::gradient(const ConstFreeVector& x, const Fre
     r.min_J = state_.domain->min(r.min_J);
     r.finite = state_.domain->all(r.finite);
   }
+  trial_result_ = r;
+  trial_from_gradient_ = true;
   return r;
+}
+
+InternalForceResult NewmarkProblem::trial_check(const ConstFreeVector& x) {
+  if (trial_from_gradient_ && trial_state_is(x)) return trial_result_;
+  return gradient(x, scratch_, false);
 }
 
 double NewmarkProblem::potential(const ConstFreeVector& x, double elastic_energy,

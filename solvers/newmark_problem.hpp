@@ -31,6 +31,9 @@ public:
   void predictor(const FreeVector& x) const;
   // g = G(x); also leaves F_trial at x on the particles' trial state.
   InternalForceResult gradient(const ConstFreeVector& x, const FreeVector& g, bool want_energy);
+  // min det F_trial and finiteness at x: the last gradient()'s when it was at x (a
+  // converged Newton solve's last residual), else from a new residual pass.
+  InternalForceResult trial_check(const ConstFreeVector& x);
   // Over all ranks; `counted`: the DOFs this rank owns (null on one rank: all).
   double potential(const ConstFreeVector& x, double elastic_energy,
                    const DeviceView<const int*>* counted = nullptr) const;
@@ -83,6 +86,8 @@ private:
   FreeVector fd_base_, fd_plus_, fd_minus_, scratch_;
   FreeVector trial_x_; // the x that the particles' F_trial belongs to
   bool trial_valid_ = false;
+  InternalForceResult trial_result_; // gradient()'s result at trial_x_ (when trial_from_gradient_)
+  bool trial_from_gradient_ = false;
   double step_time_ = 0;
   bool prescribed_ = false;
   bool trial_state_is(const ConstFreeVector& x) const;

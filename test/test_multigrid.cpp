@@ -374,10 +374,11 @@ TEST(Multigrid, IterationsStayLowOnStiffProblem) {
                 counts[kind].newton, counts[kind].gmres, counts[kind].per_newton());
     EXPECT_EQ(counts[kind].steps, steps) << kind;
   }
-  // Measured: block Jacobi 94.5 per Newton, amg 9.8, gmg 8.0, 6 Newton iterations
-  // each (with Ifpack2's default 10 power iterations for the Chebyshev smoothers'
-  // lambda_max and degree 2: amg 19, gmg 16.6; block Jacobi needed 102 while nodes
-  // with round-off mass were free DOFs, see NewmarkParameters::mass_floor).
+  // Measured: block Jacobi 94.3 per Newton, amg 10.0, gmg 11.3 (post-smoothing only;
+  // 8.0 smoothing before and after), 6 Newton iterations each (with Ifpack2's default
+  // 10 power iterations for the Chebyshev smoothers' lambda_max and degree 2: amg 19,
+  // gmg 16.6; block Jacobi needed 102 while nodes with round-off mass were free DOFs,
+  // see NewmarkParameters::mass_floor).
   EXPECT_GT(counts["block_jacobi"].per_newton(), 90.0);
   for (const char* kind : {"amg", "gmg"}) {
     EXPECT_LE(counts[kind].per_newton(), 15.0) << kind;
