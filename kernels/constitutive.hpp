@@ -105,6 +105,15 @@ struct FixedCorotated {
     const double j = determinant(f);
     return 2.0 * mu * (f - rotation(f)) + (lambda * (j - 1.0)) * cofactor(f);
   }
+  // P and Psi from one rotation: |F - R|^2 = |S - I|^2 = sum (s_i - 1)^2 (with the
+  // signed singular values for an inverted F), so the energy needs no SVD of its own.
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola_and_energy(const Mat3& f, double mu, double lambda,
+                                                            double& energy) {
+    const double j = determinant(f);
+    const Mat3 f_minus_r = f - rotation(f);
+    energy = mu * ddot(f_minus_r, f_minus_r) + 0.5 * lambda * (j - 1.0) * (j - 1.0);
+    return 2.0 * mu * f_minus_r + (lambda * (j - 1.0)) * cofactor(f);
+  }
   // tau = P F^T = 2 mu (F - R) F^T + lambda (J - 1) J I (cof(F) F^T = J I).
   KOKKOS_INLINE_FUNCTION static Mat3 kirchhoff(const Mat3& f, double mu, double lambda) {
     const double j = determinant(f);
@@ -227,6 +236,11 @@ struct NeoHookean {
     const double j = determinant(f);
     const Mat3 f_inv_t = transpose(inverse(f));
     return mu * (f - f_inv_t) + (lambda * kmath::log(j)) * f_inv_t;
+  }
+  KOKKOS_INLINE_FUNCTION static Mat3 first_piola_and_energy(const Mat3& f, double mu, double lambda,
+                                                            double& energy) {
+    energy = NeoHookean::energy(f, mu, lambda);
+    return first_piola(f, mu, lambda);
   }
   // tau = P F^T = mu (F F^T - I) + lambda log J I.
   KOKKOS_INLINE_FUNCTION static Mat3 kirchhoff(const Mat3& f, double mu, double lambda) {

@@ -518,9 +518,12 @@ double internal_force_pass(const Grid grid, const Particles& particles, const Pa
     store_mat3(f_trial, p, ft);
     const double j = determinant(ft);
     if (j < local_min) local_min = j;
-    if (want_energy) local_energy += volume0(p) * point.energy(p, ft);
-    scatter_stencil_divergence<decltype(atomic)::value>(
-        st, line, volume0(p) * (point.trial_first_piola(p, ft) * transpose(fn)), internal_force);
+    double psi = 0;
+    const Mat3 stress =
+        want_energy ? point.trial_first_piola_and_energy(p, ft, psi) : point.trial_first_piola(p, ft);
+    local_energy += volume0(p) * psi;
+    scatter_stencil_divergence<decltype(atomic)::value>(st, line, volume0(p) * (stress * transpose(fn)),
+                                                        internal_force);
   };
   double min_j = 1e300;
   if (!bins) {

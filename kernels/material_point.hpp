@@ -7,7 +7,8 @@
 //  - trial_first_piola(p, F), trial_tangent(p, F, clamp, A): the stress of a trial F
 //    after the return map (with the committed plastic state) and its derivative, for
 //    the implicit residual and Jacobian;
-//  - energy(p, F): the elastic energy (a potential only when `plastic` is false).
+//  - energy(p, F): the elastic energy (a potential only when `plastic` is false);
+//    trial_first_piola_and_energy(p, F, e): both, sharing what they can.
 #include "core/particles.hpp"
 #include "core/scene.hpp"
 #include "kernels/constitutive.hpp"
@@ -27,6 +28,9 @@ template <class Model> struct ElasticPoint {
   KOKKOS_INLINE_FUNCTION double energy(int p, const Mat3& f) const { return Model::energy(f, mu(p), lambda(p)); }
   KOKKOS_INLINE_FUNCTION Mat3 trial_first_piola(int p, const Mat3& f) const {
     return Model::first_piola(f, mu(p), lambda(p));
+  }
+  KOKKOS_INLINE_FUNCTION Mat3 trial_first_piola_and_energy(int p, const Mat3& f, double& e) const {
+    return Model::first_piola_and_energy(f, mu(p), lambda(p), e);
   }
   KOKKOS_INLINE_FUNCTION void trial_tangent(int p, const Mat3& f, bool clamp, double a[9][9]) const {
     if (clamp)
@@ -74,6 +78,10 @@ template <class Law> struct PlasticPoint {
     Vec3 s;
     svd3(f, u, s, v);
     return Law::energy(s, parameters, at(p));
+  }
+  KOKKOS_INLINE_FUNCTION Mat3 trial_first_piola_and_energy(int p, const Mat3& f, double& e) const {
+    e = energy(p, f);
+    return trial_first_piola(p, f);
   }
   KOKKOS_INLINE_FUNCTION Mat3 trial_first_piola(int p, const Mat3& f) const {
     const Mat3 stress = plastic_first_piola<Law>(f, parameters, at(p), dt);

@@ -68,7 +68,36 @@ template <class Model> void check_kirchhoff_is_first_piola_times_ft(bool inverte
     }
 }
 
+// The implicit residual's fused stress and energy equal the separate ones (the fixed
+// corotated energy from |F - R|^2 instead of an SVD), inverted F included.
+template <class Model> void check_fused_stress_and_energy(bool inverted_too) {
+  std::mt19937 rng(19);
+  const double mu = 3.0e5, lambda = 7.0e5;
+  int inverted = 0;
+  for (double amplitude : {1e-4, 0.3, 0.9})
+    for (int trial = 0; trial < 50; ++trial) {
+      Mat3 f = random_deformation(rng, amplitude);
+      if (trial % 5 == 0) f = f * diagonal_mat3(vec3(3.0, 1.0, 0.1));
+      if (!(determinant(f) > 0) && !inverted_too) continue;
+      inverted += determinant(f) <= 0;
+      double energy = -1;
+      const Mat3 p = Model::first_piola_and_energy(f, mu, lambda, energy);
+      const double expected = Model::energy(f, mu, lambda);
+      EXPECT_NEAR(energy, expected, 1e-10 * (std::abs(expected) + mu)) << "det " << determinant(f);
+      const Mat3 diff = p - Model::first_piola(f, mu, lambda);
+      EXPECT_EQ(ddot(diff, diff), 0.0);
+    }
+  if (inverted_too) {
+    EXPECT_GT(inverted, 0); // the SVD fallback was exercised
+  }
+}
+
 } // namespace
+
+TEST(Constitutive, FusedStressAndEnergyMatchSeparate) {
+  check_fused_stress_and_energy<FixedCorotated>(true);
+  check_fused_stress_and_energy<NeoHookean>(false);
+}
 
 TEST(Constitutive, KirchhoffIsFirstPiolaTimesFTransposed) {
   check_kirchhoff_is_first_piola_times_ft<FixedCorotated>(true);
