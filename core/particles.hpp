@@ -72,17 +72,23 @@ template <class Visit, class... Sets> void for_each_particle_array(const Visit& 
   visit("id", sets.id...);
 }
 
-// A host copy of a per-particle array in input order, flat (row i: the particle of id i),
-// whatever order the particles are stored in; for the particles of one rank.
-template <class View>
-std::vector<typename View::non_const_value_type> host_rows_by_id(const View& view, const Particles& particles) {
+// A host copy of a per-particle array, flat: row q holding stored particle q, or with
+// `by_id` stored particle q's row at id(q) (`id`: a host copy of the particles' ids).
+template <class View, class Ids>
+std::vector<typename View::non_const_value_type> host_rows(const View& view, const Ids& id, bool by_id) {
   const auto stored = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
-  const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.id);
   std::vector<typename View::non_const_value_type> out(stored.size());
   const std::size_t row = stored.extent(0) > 0 ? stored.size() / stored.extent(0) : 0;
   for (std::size_t q = 0; q < stored.extent(0); ++q)
-    std::copy_n(stored.data() + q * row, row, out.data() + static_cast<std::size_t>(id(q)) * row);
+    std::copy_n(stored.data() + q * row, row, out.data() + (by_id ? static_cast<std::size_t>(id(q)) : q) * row);
   return out;
+}
+
+// The same in input order (row i: the particle of id i), whatever order the particles
+// are stored in; for the particles of one rank.
+template <class View>
+std::vector<typename View::non_const_value_type> host_rows_by_id(const View& view, const Particles& particles) {
+  return host_rows(view, Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.id), true);
 }
 
 inline bool is_plastic_array(const std::string& name) {

@@ -124,17 +124,6 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   return j;
 }
 
-// A host copy of a per-particle View, flat, row q holding particle q, or with
-// `by_id` particle p's row at id(p).
-template <class View, class Ids> auto host_rows(const View& view, const Ids& id, bool by_id) {
-  const auto stored = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
-  std::vector<typename View::non_const_value_type> out(stored.size());
-  const std::size_t row = stored.extent(0) > 0 ? stored.size() / stored.extent(0) : 0;
-  for (std::size_t q = 0; q < stored.extent(0); ++q)
-    std::copy_n(stored.data() + q * row, row, out.data() + (by_id ? static_cast<std::size_t>(id(q)) : q) * row);
-  return out;
-}
-
 // A frame's host arrays (FrameData's), from particles in input order or as stored.
 struct FrameArrays {
   std::vector<double> x, v, F, cov, mass, volume;
