@@ -947,82 +947,177 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
     constexpr int S = Shape::support, S3 = S * S * S;
-    // One particle's S3 x S3 node-block products, added to the rows of its stencil
-    // nodes (coloured: no other thread writes those rows meanwhile).
-    auto body = KOKKOS_LAMBDA(auto atomic, const int p) {
-      constexpr bool kAtomic = decltype(atomic)::value;
-      const Stencil<Shape> st(row3(x, p), grid.inv_h);
-      const Mat3 fnt = transpose(mat3_at(f_n, p));
-      const double scale = c * volume0(p);
-      // Per stencil node: F^T grad w, its neighbour slot relative to the stencil's
-      // first node, and each component's column position within the neighbour's
-      // columns: the component (node blocks) or its rank among the free ones, -1
-      // when fixed (fixed components stay decoupled).
-      Vec3 g[S3];
+    // The stencil nodes of a base: their nodes, neighbour slots relative to the
+    // stencil's first node, and each component's column position within the
+    // neighbour's columns (the component for node blocks, else its rank among the free
+    // ones; -1 when fixed: fixed components stay decoupled).
+    struct StencilNodes {
       int node_of[S3], slot_of[S3], column_of[S3][3];
       bool all_free = true;
+    };
+    auto stencil_nodes = KOKKOS_LAMBDA(const Stencil<Shape>& st, StencilNodes& sn) {
       int n = 0;
-      for_stencil<Shape>(grid, st, [&](int node, int i, int j, int k, double, const Vec3& grad) {
-        g[n] = fnt * grad;
-        node_of[n] = node;
-        slot_of[n] = (i * width + j) * width + k;
+      sn.all_free = true;
+      for_stencil<Shape>(grid, st, [&](int node, int i, int j, int k, double, const Vec3&) {
+        sn.node_of[n] = node;
+        sn.slot_of[n] = (i * width + j) * width + k;
         int rank = 0;
         for (int cc = 0; cc < 3; ++cc) {
-          column_of[n][cc] = dof(node, cc) < 0 ? -1 : blocks ? cc : rank++;
-          all_free = all_free && column_of[n][cc] >= 0;
+          sn.column_of[n][cc] = dof(node, cc) < 0 ? -1 : blocks ? cc : rank++;
+          sn.all_free = sn.all_free && sn.column_of[n][cc] >= 0;
         }
         ++n;
       });
+    };
+    // Per stencil node of particle p: F_n^T grad w.
+    auto deformed_gradients = KOKKOS_LAMBDA(const Stencil<Shape>& st, int p, Vec3(&g)[S3]) {
+      const Mat3 fnt = transpose(mat3_at(f_n, p));
+      int n = 0;
+      for_stencil<Shape>(grid, st, [&](int, int, int, int, double, const Vec3& grad) { g[n++] = fnt * grad; });
+    };
+    // T[a][cd] = c V0 sum_b A[3a+b][cd] g^b: the row node's factor of its blocks.
+    auto row_factor = KOKKOS_LAMBDA(int p, const Vec3& g, double(&t)[3][9]) {
+      const double scale = c * volume0(p);
+      for (int a = 0; a < 3; ++a)
+        for (int cd = 0; cd < 9; ++cd) {
+          double sum = 0;
+          for (int b = 0; b < 3; ++b)
+            sum += tangent(p, 3 * a + b, cd) * g[b];
+          t[a][cd] = scale * sum;
+        }
+    };
+    // Adds the S3 x S3 node blocks block(ni, a, nj, cc) to the rows of the stencil's
+    // free nodes (coloured: no other thread writes those rows meanwhile; else atomic).
+    auto add_blocks = KOKKOS_LAMBDA(auto atomic, const StencilNodes& sn, const auto& block) {
+      constexpr bool kAtomic = decltype(atomic)::value;
       for (int ni = 0; ni < S3; ++ni) {
-        const int row_node = node_of[ni];
+        const int row_node = sn.node_of[ni];
         const int fi = free_node_index(row_node);
         if (fi < 0) continue;
-        // T[a][cd] = c V0 sum_b A[3a+b][cd] g_ni^b
-        double t[3][9];
-        for (int a = 0; a < 3; ++a)
-          for (int cd = 0; cd < 9; ++cd) {
-            double sum = 0;
-            for (int b = 0; b < 3; ++b)
-              sum += tangent(p, 3 * a + b, cd) * g[ni][b];
-            t[a][cd] = scale * sum;
-          }
         std::ptrdiff_t row_start[3]; // -1: a fixed component, no row
         for (int a = 0; a < 3; ++a)
           row_start[a] = dof(row_node, a) < 0 ? -1 : rows(blocks ? 3 * fi + a : dof(row_node, a));
         // Neighbour slot of column node nj seen from this row node: slot_of[nj] + shift.
-        const int shift = centre - slot_of[ni];
-        if (all_free) {
+        const int shift = centre - sn.slot_of[ni];
+        if (sn.all_free) {
           // Every stencil component free (the common case): the pattern lists the
           // neighbours z fastest, 3 columns each, so the S nodes along z of one
-          // stencil line are 3 S consecutive entries of a row. a outermost keeps
-          // T's row in registers.
+          // stencil line are 3 S consecutive entries of a row.
           for (int a = 0; a < 3; ++a)
             for (int line = 0; line < S * S; ++line) {
-              double* out = &values(row_start[a] + offsets(fi, slot_of[S * line] + shift));
-              for (int z = 0; z < S; ++z) {
-                const Vec3& gj = g[S * line + z];
+              double* out = &values(row_start[a] + offsets(fi, sn.slot_of[S * line] + shift));
+              for (int z = 0; z < S; ++z)
                 for (int cc = 0; cc < 3; ++cc)
-                  scatter_add<kAtomic>(out[3 * z + cc],
-                                       t[a][3 * cc] * gj[0] + t[a][3 * cc + 1] * gj[1] + t[a][3 * cc + 2] * gj[2]);
-              }
+                  scatter_add<kAtomic>(out[3 * z + cc], block(ni, a, S * line + z, cc));
             }
           continue;
         }
         for (int nj = 0; nj < S3; ++nj) {
-          const int base = offsets(fi, slot_of[nj] + shift);
+          const int base = offsets(fi, sn.slot_of[nj] + shift);
           if (base < 0) continue;
           for (int cc = 0; cc < 3; ++cc) {
-            if (column_of[nj][cc] < 0) continue;
-            for (int a = 0; a < 3; ++a) {
-              if (row_start[a] < 0) continue;
-              double sum = 0;
-              for (int d = 0; d < 3; ++d)
-                sum += t[a][3 * cc + d] * g[nj][d];
-              scatter_add<kAtomic>(values(row_start[a] + base + column_of[nj][cc]), sum);
-            }
+            if (sn.column_of[nj][cc] < 0) continue;
+            for (int a = 0; a < 3; ++a)
+              if (row_start[a] >= 0)
+                scatter_add<kAtomic>(values(row_start[a] + base + sn.column_of[nj][cc]), block(ni, a, nj, cc));
           }
         }
       }
+    };
+    if constexpr (S == 3) {
+      if (bins) {
+        // Quadratic B-splines with bins: the particles of one block that share a
+        // stencil base share all 27 stencil nodes, so their node blocks are summed in
+        // a dense local matrix that meets the tangent's rows once per base. The
+        // scattered adds, which bound this kernel by memory, fall by the particles
+        // per base (8 to 64 at 2 to 4 particles per cell per axis).
+        constexpr int kBases = (Grid::kBlock + 1) * (Grid::kBlock + 1) * (Grid::kBlock + 1);
+        constexpr int kLanes = 32; // the 27 column nodes, padded for vector loads
+        DeviceView<int*> by_base("implicit.assembly_by_base", bins->order.extent(0));
+        auto order = bins->order;
+        for (std::size_t m = 0; m < materials.size(); ++m)
+          for (int colour = 0; colour < 8; ++colour) {
+            const BlockColour colour_blocks(*bins, static_cast<int>(m), colour);
+            for_each_tile(
+                "ipg::assemble_hessian", grid, *bins, colour_blocks.key(0), colour_blocks.count(),
+                KOKKOS_LAMBDA(const BlockTile& tile, int q_begin, int q_end, int) {
+                  // The block's particles by stencil base (a stable counting sort into
+                  // this block's slice of by_base).
+                  auto base_of = [&](int p) {
+                    const Stencil<Shape> st(row3(x, p), grid.inv_h);
+                    int id = 0;
+                    for (int d = 0; d < 3; ++d)
+                      id = id * (Grid::kBlock + 1) + (st.base[d] - tile.origin[d]);
+                    return id;
+                  };
+                  int start[kBases + 1] = {0};
+                  for (int q = q_begin; q < q_end; ++q)
+                    ++start[base_of(order(q)) + 1];
+                  for (int b = 0; b < kBases; ++b)
+                    start[b + 1] += start[b];
+                  int cursor[kBases];
+                  for (int b = 0; b < kBases; ++b)
+                    cursor[b] = q_begin + start[b];
+                  for (int q = q_begin; q < q_end; ++q) {
+                    const int p = order(q);
+                    by_base(cursor[base_of(p)]++) = p;
+                  }
+                  // local[3 ni + a][cc][nj]: column nodes fastest, so that a particle's
+                  // contribution to one row is three vector updates per g component.
+                  double local[3 * S3][3][kLanes];
+                  for (int b = 0; b < kBases; ++b) {
+                    const int first = q_begin + start[b], last = q_begin + start[b + 1];
+                    if (first == last) continue;
+                    for (int row = 0; row < 3 * S3; ++row)
+                      for (int cc = 0; cc < 3; ++cc)
+                        for (int nj = 0; nj < kLanes; ++nj)
+                          local[row][cc][nj] = 0;
+                    for (int q = first; q < last; ++q) {
+                      const int p = by_base(q);
+                      const Stencil<Shape> st(row3(x, p), grid.inv_h);
+                      Vec3 g[S3];
+                      deformed_gradients(st, p, g);
+                      double g_by_component[3][kLanes];
+                      for (int d = 0; d < 3; ++d)
+                        for (int nj = 0; nj < kLanes; ++nj)
+                          g_by_component[d][nj] = nj < S3 ? g[nj][d] : 0.0;
+                      for (int ni = 0; ni < S3; ++ni) {
+                        double t[3][9];
+                        row_factor(p, g[ni], t);
+                        for (int a = 0; a < 3; ++a)
+                          for (int cc = 0; cc < 3; ++cc) {
+                            double* out = local[3 * ni + a][cc];
+                            for (int d = 0; d < 3; ++d) {
+                              const double factor = t[a][3 * cc + d];
+                              for (int nj = 0; nj < kLanes; ++nj)
+                                out[nj] += factor * g_by_component[d][nj];
+                            }
+                          }
+                      }
+                    }
+                    StencilNodes sn;
+                    stencil_nodes(Stencil<Shape>(row3(x, by_base(first)), grid.inv_h), sn);
+                    add_blocks(std::false_type{}, sn,
+                               [&](int ni, int a, int nj, int cc) { return local[3 * ni + a][cc][nj]; });
+                  }
+                });
+          }
+        return;
+      }
+    }
+    // One particle's S3 x S3 node blocks, added straight to the rows.
+    auto body = KOKKOS_LAMBDA(auto atomic, const int p) {
+      const Stencil<Shape> st(row3(x, p), grid.inv_h);
+      StencilNodes sn;
+      stencil_nodes(st, sn);
+      Vec3 g[S3];
+      deformed_gradients(st, p, g);
+      double t[S3][3][9];
+      for (int ni = 0; ni < S3; ++ni)
+        row_factor(p, g[ni], t[ni]);
+      add_blocks(atomic, sn, [&](int ni, int a, int nj, int cc) {
+        return t[ni][a][3 * cc] * g[nj][0] + t[ni][a][3 * cc + 1] * g[nj][1] + t[ni][a][3 * cc + 2] * g[nj][2];
+      });
     };
     for_all_scattering("ipg::assemble_hessian", bins, materials, body);
   });

@@ -70,9 +70,9 @@ struct CostMeter {
 class TimedOperator : public TpetraOperator {
 public:
   TimedOperator(Teuchos::RCP<TpetraOperator> inner, std::string phase, PhaseTimers& timers,
-                CostMeter* meter = nullptr, std::function<double()> units = {})
+                CostMeter* meter = nullptr, std::function<double()> units = {}, long* applications = nullptr)
       : inner_(std::move(inner)), phase_(std::move(phase)), timers_(timers), meter_(meter),
-        units_(std::move(units)) {}
+        units_(std::move(units)), applications_(applications) {}
   Teuchos::RCP<const TpetraMap> getDomainMap() const override { return inner_->getDomainMap(); }
   Teuchos::RCP<const TpetraMap> getRangeMap() const override { return inner_->getRangeMap(); }
   void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp mode, double alpha,
@@ -82,6 +82,7 @@ public:
     const auto start = std::chrono::steady_clock::now();
     inner_->apply(x, y, mode, alpha, beta);
     Kokkos::fence();
+    if (applications_) *applications_ += static_cast<long>(x.getNumVectors());
     if (meter_)
       meter_->add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
                   units_() * static_cast<double>(x.getNumVectors()));
@@ -93,6 +94,7 @@ private:
   PhaseTimers& timers_;
   CostMeter* meter_;
   std::function<double()> units_;
+  long* applications_; // counts the vectors applied to, when set
 };
 
 // The paper's diagonal or the exact 3x3 node-block diagonal, applied by kernels.
@@ -245,6 +247,7 @@ struct ImplicitLinearSolver::Impl {
   // the current layout, when, and for which step size.
   bool preconditioner_built = false;
   long builds = 0;
+  long products = 0;          // Hessian products applied so far (GMRES', the Newton direction's checks)
   int preconditioner_age = 0; // Newton solves since the build
   double preconditioner_dt = 0;
   // GMRES iterations of the Newton solve that built it (-1: that solve is running),
@@ -336,9 +339,9 @@ void ImplicitLinearSolver::rebuild_layout() {
   auto timer = m.timers.scope("layout_rebuild");
   m.exchange.rebuild(m.problem);
   NewmarkProblem* problem = &m.problem;
-  m.matrix_free = Teuchos::rcp(
-      new TimedOperator(Teuchos::rcp(new HessianOperator(m.problem, m.exchange)), "", // timed inside
-                        m.timers, &m.matrix_free_cost, [problem] { return problem->particle_count(); }));
+  m.matrix_free = Teuchos::rcp(new TimedOperator(
+      Teuchos::rcp(new HessianOperator(m.problem, m.exchange)), "", // timed inside
+      m.timers, &m.matrix_free_cost, [problem] { return problem->particle_count(); }, &m.products));
   m.product = m.matrix_free;
   m.product_matrix.clear();
   m.preconditioner = Teuchos::null;
@@ -422,8 +425,9 @@ void ImplicitLinearSolver::choose_product() {
     m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.exchange);
   }
   const double product_nonzeros = static_cast<double>(m.product_matrix.pattern.nonzeros);
-  m.product = Teuchos::rcp(new TimedOperator(m.product_matrix.matrix, "jacobian_products", m.timers,
-                                             &m.assembled_cost, [product_nonzeros] { return product_nonzeros; }));
+  m.product = Teuchos::rcp(new TimedOperator(
+      m.product_matrix.matrix, "jacobian_products", m.timers, &m.assembled_cost,
+      [product_nonzeros] { return product_nonzeros; }, &m.products));
 }
 
 bool ImplicitLinearSolver::assembled_product() const {
@@ -476,6 +480,10 @@ bool ImplicitLinearSolver::reuse_preconditioner(double dt) {
 
 long ImplicitLinearSolver::preconditioner_builds() const {
   return impl_->builds;
+}
+
+long ImplicitLinearSolver::products_applied() const {
+  return impl_->products;
 }
 
 void ImplicitLinearSolver::update_product() {

@@ -49,6 +49,7 @@ public:
   // per Newton solve, before its first iteration.
   bool reuse_preconditioner(double dt);
   long preconditioner_builds() const; // numeric set-ups so far
+  long products_applied() const;      // Hessian products so far
   // Solves H x = b to relative tolerance `tolerance` (x holds the initial guess).
   LinearSolveResult solve(const TpetraVector& b, TpetraVector& x, double tolerance);
   // The running GMRES mean and the measured costs choose_product decides by.

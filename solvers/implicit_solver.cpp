@@ -26,6 +26,10 @@
 namespace ipg {
 namespace {
 
+// A converged Newton solve whose relative linear residual is below this needs no
+// product to show that its direction descends (NewtonWithDescentFallback).
+constexpr double kDescentResidual = 0.5;
+
 // ---------------------------------------------------------------- NOX vector
 class NoxTpetraVector : public NOX::Abstract::Vector {
 public:
@@ -111,6 +115,10 @@ struct SolveContext {
   int linear_iterations = 0;
   int unconverged_linear_solves = 0;
   int steepest_descent_fallbacks = 0;
+  // The last Newton solve's outcome: whether it met its tolerance, and its achieved
+  // relative residual |H d + G| / |G|.
+  bool last_solve_converged = false;
+  double last_solve_residual = 1;
   double min_J = 1;
   std::vector<double> residual_history; // |G| at each Newton iterate
   bool preconditioner_ready = false;    // built this solve, or an earlier one still serves (lagged updates)
@@ -199,6 +207,8 @@ public:
     newton_->init(0.0);
     const LinearSolveResult r = context_.linear->solve(rhs, newton_->tpetra(), tolerance);
     context_.linear_iterations += r.iterations;
+    context_.last_solve_converged = r.converged;
+    context_.last_solve_residual = r.achieved_tolerance;
     if (!r.converged) ++context_.unconverged_linear_solves;
     is_newton_ = true;
     return r.converged ? Ok : NotConverged;
@@ -275,10 +285,16 @@ public:
     } catch (const std::exception&) {
       ok = false; // NOX throws when the linear solve fails without rescue
     }
-    auto jd = dir.clone(NOX::ShapeCopy);
-    grp.applyJacobian(dir, *jd);
-    const double slope = grp.getF().innerProduct(*jd);
-    if (!ok || !(slope < 0)) {
+    // A linear solve to relative residual eta < 1 gives a descent direction
+    // (F.J d = -|F|^2 - F.r <= -(1 - eta) |F|^2), so the slope costs a product only
+    // when the solve fell short.
+    bool descent = ok && context_.last_solve_converged && context_.last_solve_residual < kDescentResidual;
+    if (ok && !descent) {
+      auto jd = dir.clone(NOX::ShapeCopy);
+      grp.applyJacobian(dir, *jd);
+      descent = grp.getF().innerProduct(*jd) < 0;
+    }
+    if (!descent) {
       grp.computeGradient();
       dir.update(-1.0, grp.getGradient(), 0.0);
       ++context_.steepest_descent_fallbacks;
@@ -380,7 +396,7 @@ public:
 
   StepOutcome step(double t, double dt) override {
     StepOutcome outcome;
-    const long builds_before = linear_->preconditioner_builds();
+    const long builds_before = linear_->preconditioner_builds(), products_before = linear_->products_applied();
     bool changed = problem_.begin_step(t, dt);
     // Contact with separate or frictional colliders: solve, re-check the active set
     // at the solution, re-solve (from that solution when the layout stays) until it
@@ -401,6 +417,7 @@ public:
         Tpetra::deep_copy(x0, *warm_start);
       solution = solve(x0, outcome);
       outcome.preconditioner_builds = static_cast<int>(linear_->preconditioner_builds() - builds_before);
+      outcome.jacobian_products = static_cast<int>(linear_->products_applied() - products_before);
       if (!outcome.converged) return outcome; // particles untouched: the caller retries
       if (!contacts || pass + 1 >= kContactPasses) break;
       if (problem_.update_contact_set(linear_->exchange().overlap(*solution)) == 0) break;

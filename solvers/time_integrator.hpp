@@ -47,6 +47,7 @@ struct StepOutcome {
   double residual_norm = 0;
   int steepest_descent_fallbacks = 0;
   int preconditioner_builds = 0;        // numeric set-ups of an assembled preconditioner
+  int jacobian_products = 0;            // Hessian products (GMRES', the Newton direction checks')
   std::vector<double> residual_history; // |R| per Newton iterate, then the final one
 };
 

@@ -219,6 +219,27 @@ TEST(Implicit, NewtonConvergesQuadraticallyOnElasticStep) {
   EXPECT_LT(r.back(), 1e-8 * r.front());
 }
 
+// A Newton solve that met its linear tolerance (< 1/2) gives a descent direction
+// without a check: the Hessian products a step pays for are GMRES' own (its
+// iterations, plus per solve Belos' initial and final explicit residuals), none for
+// the direction's slope.
+TEST(Implicit, NewtonDirectionNeedsNoProductBeyondTheSolves) {
+  SceneDescription scene = test_support::cube_scene(1e5, 1e-2);
+  scene.integrator = Integrator::Implicit;
+  scene.implicit.jacobian_product = "matrix_free";
+  scene.shapes[0].velocity = {0, 0, -0.5};
+  SimulationState state(scene);
+  set_uniform_stretch(state.particles, 1.08);
+  auto solver = make_implicit_solver(state);
+  const StepOutcome out = solver->step(0.0, scene.substep_dt);
+  ASSERT_TRUE(out.converged) << out.failure;
+  std::printf("%d Newton iterations, %d GMRES iterations, %d Hessian products\n", out.newton_iterations,
+              out.linear_iterations, out.jacobian_products);
+  ASSERT_GE(out.newton_iterations, 2);
+  EXPECT_EQ(out.steepest_descent_fallbacks, 0);
+  EXPECT_LE(out.jacobian_products, out.linear_iterations + 2 * out.newton_iterations);
+}
+
 // With tiny steps both integrators are consistent discretisations of the same
 // semi-discrete system: their difference at a fixed time shrinks with dt (first
 // order: the explicit step is symplectic Euler).
