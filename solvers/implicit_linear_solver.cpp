@@ -254,18 +254,35 @@ struct ImplicitLinearSolver::Impl {
   // and of the current Newton solve so far.
   int iterations_of_build_solve = -1, iterations_this_solve = 0;
   // choose_product's cost model. First guesses measured here (2 threads, quadratic
-  // B-splines, 53k particles): a matrix-free product 0.13 us per particle, an
-  // assembled one 0.4 ns per nonzero, an assembly 2.8 us per particle (21 products).
-  CostMeter matrix_free_cost{1.3e-7}, assembled_cost{4e-10}, assembly_cost{2.8e-6};
+  // B-splines, stiff_impulse at 2k to 125k particles on one grid): a matrix-free
+  // product 70 ns per product unit, an assembled one 0.27 ns per nonzero, an assembly
+  // 0.5 us per assembly unit (about 8 products at 1 particle per cell, 7 at 64).
+  // A new layout's product pattern (and Tpetra matrix) costs 13 ns per nonzero, once
+  // per step: shared by the step's Newton iterations, about two at the default rtol.
+  CostMeter matrix_free_cost{7e-8}, assembled_cost{2.7e-10}, assembly_cost{5e-7}, pattern_cost{1.3e-8};
+  static constexpr double kNewtonPerStep = 2;
+  // The units of work: a matrix-free product passes over the particles and the free
+  // nodes; an assembly over the particles, then, at five times the cost, adds each
+  // stencil base's summed blocks to the matrix (at most one base per particle or per
+  // free node).
+  double product_units() const {
+    return static_cast<double>(problem.particle_count()) + static_cast<double>(problem.free_nodes());
+  }
+  double assembly_units() const {
+    const double particles = problem.particle_count();
+    return particles + 5.0 * std::min(particles, static_cast<double>(problem.free_nodes()));
+  }
   std::vector<std::pair<std::string, CostMeter*>> cost_meters() {
     return {{"matrix_free_cost", &matrix_free_cost},
             {"assembled_cost", &assembled_cost},
-            {"assembly_cost", &assembly_cost}};
+            {"assembly_cost", &assembly_cost},
+            {"pattern_cost", &pattern_cost}};
   }
   std::vector<std::pair<std::string, const CostMeter*>> cost_meters() const {
     return {{"matrix_free_cost", &matrix_free_cost},
             {"assembled_cost", &assembled_cost},
-            {"assembly_cost", &assembly_cost}};
+            {"assembly_cost", &assembly_cost},
+            {"pattern_cost", &pattern_cost}};
   }
   Teuchos::RCP<Ifpack2::Preconditioner<double>> ifpack2;
   std::unique_ptr<MultigridPreconditioner> multigrid;
@@ -338,10 +355,10 @@ void ImplicitLinearSolver::rebuild_layout() {
   Impl& m = *impl_;
   auto timer = m.timers.scope("layout_rebuild");
   m.exchange.rebuild(m.problem);
-  NewmarkProblem* problem = &m.problem;
+  Impl* impl = &m;
   m.matrix_free = Teuchos::rcp(new TimedOperator(
       Teuchos::rcp(new HessianOperator(m.problem, m.exchange)), "", // timed inside
-      m.timers, &m.matrix_free_cost, [problem] { return problem->particle_count(); }, &m.products));
+      m.timers, &m.matrix_free_cost, [impl] { return impl->product_units(); }, &m.products));
   m.product = m.matrix_free;
   m.product_matrix.clear();
   m.preconditioner = Teuchos::null;
@@ -389,25 +406,26 @@ void ImplicitLinearSolver::rebuild_layout() {
 void ImplicitLinearSolver::choose_product() {
   Impl& m = *impl_;
   const std::string& mode = m.settings.jacobian_product;
-  // Cost of one Newton iteration's products, matrix-free (work per particle) against
-  // assembled (one assembly per particle, then work per nonzero), from the running
-  // mean of GMRES iterations (plus the initial residual's product) and the costs per
-  // unit of work. "auto" takes the calibrated costs and estimates the nonzeros as
+  // Cost of one Newton iteration's products, matrix-free (work per particle and free
+  // node) against assembled (one assembly, then work per nonzero), from the running
+  // mean of GMRES iterations (plus Belos' initial and final residuals) and the costs
+  // per unit of work. "auto" takes the calibrated costs and estimates the nonzeros as
   // 3 x 125 x 0.75 per free DOF (quadratic B-splines), so that its choices depend
   // only on the state: the same on every run and after --resume. "auto_measured"
   // takes this run's measured costs and the built pattern's nonzeros, which adapt to
   // the machine but make the choice, and the frames' last bits, vary between runs.
   const bool measured = mode == "auto_measured";
   auto cost = [measured](const CostMeter& meter) { return measured ? meter.estimate() : meter.guess; };
-  const double particles = m.problem.particle_count();
   const double reach = 2 * m.problem.stencil_reach() + 1;
   const double nonzeros = !measured || m.product_matrix.matrix.is_null()
                               ? m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75
                               : static_cast<double>(m.product_matrix.pattern.nonzeros);
   // (On several ranks these are this rank's shares; the choice is made below for all.)
-  const double products = m.gmres_per_solve + 1;
-  const double matrix_free = products * particles * cost(m.matrix_free_cost);
-  const double assembled = particles * cost(m.assembly_cost) + products * nonzeros * cost(m.assembled_cost);
+  const double products = m.gmres_per_solve + 2;
+  const double matrix_free = products * m.product_units() * cost(m.matrix_free_cost);
+  const double pattern = m.product_matrix.matrix.is_null() ? nonzeros * cost(m.pattern_cost) : 0.0;
+  const double assembled = m.assembly_units() * cost(m.assembly_cost) +
+                           products * nonzeros * cost(m.assembled_cost) + pattern / Impl::kNewtonPerStep;
   const bool automatic = mode == "auto" || measured;
   m.use_assembled_product = m.settings.jvp == "exact" && m.problem.oblique_constraints() == 0 &&
                             (mode == "assembled" || (automatic && assembled < matrix_free));
@@ -422,7 +440,10 @@ void ImplicitLinearSolver::choose_product() {
   }
   if (m.product_matrix.matrix.is_null()) {
     auto timer = m.timers.scope("layout_rebuild");
+    const auto start = std::chrono::steady_clock::now();
     m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.exchange);
+    m.pattern_cost.add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+                       static_cast<double>(m.product_matrix.pattern.nonzeros));
   }
   const double product_nonzeros = static_cast<double>(m.product_matrix.pattern.nonzeros);
   m.product = Teuchos::rcp(new TimedOperator(
@@ -440,7 +461,7 @@ void ImplicitLinearSolver::update_preconditioner() {
   {
     auto timer = m.timers.scope("tangent_assembly");
     // The node-block kernel costs what the free-DOF one does: one meter for both.
-    m.assembly_cost.add(m.preconditioner_matrix.fill(m.problem, true), m.problem.particle_count());
+    m.assembly_cost.add(m.preconditioner_matrix.fill(m.problem, true), m.assembly_units());
   }
   auto timer = m.timers.scope("preconditioner_setup");
   if (m.multigrid)
@@ -490,7 +511,7 @@ void ImplicitLinearSolver::update_product() {
   Impl& m = *impl_;
   if (!m.use_assembled_product) return;
   auto timer = m.timers.scope("tangent_assembly");
-  m.assembly_cost.add(m.product_matrix.fill(m.problem, false), m.problem.particle_count());
+  m.assembly_cost.add(m.product_matrix.fill(m.problem, false), m.assembly_units());
 }
 
 LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVector& x, double tolerance) {
