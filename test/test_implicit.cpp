@@ -5,6 +5,7 @@
 #include "test/test_helpers.hpp"
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <gtest/gtest.h>
 #include <map>
 #include <random>
@@ -187,19 +188,29 @@ TEST(Implicit, ResidualVanishesForBodyAtRestInEquilibrium) {
   EXPECT_GT(n, 0);
 }
 
-TEST(Implicit, NewtonConvergesQuadraticallyOnElasticStep) {
+namespace {
+// One implicit step (dt = 1e-2) of a cube (E = 1e5) stretched by 8 % and falling at
+// 0.5 m/s, with the settings `configure` leaves.
+StepOutcome stretched_cube_step(const std::function<void(ImplicitSettings&)>& configure) {
   SceneDescription scene = test_support::cube_scene(1e5, 1e-2);
   scene.integrator = Integrator::Implicit;
-  scene.implicit.forcing = "constant";
-  scene.implicit.linear_tolerance = 1e-12; // exact Newton steps expose the order
-  scene.implicit.gmres_max_iters = 1000;
-  scene.implicit.rtol = 1e-13;
-  scene.implicit.atol = 1e-14;
+  configure(scene.implicit);
   scene.shapes[0].velocity = {0, 0, -0.5};
   SimulationState state(scene);
   set_uniform_stretch(state.particles, 1.08);
   auto solver = make_implicit_solver(state);
-  const StepOutcome out = solver->step(0.0, scene.substep_dt);
+  return solver->step(0.0, scene.substep_dt);
+}
+} // namespace
+
+TEST(Implicit, NewtonConvergesQuadraticallyOnElasticStep) {
+  const StepOutcome out = stretched_cube_step([](ImplicitSettings& implicit) {
+    implicit.forcing = "constant";
+    implicit.linear_tolerance = 1e-12; // exact Newton steps expose the order
+    implicit.gmres_max_iters = 1000;
+    implicit.rtol = 1e-13;
+    implicit.atol = 1e-14;
+  });
   ASSERT_TRUE(out.converged) << out.failure;
   const auto& r = out.residual_history;
   ASSERT_GE(r.size(), 4u);
@@ -224,14 +235,8 @@ TEST(Implicit, NewtonConvergesQuadraticallyOnElasticStep) {
 // iterations, plus per solve Belos' initial and final explicit residuals), none for
 // the direction's slope.
 TEST(Implicit, NewtonDirectionNeedsNoProductBeyondTheSolves) {
-  SceneDescription scene = test_support::cube_scene(1e5, 1e-2);
-  scene.integrator = Integrator::Implicit;
-  scene.implicit.jacobian_product = "matrix_free";
-  scene.shapes[0].velocity = {0, 0, -0.5};
-  SimulationState state(scene);
-  set_uniform_stretch(state.particles, 1.08);
-  auto solver = make_implicit_solver(state);
-  const StepOutcome out = solver->step(0.0, scene.substep_dt);
+  const StepOutcome out =
+      stretched_cube_step([](ImplicitSettings& implicit) { implicit.jacobian_product = "matrix_free"; });
   ASSERT_TRUE(out.converged) << out.failure;
   std::printf("%d Newton iterations, %d GMRES iterations, %d Hessian products\n", out.newton_iterations,
               out.linear_iterations, out.jacobian_products);
