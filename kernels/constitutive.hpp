@@ -22,7 +22,7 @@ KOKKOS_INLINE_FUNCTION Mat3 cofactor(const Mat3& f) {
   return r;
 }
 // d cof(F) in direction dF (cof is quadratic in F).
-KOKKOS_INLINE_FUNCTION Mat3 cofactor_differential(const Mat3& f, const Mat3& df) {
+KOKKOS_FORCEINLINE_FUNCTION Mat3 cofactor_differential(const Mat3& f, const Mat3& df) {
   Vec3 c[3], d[3];
   for (int j = 0; j < 3; ++j) {
     c[j] = vec3(f(0, j), f(1, j), f(2, j));
@@ -155,8 +155,8 @@ struct FixedCorotated {
   // dP = 2 mu (dF - dR) + lambda (cof:dF) cof + lambda (J - 1) dcof, with
   // dR = R W, W skew solving W S + S W = R^T dF - dF^T R, i.e. its axial vector
   // w = (tr S I - S)^-1 axial(R^T dF - dF^T R).
-  KOKKOS_INLINE_FUNCTION static Mat3 differential(const Linearisation& l, const Mat3& df, double mu,
-                                                  double lambda) {
+  KOKKOS_FORCEINLINE_FUNCTION static Mat3 differential(const Linearisation& l, const Mat3& df, double mu,
+                                                       double lambda) {
     const Mat3 rt_df = transpose(l.r) * df;
     const Vec3 w = l.rotation_solve * axial(rt_df - transpose(rt_df));
     const Mat3 dr = l.r * skew(w);
@@ -274,6 +274,10 @@ struct NeoHookean {
 template <class Model>
 KOKKOS_INLINE_FUNCTION void stress_tangent(const Mat3& f, double mu, double lambda, double tangent[9][9]) {
   const typename Model::Linearisation lin = Model::linearise(f);
+  // Unrolled, with the differential inlined, each column's unit dF is a constant and
+  // the products with its zeros fold away (block Jacobi at 64 particles per cell:
+  // the Jacobian set-up 1.10 -> 0.77 s).
+#pragma GCC unroll 9
   for (int kl = 0; kl < 9; ++kl) {
     Mat3 df = zero_mat3();
     df.m[kl / 3][kl % 3] = 1.0;
