@@ -1065,36 +1065,44 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
                   // local[3 ni + a][cc][nj]: column nodes fastest, so that a particle's
                   // contribution to one row is three vector updates per g component.
                   double local[3 * S3][3][kLanes];
+                  // Adds particle p's node blocks to local (the base's first particle
+                  // sets them: no pass to zero the matrix).
+                  auto add_particle = [&](int p, auto first_of_base) {
+                    constexpr bool kSet = decltype(first_of_base)::value;
+                    const Stencil<Shape> st(row3(x, p), grid.inv_h);
+                    Vec3 g[S3];
+                    deformed_gradients(st, p, g);
+                    double g_by_component[3][kLanes];
+                    for (int d = 0; d < 3; ++d)
+                      for (int nj = 0; nj < kLanes; ++nj)
+                        g_by_component[d][nj] = nj < S3 ? g[nj][d] : 0.0;
+                    for (int ni = 0; ni < S3; ++ni) {
+                      double t[3][9];
+                      row_factor(p, g[ni], t);
+                      for (int a = 0; a < 3; ++a)
+                        for (int cc = 0; cc < 3; ++cc) {
+                          double* out = local[3 * ni + a][cc];
+                          for (int d = 0; d < 3; ++d) {
+                            const double factor = t[a][3 * cc + d];
+                            if constexpr (kSet) {
+                              if (d == 0) {
+                                for (int nj = 0; nj < kLanes; ++nj)
+                                  out[nj] = factor * g_by_component[d][nj];
+                                continue;
+                              }
+                            }
+                            for (int nj = 0; nj < kLanes; ++nj)
+                              out[nj] += factor * g_by_component[d][nj];
+                          }
+                        }
+                    }
+                  };
                   for (int b = 0; b < kBases; ++b) {
                     const int first = q_begin + start[b], last = q_begin + start[b + 1];
                     if (first == last) continue;
-                    for (int row = 0; row < 3 * S3; ++row)
-                      for (int cc = 0; cc < 3; ++cc)
-                        for (int nj = 0; nj < kLanes; ++nj)
-                          local[row][cc][nj] = 0;
-                    for (int q = first; q < last; ++q) {
-                      const int p = by_base(q);
-                      const Stencil<Shape> st(row3(x, p), grid.inv_h);
-                      Vec3 g[S3];
-                      deformed_gradients(st, p, g);
-                      double g_by_component[3][kLanes];
-                      for (int d = 0; d < 3; ++d)
-                        for (int nj = 0; nj < kLanes; ++nj)
-                          g_by_component[d][nj] = nj < S3 ? g[nj][d] : 0.0;
-                      for (int ni = 0; ni < S3; ++ni) {
-                        double t[3][9];
-                        row_factor(p, g[ni], t);
-                        for (int a = 0; a < 3; ++a)
-                          for (int cc = 0; cc < 3; ++cc) {
-                            double* out = local[3 * ni + a][cc];
-                            for (int d = 0; d < 3; ++d) {
-                              const double factor = t[a][3 * cc + d];
-                              for (int nj = 0; nj < kLanes; ++nj)
-                                out[nj] += factor * g_by_component[d][nj];
-                            }
-                          }
-                      }
-                    }
+                    add_particle(by_base(first), std::true_type{});
+                    for (int q = first + 1; q < last; ++q)
+                      add_particle(by_base(q), std::false_type{});
                     StencilNodes sn;
                     stencil_nodes(Stencil<Shape>(row3(x, by_base(first)), grid.inv_h), sn);
                     add_blocks(std::false_type{}, sn,
