@@ -582,86 +582,108 @@ TEST(Implicit, FailedStepIsRejectedAndRetriedWithSmallerStep) {
 
 // The assembled tangent (for Ifpack2) equals the matrix-free Hessian product, in
 // both layouts, on a body with several particles per cell and some fixed DOFs.
+namespace {
+// The assembled tangent's product against the matrix-free one (relative error) and its
+// largest asymmetry (relative to its largest entry), on a random state of `scene`'s
+// particles, with some fixed DOFs inside the body; both from the SPD-projected
+// tangents or both from the exact ones.
+std::pair<double, double> assembled_against_matrix_free(SceneDescription scene, bool projected) {
+  BoundaryCondition slip;
+  slip.kind = BoundaryKind::Cuboid; // some fixed DOFs inside the body
+  slip.point = {1.0, 1.0, 1.1};
+  slip.size = {0.3, 0.3, 0.05};
+  BoundaryCondition wall; // fixes single components (the normal one) on the nodes it holds
+  wall.kind = BoundaryKind::SurfaceCollider;
+  wall.surface = SurfaceType::Slip;
+  wall.point = {1.0, 1.0, 1.1};
+  wall.normal = {0, 0, 1};
+  scene.boundary_conditions = {slip, wall};
+  scene.implicit.project_spd = projected; // the product's tangents: compare like with like
+  SimulationState state(scene);
+  randomise_state(state.particles, 5);
+  PhaseTimers timers;
+  NewmarkProblem problem(state, timers);
+  problem.begin_step(0.0, scene.substep_dt);
+  const int n = problem.free_dofs();
+  FreeVector x("x", n), p("p", n), y("y", n);
+  problem.predictor(x);
+  std::mt19937 rng(4);
+  std::normal_distribution<double> normal(0, 1);
+  for (int i = 0; i < n; ++i)
+    p(i) = normal(rng);
+  problem.setup_jacobian(x, "none");
+  problem.apply_jacobian(p, y);
+  const TangentPattern pattern = problem.tangent_pattern();
+  DeviceView<double*> values("values", pattern.nonzeros);
+  problem.assemble(pattern, values, projected);
+  double err = 0, ref = 0, asym = 0;
+  std::vector<std::map<int, double>> rows(n);
+  for (int r = 0; r < n; ++r) {
+    double s = 0;
+    for (std::size_t k = pattern.row_offsets(r); k < pattern.row_offsets(r + 1); ++k) {
+      s += values(k) * p(pattern.columns(k));
+      rows[r][pattern.columns(k)] = values(k);
+      if (k > pattern.row_offsets(r)) {
+        EXPECT_LT(pattern.columns(k - 1), pattern.columns(k)); // sorted
+      }
+    }
+    err += (s - y(r)) * (s - y(r));
+    ref += y(r) * y(r);
+  }
+  double largest = 0;
+  for (int r = 0; r < n; ++r)
+    for (const auto& [c, v] : rows[r]) {
+      asym = std::max(asym, std::abs(v - rows[c][r]));
+      largest = std::max(largest, std::abs(v));
+    }
+  asym /= largest; // relative to the largest entry: round-off, not tiny cancelled entries
+  std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max asymmetry / max entry %.2e\n",
+              std::sqrt(err / ref), pattern.nonzeros, asym);
+  // The node-block layout (multigrid's) gives the same product on the free DOFs.
+  const TangentPattern block_pattern = problem.tangent_pattern(MatrixLayout::NodeBlocks);
+  DeviceView<double*> block_values("block_values", block_pattern.nonzeros);
+  problem.assemble(block_pattern, block_values, projected);
+  const int blocks = 3 * problem.free_nodes();
+  EXPECT_LT(n, blocks); // some nodes with both free and fixed components
+  FreeVector p_blocks("p_blocks", blocks), y_blocks("y_blocks", blocks), y_back("y_back", n);
+  problem.to_node_blocks(p, p_blocks);
+  for (int r = 0; r < blocks; ++r) {
+    double s = 0;
+    for (std::size_t k = block_pattern.row_offsets(r); k < block_pattern.row_offsets(r + 1); ++k)
+      s += block_values(k) * p_blocks(block_pattern.columns(k));
+    y_blocks(r) = s;
+  }
+  problem.from_node_blocks(y_blocks, y_back);
+  double block_err = 0;
+  for (int r = 0; r < n; ++r)
+    block_err += (y_back(r) - y(r)) * (y_back(r) - y(r));
+  std::printf("node blocks vs matrix-free: relative error %.3e\n", std::sqrt(block_err / ref));
+  EXPECT_LT(std::sqrt(block_err / ref), 1e-12);
+  return {std::sqrt(err / ref), asym};
+}
+} // namespace
+
 TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
   for (ShapeFunction shape : {ShapeFunction::QuadraticBSpline, ShapeFunction::CubicBSpline}) {
     SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
     scene.shape_function = shape;
     scene.gravity = {0, 0, -9.8};
     scene.shapes[0].half_size = {0.12, 0.12, 0.12};
-    BoundaryCondition slip;
-    slip.kind = BoundaryKind::Cuboid; // some fixed DOFs inside the body
-    slip.point = {1.0, 1.0, 1.1};
-    slip.size = {0.3, 0.3, 0.05};
-    BoundaryCondition wall; // fixes single components (the normal one) on the nodes it holds
-    wall.kind = BoundaryKind::SurfaceCollider;
-    wall.surface = SurfaceType::Slip;
-    wall.point = {1.0, 1.0, 1.1};
-    wall.normal = {0, 0, 1};
-    scene.boundary_conditions = {slip, wall};
-    scene.implicit.project_spd = true; // assembly uses the projected tangent: compare like with like
-    SimulationState state(scene);
-    randomise_state(state.particles, 5);
-    PhaseTimers timers;
-    NewmarkProblem problem(state, timers);
-    problem.begin_step(0.0, scene.substep_dt);
-    const int n = problem.free_dofs();
-    FreeVector x("x", n), p("p", n), y("y", n);
-    problem.predictor(x);
-    std::mt19937 rng(4);
-    std::normal_distribution<double> normal(0, 1);
-    for (int i = 0; i < n; ++i)
-      p(i) = normal(rng);
-    problem.setup_jacobian(x, "none");
-    problem.apply_jacobian(p, y);
-    const TangentPattern pattern = problem.tangent_pattern();
-    DeviceView<double*> values("values", pattern.nonzeros);
-    problem.assemble(pattern, values);
-    double err = 0, ref = 0, asym = 0;
-    std::vector<std::map<int, double>> rows(n);
-    for (int r = 0; r < n; ++r) {
-      double s = 0;
-      for (std::size_t k = pattern.row_offsets(r); k < pattern.row_offsets(r + 1); ++k) {
-        s += values(k) * p(pattern.columns(k));
-        rows[r][pattern.columns(k)] = values(k);
-        if (k > pattern.row_offsets(r)) {
-          ASSERT_LT(pattern.columns(k - 1), pattern.columns(k)); // sorted
-        }
-      }
-      err += (s - y(r)) * (s - y(r));
-      ref += y(r) * y(r);
-    }
-    double largest = 0;
-    for (int r = 0; r < n; ++r)
-      for (const auto& [c, v] : rows[r]) {
-        asym = std::max(asym, std::abs(v - rows[c][r]));
-        largest = std::max(largest, std::abs(v));
-      }
-    asym /= largest; // relative to the largest entry: round-off, not tiny cancelled entries
-    std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max asymmetry / max entry %.2e\n",
-                std::sqrt(err / ref), pattern.nonzeros, asym);
-    EXPECT_LT(std::sqrt(err / ref), 1e-12);
-    EXPECT_LT(asym, 1e-10); // H of a hyperelastic material is symmetric
-    // The node-block layout (multigrid's) gives the same product on the free DOFs.
-    const TangentPattern block_pattern = problem.tangent_pattern(MatrixLayout::NodeBlocks);
-    DeviceView<double*> block_values("block_values", block_pattern.nonzeros);
-    problem.assemble(block_pattern, block_values);
-    const int blocks = 3 * problem.free_nodes();
-    ASSERT_LT(n, blocks); // some nodes with both free and fixed components
-    FreeVector p_blocks("p_blocks", blocks), y_blocks("y_blocks", blocks), y_back("y_back", n);
-    problem.to_node_blocks(p, p_blocks);
-    for (int r = 0; r < blocks; ++r) {
-      double s = 0;
-      for (std::size_t k = block_pattern.row_offsets(r); k < block_pattern.row_offsets(r + 1); ++k)
-        s += block_values(k) * p_blocks(block_pattern.columns(k));
-      y_blocks(r) = s;
-    }
-    problem.from_node_blocks(y_blocks, y_back);
-    double block_err = 0;
-    for (int r = 0; r < n; ++r)
-      block_err += (y_back(r) - y(r)) * (y_back(r) - y(r));
-    std::printf("node blocks vs matrix-free: relative error %.3e\n", std::sqrt(block_err / ref));
-    EXPECT_LT(std::sqrt(block_err / ref), 1e-12);
+    const auto [error, asymmetry] = assembled_against_matrix_free(scene, true);
+    EXPECT_LT(error, 1e-12);
+    EXPECT_LT(asymmetry, 1e-10); // H of a hyperelastic material is symmetric
   }
+}
+
+// A plastic return map's tangent need not be symmetric: the assembly (summed per
+// stencil base, 8 particles per base here) must not transpose any block.
+TEST(Implicit, AssembledNonSymmetricTangentMatchesMatrixFreeProduct) {
+  SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
+  scene.materials[0].name = "sand";
+  scene.shapes[0].half_size = {0.12, 0.12, 0.12};
+  const auto [error, asymmetry] = assembled_against_matrix_free(scene, false);
+  EXPECT_LT(error, 1e-12);
+  EXPECT_GT(asymmetry, 1e-5); // the test sees a non-symmetric tangent (round-off: 1e-19)
 }
 
 // A raw ParameterList file reaches Belos: capping GMRES at one iteration per solve
