@@ -11,6 +11,7 @@
 #include <functional>
 #include <optional>
 #include <stdexcept>
+#include <type_traits>
 
 namespace ipg {
 
@@ -272,18 +273,16 @@ struct ImplicitLinearSolver::Impl {
     const double particles = problem.particle_count();
     return particles + 5.0 * std::min(particles, static_cast<double>(problem.free_nodes()));
   }
-  std::vector<std::pair<std::string, CostMeter*>> cost_meters() {
-    return {{"matrix_free_cost", &matrix_free_cost},
-            {"assembled_cost", &assembled_cost},
-            {"assembly_cost", &assembly_cost},
-            {"pattern_cost", &pattern_cost}};
+  // The meters by their checkpoint names (const or not, as `self` is).
+  template <class Self> static auto meters_of(Self& self) {
+    using Meter = std::conditional_t<std::is_const_v<Self>, const CostMeter, CostMeter>;
+    return std::vector<std::pair<std::string, Meter*>>{{"matrix_free_cost", &self.matrix_free_cost},
+                                                       {"assembled_cost", &self.assembled_cost},
+                                                       {"assembly_cost", &self.assembly_cost},
+                                                       {"pattern_cost", &self.pattern_cost}};
   }
-  std::vector<std::pair<std::string, const CostMeter*>> cost_meters() const {
-    return {{"matrix_free_cost", &matrix_free_cost},
-            {"assembled_cost", &assembled_cost},
-            {"assembly_cost", &assembly_cost},
-            {"pattern_cost", &pattern_cost}};
-  }
+  auto cost_meters() { return meters_of(*this); }
+  auto cost_meters() const { return meters_of(*this); }
   Teuchos::RCP<Ifpack2::Preconditioner<double>> ifpack2;
   std::unique_ptr<MultigridPreconditioner> multigrid;
   Teuchos::RCP<Belos::SolverManager<double, TpetraMultiVector, TpetraOperator>> belos;
