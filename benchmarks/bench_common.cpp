@@ -84,6 +84,8 @@ void apply_method(SceneDescription& scene, const Method& method) {
       s.parameter_file = value;
     else if (key == "gmres_orthogonalization")
       s.gmres_orthogonalization = value;
+    else if (key == "krylov")
+      s.krylov = value;
     else if (key == "gmres_restart")
       s.gmres_restart =
           static_cast<int>(parse_list(value, "method '" + method.label + "': gmres_restart").front());

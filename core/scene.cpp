@@ -325,6 +325,7 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require(implicit.max_newton >= 0, "implicit.max_newton", "must be >= 1, or 0 for the default");
   require(implicit.gmres_restart >= 1, "implicit.gmres_restart", "must be >= 1");
   require(implicit.gmres_max_iters >= 1, "implicit.gmres_max_iters", "must be >= 1");
+  require_one_of(implicit.krylov, {"auto", "gmres", "cg"}, "implicit.krylov");
   require_one_of(implicit.gmres_orthogonalization, {"ICGS", "IMGS", "DGKS"}, "implicit.gmres_orthogonalization");
   require_one_of(implicit.merit, {"auto", "residual", "energy"}, "implicit.merit");
   require(!(implicit.merit == "energy" && implicit.kinematics == "velocity"), "implicit.merit",
@@ -427,16 +428,16 @@ void validate_scene(const SceneDescription& scene) {
 
 const std::vector<PreconditionerInfo>& preconditioner_names() {
   static const std::vector<PreconditionerInfo> names = {
-      {"amg", true, true,
+      {"amg", true, true, false,
        "MueLu smoothed aggregation (3 DOFs per node, rigid-body near-null space, Chebyshev smoothing)"},
-      {"gmg", true, true, "MueLu on the grid's own 2h hierarchy (trilinear prolongation, Galerkin PtAP)"},
-      {"block_jacobi", false, false, "exact 3x3 node-block diagonal"},
-      {"paper_diagonal", false, false, "the paper's diagonal m/(beta dt^2) + (lambda + 2 mu) term"},
-      {"jacobi", true, false, "Ifpack2 point Jacobi on the assembled tangent"},
-      {"ilu", true, false, "Ifpack2 RILUK (ilu_level) on the assembled tangent"},
-      {"chebyshev", true, false, "Ifpack2 Chebyshev on the assembled tangent"},
-      {"schwarz", true, false, "Ifpack2 additive Schwarz with RILUK on the assembled tangent"},
-      {"none", false, false, "no preconditioner"},
+      {"gmg", true, true, false, "MueLu on the grid's own 2h hierarchy (trilinear prolongation, Galerkin PtAP)"},
+      {"block_jacobi", false, false, true, "exact 3x3 node-block diagonal"},
+      {"paper_diagonal", false, false, true, "the paper's diagonal m/(beta dt^2) + (lambda + 2 mu) term"},
+      {"jacobi", true, false, true, "Ifpack2 point Jacobi on the assembled tangent"},
+      {"ilu", true, false, false, "Ifpack2 RILUK (ilu_level) on the assembled tangent"},
+      {"chebyshev", true, false, true, "Ifpack2 Chebyshev on the assembled tangent"},
+      {"schwarz", true, false, false, "Ifpack2 additive Schwarz with RILUK on the assembled tangent"},
+      {"none", false, false, true, "no preconditioner"},
   };
   return names;
 }

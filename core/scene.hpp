@@ -132,6 +132,12 @@ struct ImplicitSettings {
   // plastic (a return map's kinks make Newton's tail linear: measured on sand and
   // metal at 200x the base step, 60 turns most rejections into converged steps).
   int max_newton = 0;
+  // The Krylov method: gmres, cg (conjugate gradients: one product and two reductions
+  // per iteration, no basis to orthogonalise against; a breakdown on an indefinite
+  // system falls back to GMRES for that solve), or auto (cg where the Newton matrix
+  // is symmetric, i.e. the step has a potential and the product is exact, and the
+  // preconditioner is symmetric; gmres elsewhere).
+  std::string krylov = "auto";
   int gmres_restart = 50, gmres_max_iters = 500;
   std::string gmres_orthogonalization = "ICGS"; // Belos: ICGS | IMGS | DGKS
   // Line-search merit: residual (the paper's 1/2 |R|^2), energy (the incremental
@@ -151,6 +157,7 @@ struct PreconditionerInfo {
   const char* name;
   bool assembled; // needs the assembled (SPD-projected) tangent matrix
   bool multigrid; // MueLu hierarchy on the node-block matrix
+  bool symmetric; // a symmetric operator for a symmetric tangent (conjugate gradients may use it)
   const char* description;
 };
 const std::vector<PreconditionerInfo>& preconditioner_names();

@@ -50,7 +50,7 @@
 //   "implicit"        {beta, gamma, kinematics, jvp, fd_scale, acceleration, predictor, project_spd,
 //                      preconditioner, ilu_level, jacobian_product,
 //                      forcing, linear_tolerance, forcing_initial_tolerance, atol, rtol,
-//                      max_newton, gmres_restart, gmres_max_iters, gmres_orthogonalization,
+//                      max_newton, krylov, gmres_restart, gmres_max_iters, gmres_orthogonalization,
 //                      merit, preconditioner_update, parameter_file, max_step_halvings,
 //                      easy_steps_to_grow}: the fields of ImplicitSettings
 //   "output"          {write_frames, write_xdmf, write_ply, ply_format (binary |
@@ -589,6 +589,7 @@ void read_implicit(const json& value, ImplicitSettings& implicit, const UnknownK
   reader.read("gmres_restart", implicit.gmres_restart);
   reader.read("gmres_max_iters", implicit.gmres_max_iters);
   reader.read("gmres_orthogonalization", implicit.gmres_orthogonalization);
+  reader.read("krylov", implicit.krylov);
   reader.read("merit", implicit.merit);
   reader.read("preconditioner_update", implicit.preconditioner_update);
   reader.read("parameter_file", implicit.parameter_file);

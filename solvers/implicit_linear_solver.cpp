@@ -4,6 +4,7 @@
 #include <BelosSolverFactory.hpp>
 #include <BelosTpetraAdapter.hpp>
 #include <Ifpack2_Factory.hpp>
+#include <Teuchos_oblackholestream.hpp>
 #include <Tpetra_CrsMatrix.hpp>
 #include <Tpetra_Export.hpp>
 #include <Tpetra_Operator.hpp>
@@ -285,7 +286,30 @@ struct ImplicitLinearSolver::Impl {
   auto cost_meters() const { return meters_of(*this); }
   Teuchos::RCP<Ifpack2::Preconditioner<double>> ifpack2;
   std::unique_ptr<MultigridPreconditioner> multigrid;
-  Teuchos::RCP<Belos::SolverManager<double, TpetraMultiVector, TpetraOperator>> belos;
+  using BelosSolver = Belos::SolverManager<double, TpetraMultiVector, TpetraOperator>;
+  Teuchos::RCP<BelosSolver> belos;               // GMRES
+  Teuchos::RCP<BelosSolver> conjugate_gradients; // set when the solves use CG
+  long krylov_fallbacks = 0;                     // CG breakdowns re-solved by GMRES
+
+  // One Belos solve of product x = b (x: the initial guess) to `tolerance`.
+  LinearSolveResult run_belos(BelosSolver& solver, const TpetraVector& b, TpetraVector& x, double tolerance) {
+    auto x_mv = Teuchos::rcpFromRef(static_cast<TpetraMultiVector&>(x));
+    auto b_mv = Teuchos::rcpFromRef(static_cast<const TpetraMultiVector&>(b));
+    auto linear_problem =
+        Teuchos::rcp(new Belos::LinearProblem<double, TpetraMultiVector, TpetraOperator>(product, x_mv, b_mv));
+    if (!preconditioner.is_null()) linear_problem->setRightPrec(preconditioner);
+    linear_problem->setProblem();
+    auto params = Teuchos::rcp(new Teuchos::ParameterList());
+    params->set("Convergence Tolerance", tolerance);
+    solver.setParameters(params);
+    solver.setProblem(linear_problem);
+    const Belos::ReturnType status = solver.solve();
+    LinearSolveResult result;
+    result.iterations = solver.getNumIters();
+    result.achieved_tolerance = solver.achievedTol();
+    result.converged = status == Belos::Converged;
+    return result;
+  }
 
   Impl(NewmarkProblem& p, const ImplicitSettings& s, Teuchos::RCP<const Teuchos::Comm<int>> c, PhaseTimers& t,
        const PreconditionerInfo& i)
@@ -338,6 +362,37 @@ ImplicitLinearSolver::ImplicitLinearSolver(NewmarkProblem& problem, const Implic
   belos_params.setParameters(m.belos_overrides);
   Belos::SolverFactory<double, TpetraMultiVector, TpetraOperator> factory;
   m.belos = factory.create("GMRES", Teuchos::rcp(new Teuchos::ParameterList(belos_params)));
+}
+
+void ImplicitLinearSolver::set_symmetric_operator(bool symmetric) {
+  Impl& m = *impl_;
+  const bool use_cg = m.settings.krylov == "cg" || (m.settings.krylov == "auto" && symmetric && m.info.symmetric);
+  if (!use_cg) {
+    m.conjugate_gradients = Teuchos::null;
+    return;
+  }
+  if (!m.conjugate_gradients.is_null()) return;
+  Teuchos::ParameterList params;
+  params.set("Maximum Iterations", m.settings.gmres_max_iters);
+  params.set("Convergence Tolerance", m.settings.linear_tolerance);
+  params.set("Implicit Residual Scaling", "Norm of Initial Residual");
+  params.set("Explicit Residual Scaling", "Norm of Initial Residual");
+  // A non-positive curvature p.Ap stops CG with an exception (caught in solve, which
+  // re-solves with GMRES); Belos would also print it on its error stream.
+  params.set("Assert Positive Definiteness", true);
+  params.set("Output Stream", Teuchos::RCP<std::ostream>(Teuchos::rcp(new Teuchos::oblackholestream())));
+  // The parameter file's Belos list reaches CG too (CG ignores GMRES' own keys).
+  params.setParameters(m.belos_overrides);
+  Belos::SolverFactory<double, TpetraMultiVector, TpetraOperator> factory;
+  m.conjugate_gradients = factory.create("CG", Teuchos::rcp(new Teuchos::ParameterList(params)));
+}
+
+bool ImplicitLinearSolver::conjugate_gradients() const {
+  return !impl_->conjugate_gradients.is_null();
+}
+
+long ImplicitLinearSolver::krylov_fallbacks() const {
+  return impl_->krylov_fallbacks;
 }
 
 ImplicitLinearSolver::~ImplicitLinearSolver() = default;
@@ -522,20 +577,27 @@ LinearSolveResult ImplicitLinearSolver::solve(const TpetraVector& b, TpetraVecto
   LinearSolveResult result;
   {
     auto timer = m.timers.scope("linear_solve");
-    auto x_mv = Teuchos::rcpFromRef(static_cast<TpetraMultiVector&>(x));
-    auto b_mv = Teuchos::rcpFromRef(static_cast<const TpetraMultiVector&>(b));
-    auto problem =
-        Teuchos::rcp(new Belos::LinearProblem<double, TpetraMultiVector, TpetraOperator>(m.product, x_mv, b_mv));
-    if (!m.preconditioner.is_null()) problem->setRightPrec(m.preconditioner);
-    problem->setProblem();
-    auto params = Teuchos::rcp(new Teuchos::ParameterList());
-    params->set("Convergence Tolerance", tolerance);
-    m.belos->setParameters(params);
-    m.belos->setProblem(problem);
-    const Belos::ReturnType status = m.belos->solve();
-    result.iterations = m.belos->getNumIters();
-    result.achieved_tolerance = m.belos->achievedTol();
-    result.converged = status == Belos::Converged;
+    bool solved = false;
+    if (!m.conjugate_gradients.is_null()) {
+      TpetraVector guess(x, Teuchos::Copy);
+      const long products_before = m.products;
+      try {
+        result = m.run_belos(*m.conjugate_gradients, b, x, tolerance);
+        solved = true;
+      } catch (const std::exception&) {
+        // Non-positive curvature: the Newton matrix is indefinite here (or the
+        // preconditioner is not positive definite). GMRES solves it from the same guess;
+        // CG's iterations are counted as spent.
+        ++m.krylov_fallbacks;
+        result.iterations = static_cast<int>(m.products - products_before);
+        Tpetra::deep_copy(x, guess);
+      }
+    }
+    if (!solved) {
+      const int spent = result.iterations;
+      result = m.run_belos(*m.belos, b, x, tolerance);
+      result.iterations += spent;
+    }
   }
   m.gmres_per_solve = 0.5 * (m.gmres_per_solve + result.iterations);
   m.iterations_this_solve += result.iterations;

@@ -50,6 +50,12 @@ public:
   bool reuse_preconditioner(double dt);
   long preconditioner_builds() const; // numeric set-ups so far
   long products_applied() const;      // Hessian products so far
+  // Whether the Newton matrix is symmetric (the step has a potential and the product
+  // is exact): with `krylov: auto` and a symmetric preconditioner, the solves then use
+  // conjugate gradients; `krylov: cg` uses them whatever this says.
+  void set_symmetric_operator(bool symmetric);
+  bool conjugate_gradients() const;
+  long krylov_fallbacks() const; // CG solves that broke down and were re-solved by GMRES
   // Solves H x = b to relative tolerance `tolerance` (x holds the initial guess).
   LinearSolveResult solve(const TpetraVector& b, TpetraVector& x, double tolerance);
   // The running GMRES mean and the measured costs choose_product decides by.

@@ -378,6 +378,7 @@ public:
     // The state's ranks (a state on one rank of several, MPI_COMM_SELF, solves alone).
     comm_ = Teuchos::rcp(new Teuchos::MpiComm<int>(state.domain ? state.domain->comm() : MPI_COMM_SELF));
     linear_ = std::make_unique<ImplicitLinearSolver>(problem_, settings_, comm_, timers_, overrides_);
+    linear_->set_symmetric_operator(has_potential() && settings_.jvp == "exact");
   }
 
   std::string name() const override { return "implicit"; }
@@ -394,9 +395,18 @@ public:
     problem_.set_acceleration_initialised(it->second != 0.0);
   }
 
+  // Whether R is the gradient of an incremental potential (so H is symmetric): plastic
+  // flow, friction and velocity kinematics have none.
+  bool has_potential() const {
+    return settings_.kinematics == "newmark" && !has_plastic_material(state_.materials) &&
+           !problem_.has_friction();
+  }
+
   StepOutcome step(double t, double dt) override {
     StepOutcome outcome;
     const long builds_before = linear_->preconditioner_builds(), products_before = linear_->products_applied();
+    const long fallbacks_before = linear_->krylov_fallbacks();
+    outcome.conjugate_gradients = linear_->conjugate_gradients();
     bool changed = problem_.begin_step(t, dt);
     // Contact with separate or frictional colliders: solve, re-check the active set
     // at the solution, re-solve (from that solution when the layout stays) until it
@@ -418,6 +428,7 @@ public:
       solution = solve(x0, outcome);
       outcome.preconditioner_builds = static_cast<int>(linear_->preconditioner_builds() - builds_before);
       outcome.jacobian_products = static_cast<int>(linear_->products_applied() - products_before);
+      outcome.krylov_fallbacks = static_cast<int>(linear_->krylov_fallbacks() - fallbacks_before);
       if (!outcome.converged) return outcome; // particles untouched: the caller retries
       if (!contacts || pass + 1 >= kContactPasses) break;
       if (problem_.update_contact_set(linear_->exchange().overlap(*solution)) == 0) break;
@@ -445,10 +456,7 @@ public:
     context.problem = &problem_;
     context.linear = linear_.get();
     context.settings = &settings_;
-    // Plastic flow and friction have no potential: the residual merit then.
-    context.energy_merit =
-        settings_.merit == "energy" || (settings_.merit == "auto" && settings_.kinematics == "newmark" &&
-                                        !has_plastic_material(state_.materials) && !problem_.has_friction());
+    context.energy_merit = settings_.merit == "energy" || (settings_.merit == "auto" && has_potential());
     context.preconditioner_ready = linear_->reuse_preconditioner(problem_.time_step());
     auto group = Teuchos::rcp(new NewmarkGroup(context, x0));
     group->computeF();

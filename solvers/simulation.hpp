@@ -37,7 +37,8 @@ struct StepRecord {
   double bmf = 0; // mass clamped this step / total mass
   int newton_iterations = 0, linear_iterations = 0, backtracks = 0, rejected_before = 0;
   double residual_ratio = 0, wall_seconds = 0;
-  long long unknowns = 0; // implicit: free DOFs
+  long long unknowns = 0;   // implicit: free DOFs
+  int krylov_fallbacks = 0; // implicit: CG solves that broke down and were re-solved by GMRES
 };
 
 struct RunSummary {

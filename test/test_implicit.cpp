@@ -231,18 +231,24 @@ TEST(Implicit, NewtonConvergesQuadraticallyOnElasticStep) {
 }
 
 // A Newton solve that met its linear tolerance (< 1/2) gives a descent direction
-// without a check: the Hessian products a step pays for are GMRES' own (its
-// iterations, plus per solve Belos' initial and final explicit residuals), none for
-// the direction's slope.
+// without a check: the Hessian products a step pays for are the Krylov solver's own
+// (its iterations, plus per solve Belos' explicit residuals: the initial and final
+// ones for GMRES, the initial one for CG), none for the direction's slope.
 TEST(Implicit, NewtonDirectionNeedsNoProductBeyondTheSolves) {
-  const StepOutcome out =
-      stretched_cube_step([](ImplicitSettings& implicit) { implicit.jacobian_product = "matrix_free"; });
-  ASSERT_TRUE(out.converged) << out.failure;
-  std::printf("%d Newton iterations, %d GMRES iterations, %d Hessian products\n", out.newton_iterations,
-              out.linear_iterations, out.jacobian_products);
-  ASSERT_GE(out.newton_iterations, 2);
-  EXPECT_EQ(out.steepest_descent_fallbacks, 0);
-  EXPECT_LE(out.jacobian_products, out.linear_iterations + 2 * out.newton_iterations);
+  for (const auto& [krylov, residuals_per_solve] : {std::pair{"gmres", 2}, std::pair{"cg", 1}}) {
+    const StepOutcome out = stretched_cube_step([krylov = krylov](ImplicitSettings& implicit) {
+      implicit.jacobian_product = "matrix_free";
+      implicit.krylov = krylov;
+    });
+    ASSERT_TRUE(out.converged) << krylov << ": " << out.failure;
+    std::printf("%s: %d Newton iterations, %d Krylov iterations, %d Hessian products\n", krylov,
+                out.newton_iterations, out.linear_iterations, out.jacobian_products);
+    ASSERT_GE(out.newton_iterations, 2);
+    EXPECT_EQ(out.conjugate_gradients, std::string(krylov) == "cg");
+    EXPECT_EQ(out.steepest_descent_fallbacks, 0);
+    EXPECT_EQ(out.jacobian_products, out.linear_iterations + residuals_per_solve * out.newton_iterations)
+        << krylov;
+  }
 }
 
 // With tiny steps both integrators are consistent discretisations of the same
@@ -780,4 +786,96 @@ TEST(Implicit, RoundOffWeightsMakeNoFreeNodes) {
   const StepOutcome out = solver->step(0, 1e-3);
   ASSERT_TRUE(out.converged) << out.failure;
   EXPECT_EQ(out.unknowns, 3 * 9 * 9 * 7);
+}
+
+namespace {
+// Steps (dt = 1e-2) of a falling cube scaled by `stretch`, solved with the given
+// implicit settings: each step's outcome and the end positions.
+struct CubeRun {
+  std::vector<StepOutcome> steps;
+  std::vector<double> x;
+};
+CubeRun scaled_cube_run(double E, double stretch, int steps,
+                        const std::function<void(SceneDescription&)>& configure) {
+  SceneDescription scene = test_support::cube_scene(E, 1e-2);
+  scene.integrator = Integrator::Implicit;
+  scene.shapes[0].velocity = {0, 0, -0.5};
+  scene.implicit.rtol = 1e-8; // two Krylov methods land on the same state to ~1e-8 of its motion
+  configure(scene);
+  SimulationState state(scene);
+  set_uniform_stretch(state.particles, stretch);
+  auto solver = make_implicit_solver(state);
+  CubeRun run;
+  for (int n = 0; n < steps; ++n)
+    run.steps.push_back(solver->step(n * 1e-2, 1e-2));
+  run.x = host_positions(state.particles);
+  return run;
+}
+
+double max_difference(const std::vector<double>& a, const std::vector<double>& b) {
+  double d = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    d = std::max(d, std::abs(a[i] - b[i]));
+  return d;
+}
+} // namespace
+
+// An elastic step has a potential and block Jacobi is symmetric: `krylov: auto` takes
+// conjugate gradients, which converge the same Newton steps to the same state as GMRES.
+TEST(Implicit, ConjugateGradientsSolveSymmetricStepsLikeGmres) {
+  std::map<std::string, CubeRun> runs;
+  for (const char* krylov : {"gmres", "auto"})
+    runs[krylov] = scaled_cube_run(1e5, 1.05, 3, [&](SceneDescription& s) { s.implicit.krylov = krylov; });
+  for (const auto& [krylov, run] : runs)
+    for (const StepOutcome& out : run.steps) {
+      ASSERT_TRUE(out.converged) << krylov << ": " << out.failure;
+      EXPECT_EQ(out.conjugate_gradients, krylov == "auto") << krylov;
+      EXPECT_EQ(out.krylov_fallbacks, 0) << krylov;
+      EXPECT_LT(out.newton_iterations, 8) << krylov;
+    }
+  const double difference = max_difference(runs["gmres"].x, runs["auto"].x);
+  std::printf("max |x_cg - x_gmres| after 3 steps = %.2e m\n", difference);
+  EXPECT_LT(difference, 1e-8);
+}
+
+// No potential (plastic flow), no exact product (finite differences) or a
+// non-symmetric preconditioner (gmg's post-smoothed V-cycle): `auto` keeps GMRES;
+// `krylov: cg` forces CG even so.
+TEST(Implicit, AutoKrylovKeepsGmresWithoutSymmetry) {
+  const std::vector<std::pair<std::string, std::function<void(SceneDescription&)>>> cases = {
+      {"sand", [](SceneDescription& s) { s.materials[0].name = "sand"; }},
+      {"fd product", [](SceneDescription& s) { s.implicit.jvp = "fd"; }},
+      {"gmg", [](SceneDescription& s) { s.implicit.preconditioner = "gmg"; }},
+      {"ilu", [](SceneDescription& s) { s.implicit.preconditioner = "ilu"; }},
+  };
+  for (const auto& [name, configure] : cases) {
+    const CubeRun run = scaled_cube_run(1e5, 1.05, 1, configure);
+    ASSERT_TRUE(run.steps[0].converged) << name << ": " << run.steps[0].failure;
+    EXPECT_FALSE(run.steps[0].conjugate_gradients) << name;
+  }
+  const CubeRun forced = scaled_cube_run(1e5, 1.05, 1, [](SceneDescription& s) {
+    s.implicit.preconditioner = "gmg";
+    s.implicit.krylov = "cg";
+  });
+  EXPECT_TRUE(forced.steps[0].conjugate_gradients);
+}
+
+// A cube compressed to 60 % at E = 1e7: the Newton matrix is indefinite in some
+// iterations, CG meets a non-positive curvature, and GMRES re-solves that system; the
+// step converges to the state GMRES alone reaches.
+TEST(Implicit, ConjugateGradientBreakdownFallsBackToGmres) {
+  std::map<std::string, CubeRun> runs;
+  for (const char* krylov : {"gmres", "cg"})
+    runs[krylov] = scaled_cube_run(1e7, 0.6, 1, [&](SceneDescription& s) { s.implicit.krylov = krylov; });
+  const StepOutcome& cg = runs["cg"].steps[0];
+  ASSERT_TRUE(runs["gmres"].steps[0].converged) << runs["gmres"].steps[0].failure;
+  ASSERT_TRUE(cg.converged) << cg.failure;
+  std::printf("CG: %d Newton iterations, %d Krylov iterations, %d fallbacks to GMRES\n", cg.newton_iterations,
+              cg.linear_iterations, cg.krylov_fallbacks);
+  EXPECT_TRUE(cg.conjugate_gradients);
+  EXPECT_GE(cg.krylov_fallbacks, 1);
+  EXPECT_LT(cg.residual_ratio, 1e-8);
+  const double difference = max_difference(runs["gmres"].x, runs["cg"].x);
+  std::printf("max |x_cg - x_gmres| = %.2e m\n", difference);
+  EXPECT_LT(difference, 1e-7);
 }

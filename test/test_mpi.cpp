@@ -323,9 +323,10 @@ SolveCounts implicit_steps(SimulationState& state, int steps) {
   return counts;
 }
 
-// Several ranks against one: the same Newton iterations, GMRES iterations within one
-// per solve (reductions sum in another order), particles within 1e-10.
-void expect_same_implicit_run(const SceneDescription& scene, int steps, const char* what) {
+// Several ranks against one: the same Newton iterations, Krylov iterations within one
+// per solve (reductions sum in another order), particles within `tolerance` (relative).
+void expect_same_implicit_run(const SceneDescription& scene, int steps, const char* what,
+                              double tolerance = 1e-10) {
   SimulationState spread(scene, false, MPI_COMM_WORLD);
   const SolveCounts spread_counts = implicit_steps(spread, steps);
   const Particles all = spread.particles_in_input_order();
@@ -349,9 +350,9 @@ void expect_same_implicit_run(const SceneDescription& scene, int steps, const ch
   std::printf("%s, %d ranks, %d steps, %d particles: Newton %lld, GMRES %lld (%d steps with other GMRES counts); "
               "max relative difference x %.3e, v %.3e, F %.3e\n",
               what, world_size(), steps, all.count, newton, gmres, gmres_differences, d.x, d.v, d.F);
-  EXPECT_LE(d.x, 1e-10) << what;
-  EXPECT_LE(d.v, 1e-10) << what;
-  EXPECT_LE(d.F, 1e-10) << what;
+  EXPECT_LE(d.x, tolerance) << what;
+  EXPECT_LE(d.v, tolerance) << what;
+  EXPECT_LE(d.F, tolerance) << what;
 }
 
 TEST(Mpi, ImplicitTrajectoryMatchesOneRank) {
@@ -387,9 +388,18 @@ TEST(Mpi, ImplicitStiffStepMatchesOneRank) {
 TEST(Mpi, ImplicitWithTheAssembledTangentMatchesOneRank) {
   SceneDescription scene = implicit_bar_scene();
   scene.implicit.jacobian_product = "assembled";
-  expect_same_implicit_run(scene, 2, "assembled product, block_jacobi");
+  // GMRES reproduces one rank to round-off. CG's iterates depend more on the order of
+  // the reductions: a solve that stops one iteration apart moves the state by up to
+  // its forcing tolerance (measured on 4 ranks: x 2.0e-10, v 8.9e-9, F 5.6e-8).
+  scene.implicit.krylov = "gmres";
+  expect_same_implicit_run(scene, 2, "assembled product, block_jacobi, GMRES");
   scene.implicit.preconditioner = "jacobi";
-  expect_same_implicit_run(scene, 2, "assembled product, Ifpack2 Jacobi");
+  expect_same_implicit_run(scene, 2, "assembled product, Ifpack2 Jacobi, GMRES");
+  scene.implicit.krylov = "cg";
+  scene.implicit.preconditioner = "block_jacobi";
+  expect_same_implicit_run(scene, 2, "assembled product, block_jacobi, CG", 1e-6);
+  scene.implicit.preconditioner = "jacobi";
+  expect_same_implicit_run(scene, 2, "assembled product, Ifpack2 Jacobi, CG", 1e-6);
 }
 
 TEST(Mpi, ImplicitWithSmoothedAggregationConvergesOnSeveralRanks) {

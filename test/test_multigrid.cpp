@@ -366,6 +366,9 @@ TEST(Multigrid, IterationsStayLowOnStiffProblem) {
     scene.boundary_conditions[0].point = {0.4, 1.0, 1.0};
     scene.implicit.preconditioner = kind;
     scene.implicit.gmres_max_iters = 2000;
+    // GMRES for all three, so that only the preconditioner differs (block Jacobi with
+    // CG, `krylov: auto`'s choice for it, averages 88.2 here).
+    scene.implicit.krylov = "gmres";
     // The counts below were measured at this tolerance (the default until 1e-4 took
     // the tight last Newton solve away: block Jacobi then averages 88.8).
     scene.implicit.rtol = 1e-6;

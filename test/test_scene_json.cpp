@@ -639,7 +639,8 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
                        {"ilu_level", 1},
                        {"max_newton", 12},
                        {"acceleration", "carried"},
-                       {"jacobian_product", "matrix_free"}};
+                       {"jacobian_product", "matrix_free"},
+                       {"krylov", "cg"}};
   scene["output"] = {{"write_xdmf", false}, {"png_size", 512}};
   const SceneDescription parsed = parse_scene_json(scene.dump());
   EXPECT_EQ(parsed.integrator, Integrator::Implicit);
@@ -652,6 +653,8 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   EXPECT_EQ(parsed.implicit.max_newton, 12);
   EXPECT_EQ(parsed.implicit.acceleration, "carried");
   EXPECT_EQ(parsed.implicit.jacobian_product, "matrix_free");
+  EXPECT_EQ(parsed.implicit.krylov, "cg");
+  EXPECT_EQ(parse_scene_json(jelly_drop().dump()).implicit.krylov, "auto");
   EXPECT_FALSE(parsed.output.write_xdmf);
   EXPECT_EQ(parsed.output.png_size, 512);
 
@@ -684,6 +687,9 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   json product = scene; // the assembled product is the exact tangent, not FD
   product["implicit"]["jacobian_product"] = "assembled";
   EXPECT_EQ(error_of(product).key, "implicit.jacobian_product");
+  json krylov = scene;
+  krylov["implicit"]["krylov"] = "bicgstab";
+  EXPECT_EQ(error_of(krylov).key, "implicit.krylov");
   json integrator = scene;
   integrator["integrator"] = "semi_implicit";
   EXPECT_EQ(error_of(integrator).key, "integrator");
