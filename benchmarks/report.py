@@ -166,7 +166,7 @@ if stiff:
     md.append("\n## Stiffness sweep (stiff_impulse geometry, dt = 1e-3 s)\n\n")
     body = [[fmt(r["E"]), r["method"], r["status"], fmt(r["mwrmsd_ref"]), fmt(r["wall_seconds"]), r["steps"],
              r["newton"], r["gmres"], r["rejected"]] for r in stiff]
-    md.append(table(["E [Pa]", "method", "status", "mwRMSD vs ref", "wall s", "steps", "Newton", "GMRES",
+    md.append(table(["E [Pa]", "method", "status", "mwRMSD vs ref", "wall s", "steps", "Newton", "Krylov",
                      "rejected"], body))
     refs = {r["E"]: r for r in rows("stiffness", "runs.csv") if r["method"] == "reference"}
     md.append("\nReference runs (explicit, dt): " + "; ".join(
@@ -211,15 +211,16 @@ def iteration_table(runs, key, label):
 mg_k = rows("multigrid", "k", "runs.csv")
 mg_E = rows("multigrid", "E", "runs.csv")
 if mg_k or mg_E:
-    md.append("\n## Multigrid: GMRES iterations per Newton iteration\n\n")
-    md.append("Cell: mean GMRES per Newton (mean Newton per step, wall time). stiff_impulse, one frame "
-              "(0.04 s), 1 particle per cell per axis.\n\n")
+    md.append("\n## Multigrid: Krylov iterations per Newton iteration\n\n")
+    md.append("Cell: mean Krylov iterations per Newton (mean Newton per step, wall time); the Krylov method "
+              "is `krylov: auto`'s: CG with block Jacobi, GMRES with amg and gmg (their V-cycles are not "
+              "symmetric as configured). stiff_impulse, one frame (0.04 s), 1 particle per cell per axis.\n\n")
 def iteration_section(runs, key, label, intro, name, title, xlabel):
     if not runs:
         return
     text, methods = iteration_table(runs, key, label)
     md.append(intro + text)
-    png = plot(name, title, xlabel, "GMRES / Newton",
+    png = plot(name, title, xlabel, "Krylov iterations / Newton",
                [(short(m), [(num(r[key]), per_newton(r)) for r in runs
                             if r["method"] == m and r["status"] == "ok" and per_newton(r)]) for m in methods])
     if png:
@@ -227,9 +228,9 @@ def iteration_section(runs, key, label, intro, name, title, xlabel):
 
 
 iteration_section(mg_k, "k", "k (dt = k 1e-4 s)", "Against the step, E = 2e6:\n\n", "multigrid_k",
-                  "GMRES per Newton vs k (stiff_impulse)", "k")
+                  "Krylov iterations per Newton vs k (stiff_impulse)", "k")
 iteration_section(mg_E, "E", "E [Pa] (k = 10)", "\nAgainst the stiffness, dt = 1e-3 s:\n\n", "multigrid_E",
-                  "GMRES per Newton vs E at dt = 1e-3 s (stiff_impulse)", "E [Pa]")
+                  "Krylov iterations per Newton vs E at dt = 1e-3 s (stiff_impulse)", "E [Pa]")
 phase_names = ["t_linear_solve", "t_jacobian_products", "t_preconditioner_apply", "t_preconditioner_setup",
                "t_tangent_assembly", "t_krylov_overhead", "t_residual", "t_p2g", "t_dof_setup", "t_g2p"]
 if mg_k and "t_linear_solve" in mg_k[0]:
@@ -256,24 +257,46 @@ if e8:
     if ref:
         md.append(f"\nReference: explicit at dt = {fmt(ref['dt'])} s, {fmt(ref['wall_seconds'])} s wall.\n")
 
+def explicit_k1(runs):
+    return next((r for r in runs if r["method"] == "explicit" and num(r["k"]) == 1 and r["status"] == "ok"), None)
+
+
 density_rows = []
 pareto_series = []
+fine_rows = []  # explicit's own convergence against the fine reference
+fine_series = []  # the timed runs' wall time against their error vs the fine reference
 for ppc in ("1", "2", "3", "4"):
     runs = rows("multigrid", f"density_{ppc}", "runs.csv")
     if not runs:
         continue
-    explicit = next((r for r in runs if r["method"] == "explicit" and num(r["k"]) == 1 and r["status"] == "ok"),
-                    None)
+    explicit = explicit_k1(runs)
+    # The same runs' errors against the reference at 1/16 of the base step.
+    fine_runs = rows("multigrid", f"density_fine_{ppc}", "runs.csv")
+    fine = {(r["method"], num(r["k"])): r for r in fine_runs if r["status"] == "ok"}
+    fine_explicit = explicit_k1(fine_runs)
     for r in runs:
         if r["method"] == "reference" or r["status"] != "ok":
             continue
         err_ratio = num(r["mwrmsd_ref"]) / num(explicit["mwrmsd_ref"]) if explicit and num(r["mwrmsd_ref"]) else None
         time_ratio = num(r["wall_seconds"]) / num(explicit["wall_seconds"]) if explicit else None
+        f = fine.get((r["method"], num(r["k"])))
+        fine_error = num(f["mwrmsd_ref"]) if f else None
+        fine_ratio = fine_error / num(fine_explicit["mwrmsd_ref"]) if fine_error and fine_explicit else None
         newton = num(r["newton"])
         density_rows.append([ppc, r["particles"], fmt(r.get("unknowns", "")), r["method"], fmt(r["k"]),
                              fmt(r["wall_seconds"]), (r.get("wall_runs") or "").replace(";", ", "),
-                             fmt(r["mwrmsd_ref"]), fmt(err_ratio), fmt(time_ratio), r["newton"],
-                             fmt(num(r["gmres"]) / newton) if newton else ""])
+                             fmt(r["mwrmsd_ref"]), fmt(err_ratio), fmt(fine_error), fmt(fine_ratio),
+                             fmt(time_ratio), r["newton"], fmt(num(r["gmres"]) / newton) if newton else ""])
+    for m in dict.fromkeys(r["method"] for r in runs if r["method"] != "reference"):
+        fine_series.append((f"{m}, {ppc}/axis", [
+            (num(r["wall_seconds"]), num(fine[(m, num(r["k"]))]["mwrmsd_ref"])) for r in runs
+            if r["method"] == m and r["status"] == "ok" and (m, num(r["k"])) in fine]))
+    for r in fine_runs:
+        if r["method"] == "explicit" and num(r["k"]) < 1 and r["status"] == "ok":
+            fine_rows.append([ppc, fmt(r["k"]), fmt(r["dt"]), fmt(r["mwrmsd_ref"]), fmt(r["comd_ref"])])
+    if fine_explicit:
+        fine_rows.append([ppc, "1", fmt(fine_explicit["dt"]), fmt(fine_explicit["mwrmsd_ref"]),
+                          fmt(fine_explicit["comd_ref"])])
     for m in dict.fromkeys(r["method"] for r in runs if r["method"] != "reference"):
         pareto_series.append((f"{m}, {ppc}/axis", [(num(r["wall_seconds"]), num(r["mwrmsd_ref"])) for r in runs
                                                     if r["method"] == m and r["status"] == "ok"
@@ -282,10 +305,24 @@ if density_rows:
     md.append("\n## Time to error at realistic densities (stiff_impulse, 2 frames = 0.08 s; `density`)\n\n")
     md.append("Error ratio and time ratio are against explicit at k = 1 at the same density; the target is an "
               "implicit k >= 20 with error ratio <= 1.5 and time ratio <= 1/3. Wall time: the median of the "
-              "runs listed; unknowns: mean free DOFs per step.\n\n")
+              "runs listed; unknowns: mean free DOFs per step. `ref`: the explicit reference at 5e-5 s (the "
+              "stability protocol's); `fine ref`: the same runs' errors against an explicit reference at "
+              "6.25e-6 s (`density_fine_*`, one run each). Krylov: CG with block Jacobi (`krylov: auto`), "
+              "GMRES with gmg.\n\n")
     md.append(table(["particles/cell/axis", "particles", "unknowns", "method", "k", "wall s", "runs s",
-                     "mwRMSD vs ref", "error / explicit", "time / explicit", "Newton", "GMRES / Newton"],
+                     "mwRMSD vs ref", "error / explicit", "mwRMSD vs fine ref", "error / explicit (fine ref)",
+                     "time / explicit", "Newton", "Krylov / Newton"],
                     density_rows))
+    if fine_rows:
+        md.append("\nExplicit against the reference at 6.25e-6 s: its error does not fall in proportion to its "
+                  "step, because each step's particle-grid transfers dissipate (more steps, more dissipation), "
+                  "so a reference at a smaller step is not closer to a limit (benchmarks/README.md).\n\n")
+        md.append(table(["particles/cell/axis", "k", "dt", "mwRMSD vs fine ref", "COM drift vs fine ref"],
+                        fine_rows))
+        png = plot("pareto_density_fine", "stiff_impulse: error vs the reference at 6.25e-6 s against wall time",
+                   "wall time [s]", "mwRMSD / grid_lim vs fine reference", fine_series)
+        if png:
+            md.append(f"\n![error vs the fine reference, per density]({png})\n")
     png = plot("pareto_density", "stiff_impulse: error vs wall time at 1 to 4 particles per cell per axis",
                "wall time [s]", "mwRMSD / grid_lim vs reference", pareto_series)
     if png:

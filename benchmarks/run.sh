@@ -79,11 +79,11 @@ multigrid() {
   local pcs=(--method implicit:preconditioner=block_jacobi --method implicit:preconditioner=amg
     --method implicit:preconditioner=gmg --method "$both")
   quick && ks="1,20" && E="1e4,1e7"
-  log "multigrid: GMRES per Newton against k on stiff_impulse"
+  log "multigrid: Krylov iterations per Newton against k on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/k" --ks "$ks" --timeout "$mg_timeout" \
     "${pcs[@]}" "${frames[@]}" "${K[@]}"
   # amg is left out here: its set-up (1-2 s per step on this scene) times out at small k.
-  log "multigrid: GMRES per Newton against E at k = 10 on stiff_impulse"
+  log "multigrid: Krylov iterations per Newton against E at k = 10 on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E" --ks 10 --E "$E" --timeout "$mg_timeout" \
     --method implicit:preconditioner=block_jacobi --method implicit:preconditioner=gmg --method "$both" \
     "${frames[@]}" "${K[@]}"
@@ -102,6 +102,20 @@ density() {
     log "density: explicit against implicit at $ppc particles per cell per axis"
     "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_$ppc" \
       --explicit-ks "$explicit_ks" --implicit-ks "$implicit_ks" --timeout "$timeout" --repeats "$repeats" \
+      --method explicit --method implicit:preconditioner=gmg --method implicit:preconditioner=block_jacobi \
+      --frames 2 "${K[@]}"
+  done
+  # The same runs' errors (one run each: errors only) against an explicit reference at
+  # 1/16 of the base step instead of 1/2: the transfers' dissipation grows with the
+  # number of steps, so the error against the reference depends on the reference's
+  # step (benchmarks/README.md). At 1 and 2 per axis, explicit at 1/8 to 1/2 of the
+  # base step too, to show it.
+  for ppc in "${densities[@]}"; do
+    local fine_explicit_ks="$explicit_ks"
+    [ "$ppc" -le 2 ] && fine_explicit_ks="0.125,0.25,0.5,$explicit_ks"
+    log "density: errors against a reference at 1/16 of the base step, $ppc particles per cell per axis"
+    "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_fine_$ppc" \
+      --reference-dt 6.25e-6 --explicit-ks "$fine_explicit_ks" --implicit-ks "$implicit_ks" --timeout "$timeout" \
       --method explicit --method implicit:preconditioner=gmg --method implicit:preconditioner=block_jacobi \
       --frames 2 "${K[@]}"
   done
