@@ -1,4 +1,5 @@
 #include "benchmarks/bench_common.hpp"
+#include "core/heap_tuning.hpp"
 #include "core/summary_writer.hpp"
 #include "core/thread_placement.hpp"
 #include "solvers/simulation_state.hpp"
@@ -283,6 +284,7 @@ void Flags::fail(const std::string& problem) const {
 int tool_main(int argc, char** argv, const std::vector<std::string>& known, const std::string& usage,
               const std::function<int(const Flags&)>& body) {
   apply_default_thread_placement(argv);
+  keep_freed_heap_memory();
   Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
   const Flags flags(argc, argv, known, usage);
   try {

@@ -95,8 +95,10 @@ density() {
   # are medians of $REPEATS runs (finished runs only).
   # Explicit diverges beyond k = 1 here (stability sweep). The timeout must let
   # explicit k = 1 finish at 126k particles.
-  local densities=(1 2 3 4) explicit_ks="1,20" implicit_ks="20,50,100,200" timeout="${DENSITY_TIMEOUT:-300}"
-  local repeats="$REPEATS"
+  # DENSITIES="3 4" reruns some densities only; DENSITY_FINE=0 skips the fine-reference
+  # runs (errors only: a change that leaves the solutions alone keeps them current).
+  local densities=(${DENSITIES:-1 2 3 4}) explicit_ks="1,20" implicit_ks="20,50,100,200"
+  local timeout="${DENSITY_TIMEOUT:-300}" repeats="$REPEATS"
   quick && densities=(1) && implicit_ks="20" && repeats=1
   for ppc in "${densities[@]}"; do
     log "density: explicit against implicit at $ppc particles per cell per axis"
@@ -110,6 +112,7 @@ density() {
   # number of steps, so the error against the reference depends on the reference's
   # step (benchmarks/README.md). At 1 and 2 per axis, explicit at 1/8 to 1/2 of the
   # base step too, to show it.
+  [ "${DENSITY_FINE:-1}" == 0 ] && return
   for ppc in "${densities[@]}"; do
     local fine_explicit_ks="$explicit_ks"
     [ "$ppc" -le 2 ] && fine_explicit_ks="0.125,0.25,0.5,$explicit_ks"

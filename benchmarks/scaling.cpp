@@ -21,6 +21,7 @@
 // --resort-breaks sets when a step sorts them again (0: never; the scene's default
 // otherwise). The bins' order breaks per particle at the last step go to stderr.
 #include "benchmarks/bench_common.hpp"
+#include "core/heap_tuning.hpp"
 #include "core/thread_placement.hpp"
 #include "solvers/integrator_factory.hpp"
 #include "solvers/newmark_problem.hpp"
@@ -149,6 +150,7 @@ double time_kernel(SimulationState& state, const std::string& kernel, int applic
 
 int main(int argc, char** argv) {
   ipg::apply_default_thread_placement(argv);
+  ipg::keep_freed_heap_memory();
   Tpetra::ScopeGuard tpetra(&argc, &argv);
   std::vector<char*> rest = {argv[0]};
   int positional = 0;

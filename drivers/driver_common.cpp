@@ -1,5 +1,6 @@
 #include "drivers/driver_common.hpp"
 #include "core/gaussian_ply.hpp"
+#include "core/heap_tuning.hpp"
 #include "core/thread_placement.hpp"
 #include "drivers/scenes.hpp"
 #include <Tpetra_Core.hpp>
@@ -196,6 +197,7 @@ int run_driver(SceneDescription scene, const DriverArguments& args) {
 
 int run_scene_driver(int argc, char** argv, const std::string& name) {
   apply_default_thread_placement(argv);
+  keep_freed_heap_memory();
   Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
   const DriverArguments args = parse_driver_arguments(argc, argv, false, "out/" + name);
   SceneDescription scene;

@@ -1,4 +1,5 @@
 // The generic runner: ipg-sim SCENE.json --out DIR (PhysGaussian-style scene files).
+#include "core/heap_tuning.hpp"
 #include "core/scene_json.hpp"
 #include "core/thread_placement.hpp"
 #include "drivers/driver_common.hpp"
@@ -7,6 +8,7 @@
 
 int main(int argc, char** argv) {
   ipg::apply_default_thread_placement(argv);
+  ipg::keep_freed_heap_memory();
   Tpetra::ScopeGuard tpetra(&argc, &argv); // MPI and Kokkos
   const ipg::DriverArguments args = ipg::parse_driver_arguments(argc, argv, true, "out/ipg-sim");
   ipg::SceneDescription scene;

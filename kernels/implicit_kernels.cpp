@@ -869,6 +869,38 @@ void apply_block_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector&
       });
 }
 
+void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPattern& pattern,
+                                         const DeviceView<const double*>& values) {
+  if (pattern.layout != MatrixLayout::FreeDofs)
+    throw std::invalid_argument("block_diagonal_inverse_from_tangent: needs the free-DOF layout");
+  auto block = ig.block_inverse;
+  auto dof = ig.dof;
+  auto free_nodes = ig.free_nodes;
+  auto rows = pattern.row_offsets;
+  auto offsets = pattern.neighbour_offset;
+  const int r = pattern.reach, width = 2 * r + 1;
+  const int centre = (r * width + r) * width + r;
+  Kokkos::parallel_for(
+      "ipg::block_diagonal_from_tangent", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
+      KOKKOS_LAMBDA(const int fi) {
+        const int node = free_nodes(fi);
+        // The node's own columns start at its centre slot, one per free component.
+        int position[3], rank = 0;
+        for (int a = 0; a < 3; ++a)
+          position[a] = dof(node, a) < 0 ? -1 : rank++;
+        Mat3 b;
+        for (int a = 0; a < 3; ++a)
+          for (int cc = 0; cc < 3; ++cc) {
+            if (position[a] < 0 || position[cc] < 0) { // fixed components decouple
+              b(a, cc) = a == cc ? 1.0 : 0.0;
+              continue;
+            }
+            b(a, cc) = values(rows(dof(node, a)) + offsets(fi, centre) + position[cc]);
+          }
+        store_mat3(block, node, inverse(b));
+      });
+}
+
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
                                      MatrixLayout layout) {
   TangentPattern pattern;
@@ -931,7 +963,8 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
                       const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                       const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
                       const NewmarkParameters& nm, const TangentPattern& pattern,
-                      const DeviceView<double*>& values, const DeviceView<const int*>* mass_node_list) {
+                      const DeviceView<double*>& values, const DeviceView<const int*>* mass_node_list,
+                      bool projected_tangent) {
   Kokkos::deep_copy(values, 0.0);
   auto x = particles.x;
   auto f_n = particles.F;
@@ -1033,9 +1066,16 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
         // per base (8 to 64 at 2 to 4 particles per cell per axis).
         constexpr int kBases = (Grid::kBlock + 1) * (Grid::kBlock + 1) * (Grid::kBlock + 1);
         constexpr int kLanes = 32; // the 27 column nodes, padded for vector loads
+        // With a symmetric tangent (hyperelastic, or projected) the node blocks are
+        // symmetric, block(nj, cc; ni, a) = block(ni, a; nj, cc): row node ni sums only
+        // the column nodes from its own group of kGroup lanes (one vector) on, and the
+        // others are read transposed. That skips 31 % of the multiply-adds.
+        constexpr int kGroup = 8;
+        constexpr int kChunk = 4; // particles per pass over the local matrix
         DeviceView<int*> by_base("implicit.assembly_by_base", bins->order.extent(0));
         auto order = bins->order;
-        for (std::size_t m = 0; m < materials.size(); ++m)
+        for (std::size_t m = 0; m < materials.size(); ++m) {
+          const bool symmetric = projected_tangent || materials[m].plasticity == Plasticity::None;
           for (int colour = 0; colour < 8; ++colour) {
             const BlockColour colour_blocks(*bins, static_cast<int>(m), colour);
             for_each_tile(
@@ -1065,51 +1105,80 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
                   // local[3 ni + a][cc][nj]: column nodes fastest, so that a particle's
                   // contribution to one row is three vector updates per g component.
                   double local[3 * S3][3][kLanes];
-                  // Adds particle p's node blocks to local (the base's first particle
-                  // sets them: no pass to zero the matrix).
-                  auto add_particle = [&](int p, auto first_of_base) {
+                  // Adds the node blocks of the kCount particles from by_base(q0) on to
+                  // local (the base's first ones set them: no pass to zero the matrix).
+                  // The local matrix (62 kB) does not fit in L1, and one particle's
+                  // update is 3 multiply-adds per value loaded and stored: several
+                  // particles per pass make each load and store carry 3 kCount.
+                  auto add_particles = [&](int q0, auto count_tag, auto first_of_base) {
+                    constexpr int kCount = decltype(count_tag)::value;
                     constexpr bool kSet = decltype(first_of_base)::value;
-                    const Stencil<Shape> st(row3(x, p), grid.inv_h);
-                    Vec3 g[S3];
-                    deformed_gradients(st, p, g);
-                    double g_by_component[3][kLanes];
-                    for (int d = 0; d < 3; ++d)
-                      for (int nj = 0; nj < kLanes; ++nj)
-                        g_by_component[d][nj] = nj < S3 ? g[nj][d] : 0.0;
-                    for (int ni = 0; ni < S3; ++ni) {
-                      double t[3][9];
-                      row_factor(p, g[ni], t);
-                      for (int a = 0; a < 3; ++a)
-                        for (int cc = 0; cc < 3; ++cc) {
-                          double* out = local[3 * ni + a][cc];
-                          for (int d = 0; d < 3; ++d) {
-                            const double factor = t[a][3 * cc + d];
-                            if constexpr (kSet) {
-                              if (d == 0) {
-                                for (int nj = 0; nj < kLanes; ++nj)
-                                  out[nj] = factor * g_by_component[d][nj];
-                                continue;
-                              }
-                            }
-                            for (int nj = 0; nj < kLanes; ++nj)
-                              out[nj] += factor * g_by_component[d][nj];
-                          }
-                        }
+                    int particle[kCount];
+                    Vec3 g[kCount][S3];
+                    double g_by_component[kCount][3][kLanes];
+                    for (int q = 0; q < kCount; ++q) {
+                      particle[q] = by_base(q0 + q);
+                      deformed_gradients(Stencil<Shape>(row3(x, particle[q]), grid.inv_h), particle[q], g[q]);
+                      for (int d = 0; d < 3; ++d)
+                        for (int nj = 0; nj < kLanes; ++nj)
+                          g_by_component[q][d][nj] = nj < S3 ? g[q][nj][d] : 0.0;
                     }
+                    // Row nodes [ni_begin, ni_end), column lanes from kFirst on (a
+                    // constant, so that the lane loops stay whole vectors).
+                    auto add_rows = [&](auto first_lane, int ni_begin, int ni_end) {
+                      constexpr int kFirst = decltype(first_lane)::value;
+                      for (int ni = ni_begin; ni < ni_end; ++ni) {
+                        double t[kCount][3][9];
+                        for (int q = 0; q < kCount; ++q)
+                          row_factor(particle[q], g[q][ni], t[q]);
+                        for (int a = 0; a < 3; ++a)
+                          for (int cc = 0; cc < 3; ++cc) {
+                            double* out = local[3 * ni + a][cc];
+                            for (int nj = kFirst; nj < kLanes; ++nj) {
+                              double sum = kSet ? 0.0 : out[nj];
+                              for (int q = 0; q < kCount; ++q)
+                                for (int d = 0; d < 3; ++d)
+                                  sum += t[q][a][3 * cc + d] * g_by_component[q][d][nj];
+                              out[nj] = sum;
+                            }
+                          }
+                      }
+                    };
+                    if (!symmetric) {
+                      add_rows(std::integral_constant<int, 0>{}, 0, S3);
+                      return;
+                    }
+                    add_rows(std::integral_constant<int, 0>{}, 0, kGroup);
+                    add_rows(std::integral_constant<int, kGroup>{}, kGroup, 2 * kGroup);
+                    add_rows(std::integral_constant<int, 2 * kGroup>{}, 2 * kGroup, 3 * kGroup);
+                    add_rows(std::integral_constant<int, 3 * kGroup>{}, 3 * kGroup, S3);
+                  };
+                  auto local_block = [&](int ni, int a, int nj, int cc) {
+                    if (!symmetric || nj >= kGroup * (ni / kGroup)) return local[3 * ni + a][cc][nj];
+                    return local[3 * nj + cc][a][ni];
                   };
                   for (int b = 0; b < kBases; ++b) {
                     const int first = q_begin + start[b], last = q_begin + start[b + 1];
                     if (first == last) continue;
-                    add_particle(by_base(first), std::true_type{});
-                    for (int q = first + 1; q < last; ++q)
-                      add_particle(by_base(q), std::false_type{});
+                    int q = first;
+                    auto add = [&](auto count_tag) {
+                      if (q == first)
+                        add_particles(q, count_tag, std::true_type{});
+                      else
+                        add_particles(q, count_tag, std::false_type{});
+                      q += decltype(count_tag)::value;
+                    };
+                    while (last - q >= kChunk)
+                      add(std::integral_constant<int, kChunk>{});
+                    while (q < last)
+                      add(std::integral_constant<int, 1>{});
                     StencilNodes sn;
                     stencil_nodes(Stencil<Shape>(row3(x, by_base(first)), grid.inv_h), sn);
-                    add_blocks(std::false_type{}, sn,
-                               [&](int ni, int a, int nj, int cc) { return local[3 * ni + a][cc][nj]; });
+                    add_blocks(std::false_type{}, sn, local_block);
                   }
                 });
           }
+        }
         return;
       }
     }

@@ -229,11 +229,20 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
 // p2g_apic): this rank's particles' share of every row, and the mass term on the rows
 // of the free nodes in `mass_nodes` (free-node indices; null: all), so that on
 // several ranks the rows' sums over ranks count each node's mass once.
+// `projected_tangent`: `tangent` is PSD-projected, so symmetric for every material
+// (an elastic material's always is), which halves much of the binned kernel's work.
 void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
                       const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                       const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
                       const NewmarkParameters& newmark, const TangentPattern& pattern,
-                      const DeviceView<double*>& values, const DeviceView<const int*>* mass_nodes = nullptr);
+                      const DeviceView<double*>& values, const DeviceView<const int*>* mass_nodes = nullptr,
+                      bool projected_tangent = false);
+
+// compute_block_diagonal_inverse's result read from an assembled H (free-DOF layout,
+// the mass term on every row, one rank, no oblique slip nodes): one pass over the
+// nodes instead of one over the particles.
+void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPattern& pattern,
+                                         const DeviceView<const double*>& values);
 
 // Free-DOF vector <-> node-block vector (3 per free node, zero on fixed components).
 void free_to_node_blocks(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& blocks);

@@ -509,8 +509,19 @@ bool ImplicitLinearSolver::assembled_product() const {
   return impl_->use_assembled_product;
 }
 
+bool ImplicitLinearSolver::block_diagonal_from_product() const {
+  const Impl& m = *impl_;
+  return m.settings.preconditioner == "block_jacobi" && m.use_assembled_product && !m.exchange.distributed();
+}
+
 void ImplicitLinearSolver::update_preconditioner() {
   Impl& m = *impl_;
+  if (block_diagonal_from_product()) {
+    auto timer = m.timers.scope("preconditioner_setup");
+    m.problem.block_diagonal_from_tangent(m.product_matrix.pattern,
+                                          m.product_matrix.matrix->getLocalMatrixDevice().values);
+    return;
+  }
   if (!m.info.assembled) return;
   {
     auto timer = m.timers.scope("tangent_assembly");

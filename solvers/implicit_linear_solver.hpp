@@ -42,6 +42,10 @@ public:
   // numeric set-up) and, with the assembled product, the product matrix.
   void update_preconditioner();
   void update_product();
+  // Block Jacobi with the assembled product on one rank: update_preconditioner reads
+  // the diagonal blocks from the product matrix (call it after update_product), and
+  // NewmarkProblem::setup_jacobian need not compute them from the particles.
+  bool block_diagonal_from_product() const;
   // Whether the preconditioner built at an earlier step may serve this one
   // (`preconditioner_update: lagged`): an assembled preconditioner on an unchanged
   // layout and step size, younger than kMaxLagSolves Newton solves, whose last Newton

@@ -184,10 +184,11 @@ public:
     // Newton iteration at most (not at all while an earlier step's serves, "lagged");
     // the Jacobian product is always the current one.
     const bool rebuild = context_.settings->preconditioner_update == "newton" || !context_.preconditioner_ready;
+    const bool from_product = context_.linear->block_diagonal_from_product();
     context_.problem->setup_jacobian(context_.linear->exchange().overlap(x_->tpetra()),
-                                     rebuild ? context_.settings->preconditioner : "none");
-    if (rebuild) context_.linear->update_preconditioner();
+                                     rebuild && !from_product ? context_.settings->preconditioner : "none");
     context_.linear->update_product();
+    if (rebuild) context_.linear->update_preconditioner();
     context_.preconditioner_ready = true;
     is_jacobian_ = true;
     return Ok;

@@ -290,7 +290,13 @@ void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<do
                               const DeviceView<const int*>* mass_nodes) const {
   const auto& tangent = projected && !settings_.project_spd ? particles_.projected_tangent : particles_.tangent;
   assemble_hessian(state_.grid, state_.scene.shape_function, state_.particles, state_.materials, bins_, grid_,
-                   tangent, newmark_, pattern, values, mass_nodes);
+                   tangent, newmark_, pattern, values, mass_nodes, projected || settings_.project_spd);
+  Kokkos::fence();
+}
+
+void NewmarkProblem::block_diagonal_from_tangent(const TangentPattern& pattern,
+                                                 const DeviceView<const double*>& values) {
+  block_diagonal_inverse_from_tangent(grid_, pattern, values);
   Kokkos::fence();
 }
 

@@ -49,6 +49,9 @@ public:
   // `mass_nodes`: the free nodes whose rows get the mass term (see assemble_hessian).
   void assemble(const TangentPattern& pattern, const DeviceView<double*>& values, bool projected = true,
                 const DeviceView<const int*>* mass_nodes = nullptr) const;
+  // The block-Jacobi inverse read from an assembled exact H (free-DOF layout, one
+  // rank, no oblique slip nodes) instead of setup_jacobian's particle pass.
+  void block_diagonal_from_tangent(const TangentPattern& pattern, const DeviceView<const double*>& values);
   // Free-DOF vectors <-> the node-block layout (3 per free node) multigrid works in.
   void to_node_blocks(const ConstFreeVector& x, const FreeVector& blocks) const;
   void from_node_blocks(const ConstFreeVector& blocks, const FreeVector& x) const;

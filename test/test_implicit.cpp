@@ -665,20 +665,39 @@ std::pair<double, double> assembled_against_matrix_free(SceneDescription scene, 
     block_err += (y_back(r) - y(r)) * (y_back(r) - y(r));
   std::printf("node blocks vs matrix-free: relative error %.3e\n", std::sqrt(block_err / ref));
   EXPECT_LT(std::sqrt(block_err / ref), 1e-12);
+  // Block Jacobi read from the assembled matrix (the exact tangent's: the same
+  // tangents the particle pass uses) is the particle pass' one.
+  problem.setup_jacobian(x, "block_jacobi");
+  FreeVector from_particles("from_particles", n), from_matrix("from_matrix", n);
+  problem.apply_diagonal_preconditioner("block_jacobi", p, from_particles);
+  DeviceView<double*> exact_values("exact_values", pattern.nonzeros);
+  problem.assemble(pattern, exact_values, false);
+  problem.block_diagonal_from_tangent(pattern, exact_values);
+  problem.apply_diagonal_preconditioner("block_jacobi", p, from_matrix);
+  double diagonal_err = 0, diagonal_ref = 0;
+  for (int r = 0; r < n; ++r) {
+    diagonal_err += (from_matrix(r) - from_particles(r)) * (from_matrix(r) - from_particles(r));
+    diagonal_ref += from_particles(r) * from_particles(r);
+  }
+  std::printf("block Jacobi from the matrix vs from the particles: relative error %.3e\n",
+              std::sqrt(diagonal_err / diagonal_ref));
+  EXPECT_GT(diagonal_ref, 0.0);
+  EXPECT_LT(std::sqrt(diagonal_err / diagonal_ref), 1e-12);
   return {std::sqrt(err / ref), asym};
 }
 } // namespace
 
 TEST(Implicit, AssembledTangentMatchesMatrixFreeProduct) {
-  for (ShapeFunction shape : {ShapeFunction::QuadraticBSpline, ShapeFunction::CubicBSpline}) {
-    SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
-    scene.shape_function = shape;
-    scene.gravity = {0, 0, -9.8};
-    scene.shapes[0].half_size = {0.12, 0.12, 0.12};
-    const auto [error, asymmetry] = assembled_against_matrix_free(scene, true);
-    EXPECT_LT(error, 1e-12);
-    EXPECT_LT(asymmetry, 1e-10); // H of a hyperelastic material is symmetric
-  }
+  for (ShapeFunction shape : {ShapeFunction::QuadraticBSpline, ShapeFunction::CubicBSpline})
+    for (bool projected : {true, false}) {
+      SceneDescription scene = test_support::cube_scene(1e5, 2e-3);
+      scene.shape_function = shape;
+      scene.gravity = {0, 0, -9.8};
+      scene.shapes[0].half_size = {0.12, 0.12, 0.12};
+      const auto [error, asymmetry] = assembled_against_matrix_free(scene, projected);
+      EXPECT_LT(error, 1e-12);
+      EXPECT_LT(asymmetry, 1e-10); // H of a hyperelastic material is symmetric
+    }
 }
 
 // A plastic return map's tangent need not be symmetric: the assembly (summed per
@@ -690,6 +709,10 @@ TEST(Implicit, AssembledNonSymmetricTangentMatchesMatrixFreeProduct) {
   const auto [error, asymmetry] = assembled_against_matrix_free(scene, false);
   EXPECT_LT(error, 1e-12);
   EXPECT_GT(asymmetry, 1e-5); // the test sees a non-symmetric tangent (round-off: 1e-19)
+  // Its SPD projection is symmetric again (the assembly sums half the blocks then).
+  const auto [projected_error, projected_asymmetry] = assembled_against_matrix_free(scene, true);
+  EXPECT_LT(projected_error, 1e-12);
+  EXPECT_LT(projected_asymmetry, 1e-10);
 }
 
 // A raw ParameterList file reaches Belos: capping GMRES at one iteration per solve

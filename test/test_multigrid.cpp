@@ -325,14 +325,18 @@ TEST(NodeBlockTangent, MatchesFreeLayoutAndAnnihilatesRigidModes) {
 }
 
 // The assembled product and the matrix-free one are the same operator: the same
-// step converges to the same state with the same Newton iterations.
+// step converges to the same state with the same Newton iterations (and, block
+// Jacobi read from the assembled matrix or summed over the particles, the same
+// preconditioner: the same Krylov iterations).
 TEST(AssembledProduct, SameStepAsMatrixFree) {
   std::vector<double> positions[2];
   int newton[2] = {0, 0};
+  long krylov[2] = {0, 0};
   const char* modes[2] = {"matrix_free", "assembled"};
   for (int m = 0; m < 2; ++m) {
     SceneDescription scene = stiff_bar(1e6, 5e-3);
     scene.implicit.jacobian_product = modes[m];
+    scene.implicit.preconditioner = "block_jacobi";
     scene.implicit.rtol = 1e-10;
     SimulationState state(scene);
     auto solver = make_implicit_solver(state);
@@ -340,6 +344,7 @@ TEST(AssembledProduct, SameStepAsMatrixFree) {
       const StepOutcome out = solver->step(n * 5e-3, 5e-3);
       ASSERT_TRUE(out.converged) << modes[m] << ": " << out.failure;
       newton[m] += out.newton_iterations;
+      krylov[m] += out.linear_iterations;
     }
     auto x = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), state.particles.x);
     positions[m].assign(x.data(), x.data() + 3 * state.particles.count);
@@ -347,10 +352,12 @@ TEST(AssembledProduct, SameStepAsMatrixFree) {
   double worst = 0;
   for (std::size_t i = 0; i < positions[0].size(); ++i)
     worst = std::max(worst, std::abs(positions[0][i] - positions[1][i]));
-  std::printf("assembled vs matrix-free product: max position difference %.2e, Newton %d vs %d\n", worst,
-              newton[0], newton[1]);
+  std::printf(
+      "assembled vs matrix-free product: max position difference %.2e, Newton %d vs %d, Krylov %ld vs %ld\n",
+      worst, newton[0], newton[1], krylov[0], krylov[1]);
   EXPECT_LT(worst, 1e-9);
   EXPECT_LE(std::abs(newton[0] - newton[1]), 1);
+  EXPECT_LE(std::abs(krylov[0] - krylov[1]), 2 * std::max(newton[0], newton[1]));
 }
 
 // The point of multigrid: on a stiff problem at a large step (E = 1e7, dt = 1e-2, a
