@@ -230,7 +230,7 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
 // of the free nodes in `mass_nodes` (free-node indices; null: all), so that on
 // several ranks the rows' sums over ranks count each node's mass once.
 // `projected_tangent`: `tangent` is PSD-projected, so symmetric for every material
-// (an elastic material's always is), which halves much of the binned kernel's work.
+// (an elastic material's always is): the binned kernel then sums half the node blocks.
 void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& particles,
                       const std::vector<MaterialRange>& materials, const ParticleBins* bins,
                       const ImplicitGrid& ig, const DeviceView<double* [9][9]>& tangent,
