@@ -9,7 +9,7 @@
 
 namespace ipg {
 
-// Call first in main(): blocks up to 32 MB (glibc's largest mmap threshold) come from
+// Call at the start of main(): blocks up to 32 MB (glibc's largest mmap threshold) come from
 // the heap, and the heap is not trimmed, so freed memory is reused without faults.
 inline void keep_freed_heap_memory() {
   mallopt(M_MMAP_THRESHOLD, 32 * 1024 * 1024);

@@ -878,8 +878,7 @@ void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPa
   auto free_nodes = ig.free_nodes;
   auto rows = pattern.row_offsets;
   auto offsets = pattern.neighbour_offset;
-  const int r = pattern.reach, width = 2 * r + 1;
-  const int centre = (r * width + r) * width + r;
+  const int centre = pattern.centre_slot();
   Kokkos::parallel_for(
       "ipg::block_diagonal_from_tangent", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
       KOKKOS_LAMBDA(const int fi) {
@@ -975,7 +974,7 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   auto offsets = pattern.neighbour_offset;
   const bool blocks = pattern.layout == MatrixLayout::NodeBlocks;
   const int r = pattern.reach, width = 2 * r + 1;
-  const int centre = (r * width + r) * width + r; // the neighbour slot of the row node itself
+  const int centre = pattern.centre_slot();
   const double c = nm.deformation_scale();
   dispatch_shape(shape, [&](auto shape_tag) {
     using Shape = decltype(shape_tag);
@@ -1071,6 +1070,7 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
         // the column nodes from its own group of kGroup lanes (one vector) on, and the
         // others are read transposed. That skips 31 % of the multiply-adds.
         constexpr int kGroup = 8;
+        static_assert(kLanes == 4 * kGroup && S3 > 3 * kGroup, "add_rows' four lane groups");
         constexpr int kChunk = 4; // particles per pass over the local matrix
         DeviceView<int*> by_base("implicit.assembly_by_base", bins->order.extent(0));
         auto order = bins->order;
@@ -1102,8 +1102,8 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
                     const int p = order(q);
                     by_base(cursor[base_of(p)]++) = p;
                   }
-                  // local[3 ni + a][cc][nj]: column nodes fastest, so that a particle's
-                  // contribution to one row is three vector updates per g component.
+                  // local[3 ni + a][cc][nj]: column nodes fastest, so that the update of
+                  // one row is whole-vector multiply-adds over the column nodes.
                   double local[3 * S3][3][kLanes];
                   // Adds the node blocks of the kCount particles from by_base(q0) on to
                   // local (the base's first ones set them: no pass to zero the matrix).

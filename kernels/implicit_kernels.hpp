@@ -218,6 +218,12 @@ struct TangentPattern {
   int reach = 2;
   int rows = 0;
   std::size_t nonzeros = 0;
+  // The neighbour slot of the row node itself (slots run z fastest over the
+  // (2 reach + 1)^3 box).
+  int centre_slot() const {
+    const int width = 2 * reach + 1;
+    return (reach * width + reach) * width + reach;
+  }
 };
 // Node distance over which two nodes share a particle (couple in H).
 inline int tangent_reach(ShapeFunction shape) {
