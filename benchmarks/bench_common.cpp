@@ -72,6 +72,8 @@ void apply_method(SceneDescription& scene, const Method& method) {
       s.merit = value;
     else if (key == "preconditioner_update")
       s.preconditioner_update = value;
+    else if (key == "jacobian_update")
+      s.jacobian_update = value;
     else if (key == "acceleration")
       s.acceleration = value;
     else if (key == "predictor")

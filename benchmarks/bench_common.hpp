@@ -15,7 +15,7 @@ namespace ipg::bench {
 // "implicit:jvp=fd,preconditioner=chebyshev,forcing=constant" (keys: jvp,
 // preconditioner, forcing, linear_tolerance, kinematics, merit, acceleration,
 // jacobian_product, krylov, gmres_restart, gmres_orthogonalization, forcing_initial_tolerance,
-// project_spd, preconditioner_update, parameter_file). The spec is also the method's label.
+// project_spd, preconditioner_update, jacobian_update, parameter_file). The spec is also the method's label.
 struct Method {
   std::string label;
   Integrator integrator = Integrator::Implicit;

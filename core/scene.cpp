@@ -331,6 +331,7 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require(!(implicit.merit == "energy" && implicit.kinematics == "velocity"), "implicit.merit",
           "the energy merit needs kinematics 'newmark' (with velocity kinematics R is not a gradient)");
   require_one_of(implicit.preconditioner_update, {"step", "newton", "lagged"}, "implicit.preconditioner_update");
+  require_one_of(implicit.jacobian_update, {"auto", "newton", "converging"}, "implicit.jacobian_update");
   require(implicit.max_step_halvings >= 0, "implicit.max_step_halvings", "must be >= 0");
   require(implicit.easy_steps_to_grow >= 1, "implicit.easy_steps_to_grow", "must be >= 1");
 }

@@ -147,6 +147,12 @@ struct ImplicitSettings {
   // iterations), at every Newton iteration, or lagged over steps (assembled
   // preconditioners: while the layout and dt stay and GMRES counts do not grow).
   std::string preconditioner_update = "step";
+  // When the Newton matrix (the particles' tangents, the assembled product) is rebuilt
+  // within a step: at every Newton iteration ("newton"), or "converging": an iterate
+  // past the second keeps the previous matrix while the last Newton iteration cut |R|
+  // tenfold or more (a chord step), or "auto": converging where the step has a
+  // potential (no plastic material, no friction, newmark kinematics), else newton.
+  std::string jacobian_update = "auto";
   std::string parameter_file; // optional XML/YAML ParameterList for NOX/Belos/Ifpack2/MueLu
   int max_step_halvings = 8;
   int easy_steps_to_grow = 4;

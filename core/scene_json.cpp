@@ -51,7 +51,7 @@
 //                      preconditioner, ilu_level, jacobian_product,
 //                      forcing, linear_tolerance, forcing_initial_tolerance, atol, rtol,
 //                      max_newton, krylov, gmres_restart, gmres_max_iters, gmres_orthogonalization,
-//                      merit, preconditioner_update, parameter_file, max_step_halvings,
+//                      merit, preconditioner_update, jacobian_update, parameter_file, max_step_halvings,
 //                      easy_steps_to_grow}: the fields of ImplicitSettings
 //   "output"          {write_frames, write_xdmf, write_ply, ply_format (binary |
 //                      big_endian | ascii), render_png, png_size (the side-view
@@ -592,6 +592,7 @@ void read_implicit(const json& value, ImplicitSettings& implicit, const UnknownK
   reader.read("krylov", implicit.krylov);
   reader.read("merit", implicit.merit);
   reader.read("preconditioner_update", implicit.preconditioner_update);
+  reader.read("jacobian_update", implicit.jacobian_update);
   reader.read("parameter_file", implicit.parameter_file);
   reader.read("max_step_halvings", implicit.max_step_halvings);
   reader.read("easy_steps_to_grow", implicit.easy_steps_to_grow);

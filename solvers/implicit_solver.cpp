@@ -29,6 +29,9 @@ namespace {
 // A converged Newton solve whose relative linear residual is below this needs no
 // product to show that its direction descends (NewtonWithDescentFallback).
 constexpr double kDescentResidual = 0.5;
+// Chord steps (jacobian_update, NewmarkGroup::keep_jacobian): an iterate keeps a
+// Newton matrix built past the predictor while each iteration cuts |G| this many-fold.
+constexpr double kJacobianKeepCut = 0.1;
 
 // ---------------------------------------------------------------- NOX vector
 class NoxTpetraVector : public NOX::Abstract::Vector {
@@ -122,6 +125,9 @@ struct SolveContext {
   double min_J = 1;
   std::vector<double> residual_history; // |G| at each Newton iterate
   bool preconditioner_ready = false;    // built this solve, or an earlier one still serves (lagged updates)
+  bool chord_steps = false;             // jacobian_update resolved: a Newton matrix may serve later iterates
+  int jacobian_builds = 0;
+  bool jacobian_past_predictor = false; // the Newton matrix was built at a later iterate than the first
   // The energy merit is used while E can resolve the predicted decrease; near
   // convergence at small dt, E's round-off exceeds it and 1/2 |G|^2 takes over.
   bool energy_resolves_decrease = true;
@@ -180,6 +186,10 @@ public:
   }
   ReturnType computeJacobian() override {
     if (is_jacobian_) return Ok;
+    if (keep_jacobian()) {
+      is_jacobian_ = true;
+      return Ok;
+    }
     // Except with "newton" updates, the preconditioner is built at a solve's first
     // Newton iteration at most (not at all while an earlier step's serves, "lagged");
     // the Jacobian product is always the current one.
@@ -190,9 +200,23 @@ public:
     context_.linear->update_product();
     if (rebuild) context_.linear->update_preconditioner();
     context_.preconditioner_ready = true;
+    context_.jacobian_past_predictor = context_.jacobian_builds > 0;
+    ++context_.jacobian_builds;
     is_jacobian_ = true;
     return Ok;
   }
+  // A chord step (jacobian_update "converging"): the Newton matrix of an earlier iterate serves
+  // this one when the last iteration cut |G| kJacobianKeepCut-fold or more (G was
+  // nearly linear over it; a weaker cut, e.g. at a return map's kink, rebuilds). The
+  // predictor's matrix is always replaced: the first update is the long one, and
+  // keeping it was measured to cost more iterations than it saved (stiff_impulse at
+  // 8 per cell and at k = 100). |G| decides convergence as before.
+  bool keep_jacobian() const {
+    const auto& history = context_.residual_history;
+    return context_.chord_steps && context_.jacobian_past_predictor && history.size() >= 2 &&
+           history.back() <= kJacobianKeepCut * history[history.size() - 2];
+  }
+
   // Gradient of 1/2 |G|^2: H^T G = H G (H symmetric).
   ReturnType computeGradient() override {
     if (is_gradient_) return Ok;
@@ -459,6 +483,10 @@ public:
     context.settings = &settings_;
     context.energy_merit = settings_.merit == "energy" || (settings_.merit == "auto" && has_potential());
     context.preconditioner_ready = linear_->reuse_preconditioner(problem_.time_step());
+    // auto: chord steps where the step has a potential; a plastic return map's kinks
+    // made them cost iterations (sand_collapse at dt = 1e-2: 33 -> 44 Newton).
+    context.chord_steps =
+        settings_.jacobian_update == "converging" || (settings_.jacobian_update == "auto" && has_potential());
     auto group = Teuchos::rcp(new NewmarkGroup(context, x0));
     group->computeF();
     const double initial_norm = group->getNormF();
@@ -494,6 +522,7 @@ public:
     }
     outcome.newton_iterations += newton_iterations;
     outcome.linear_iterations += context.linear_iterations;
+    outcome.jacobian_builds += context.jacobian_builds;
     outcome.unknowns = static_cast<long long>(linear_->map()->getGlobalNumElements());
     outcome.residual_norm = solution->getNormF();
     outcome.residual_ratio = initial_norm > 0 ? outcome.residual_norm / initial_norm : 0.0;

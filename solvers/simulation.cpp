@@ -79,12 +79,12 @@ std::string format_seconds(double s) {
 
 void write_step_csv(const std::string& path, const std::vector<StepRecord>& records) {
   std::string text = "step,time,dt,bmf,newton_iterations,linear_iterations,backtracks,"
-                     "rejected_before,residual_ratio,wall_seconds,unknowns,krylov_fallbacks\n";
+                     "rejected_before,residual_ratio,wall_seconds,unknowns,krylov_fallbacks,jacobian_builds\n";
   char line[256];
   for (const StepRecord& r : records) {
-    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.9e,%.6f,%lld,%d\n", r.step, r.time, r.dt,
+    std::snprintf(line, sizeof line, "%d,%.9g,%.6g,%.6g,%d,%d,%d,%d,%.9e,%.6f,%lld,%d,%d\n", r.step, r.time, r.dt,
                   r.bmf, r.newton_iterations, r.linear_iterations, r.backtracks, r.rejected_before,
-                  r.residual_ratio, r.wall_seconds, r.unknowns, r.krylov_fallbacks);
+                  r.residual_ratio, r.wall_seconds, r.unknowns, r.krylov_fallbacks, r.jacobian_builds);
     text += line;
   }
   write_file_atomically(path, text);
@@ -106,10 +106,13 @@ nlohmann::json summary_json(const SceneDescription& scene, const RunSummary& s) 
   j["phase_seconds"] = s.phase_seconds;
   j["newton_iterations"] = s.total_newton;
   j["linear_iterations"] = s.total_linear;
-  int krylov_fallbacks = 0;
-  for (const StepRecord& r : s.records)
+  int krylov_fallbacks = 0, jacobian_builds = 0;
+  for (const StepRecord& r : s.records) {
     krylov_fallbacks += r.krylov_fallbacks;
+    jacobian_builds += r.jacobian_builds;
+  }
   j["krylov_fallbacks"] = krylov_fallbacks;
+  j["jacobian_builds"] = jacobian_builds;
   if (mean_unknowns(s) > 0) j["mean_unknowns"] = mean_unknowns(s);
   j["diverged"] = s.diverged;
   j["timed_out"] = s.timed_out;
@@ -243,6 +246,7 @@ template <class Record, class Visit> void for_each_record_field(Record& r, const
   visit("wall_seconds", r.wall_seconds);
   visit("unknowns", r.unknowns);
   visit("krylov_fallbacks", r.krylov_fallbacks);
+  visit("jacobian_builds", r.jacobian_builds);
 }
 
 Checkpoint make_checkpoint(const Particles& in_input_order, const TimeIntegrator& integrator,
@@ -571,6 +575,7 @@ RunSummary run_simulation(const SceneDescription& scene, const RunOptions& optio
       record.linear_iterations = outcome.linear_iterations;
       record.unknowns = outcome.unknowns;
       record.krylov_fallbacks = outcome.krylov_fallbacks;
+      record.jacobian_builds = outcome.jacobian_builds;
       record.backtracks = outcome.line_search_backtracks;
       record.rejected_before = control.rejected_since_accept;
       record.residual_ratio = outcome.residual_ratio;

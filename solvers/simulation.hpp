@@ -39,6 +39,7 @@ struct StepRecord {
   double residual_ratio = 0, wall_seconds = 0;
   long long unknowns = 0;   // implicit: free DOFs
   int krylov_fallbacks = 0; // implicit: CG solves that broke down and were re-solved by GMRES
+  int jacobian_builds = 0;  // implicit: Newton matrices built (fewer than Newton iterations when kept)
 };
 
 struct RunSummary {

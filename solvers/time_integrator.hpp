@@ -48,6 +48,7 @@ struct StepOutcome {
   int steepest_descent_fallbacks = 0;
   int preconditioner_builds = 0;        // numeric set-ups of an assembled preconditioner
   int jacobian_products = 0;            // Hessian products (GMRES', the Newton direction checks')
+  int jacobian_builds = 0;              // Newton matrices built (tangents, assembled product)
   bool conjugate_gradients = false;     // the Newton solves ran CG (else GMRES)
   int krylov_fallbacks = 0;             // CG solves that broke down and were re-solved by GMRES
   std::vector<double> residual_history; // |R| per Newton iterate, then the final one

@@ -206,7 +206,8 @@ StepOutcome stretched_cube_step(const std::function<void(ImplicitSettings&)>& co
 TEST(Implicit, NewtonConvergesQuadraticallyOnElasticStep) {
   const StepOutcome out = stretched_cube_step([](ImplicitSettings& implicit) {
     implicit.forcing = "constant";
-    implicit.linear_tolerance = 1e-12; // exact Newton steps expose the order
+    implicit.linear_tolerance = 1e-12;   // exact Newton steps expose the order
+    implicit.jacobian_update = "newton"; // no chord steps: a matrix per iterate
     implicit.gmres_max_iters = 1000;
     implicit.rtol = 1e-13;
     implicit.atol = 1e-14;
@@ -901,4 +902,43 @@ TEST(Implicit, ConjugateGradientBreakdownFallsBackToGmres) {
   const double difference = max_difference(runs["gmres"].x, runs["cg"].x);
   std::printf("max |x_cg - x_gmres| = %.2e m\n", difference);
   EXPECT_LT(difference, 1e-7);
+}
+
+// Chord steps (`jacobian_update: converging`): once Newton converges fast, later
+// iterates keep the matrix built at the second; the predictor's matrix is always
+// replaced. The steps converge to the state that rebuilding at every iterate reaches,
+// with fewer builds. `auto` takes them where the step has a potential (elastic), and
+// rebuilds at every iterate for a plastic material.
+TEST(Implicit, ChordStepsReachTheNewtonSolution) {
+  std::map<std::string, CubeRun> runs;
+  for (const char* update : {"newton", "converging", "auto"})
+    runs[update] =
+        scaled_cube_run(1e5, 1.05, 3, [&](SceneDescription& s) { s.implicit.jacobian_update = update; });
+  int kept = 0;
+  for (const auto& [update, run] : runs)
+    for (const StepOutcome& out : run.steps) {
+      ASSERT_TRUE(out.converged) << update << ": " << out.failure;
+      EXPECT_LT(out.residual_ratio, 1e-8) << update;
+      if (update == "newton") {
+        EXPECT_EQ(out.jacobian_builds, out.newton_iterations);
+        continue;
+      }
+      EXPECT_GE(out.jacobian_builds, std::min(2, out.newton_iterations)) << update;
+      EXPECT_LE(out.jacobian_builds, out.newton_iterations) << update;
+      kept += out.newton_iterations - out.jacobian_builds;
+      std::printf("%s: %d Newton iterations, %d matrices built\n", update.c_str(), out.newton_iterations,
+                  out.jacobian_builds);
+    }
+  EXPECT_GT(kept, 0); // the test sees chord steps
+  for (int n = 0; n < 3; ++n)
+    EXPECT_EQ(runs["auto"].steps[n].jacobian_builds, runs["converging"].steps[n].jacobian_builds);
+  const double difference = max_difference(runs["newton"].x, runs["converging"].x);
+  std::printf("max |x_chord - x_newton| after 3 steps = %.2e m\n", difference);
+  EXPECT_LT(difference, 1e-8);
+
+  const CubeRun sand = scaled_cube_run(1e5, 1.05, 2, [](SceneDescription& s) { s.materials[0].name = "sand"; });
+  for (const StepOutcome& out : sand.steps) {
+    ASSERT_TRUE(out.converged) << out.failure;
+    EXPECT_EQ(out.jacobian_builds, out.newton_iterations);
+  }
 }

@@ -640,7 +640,8 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
                        {"max_newton", 12},
                        {"acceleration", "carried"},
                        {"jacobian_product", "matrix_free"},
-                       {"krylov", "cg"}};
+                       {"krylov", "cg"},
+                       {"jacobian_update", "converging"}};
   scene["output"] = {{"write_xdmf", false}, {"png_size", 512}};
   const SceneDescription parsed = parse_scene_json(scene.dump());
   EXPECT_EQ(parsed.integrator, Integrator::Implicit);
@@ -655,6 +656,8 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   EXPECT_EQ(parsed.implicit.jacobian_product, "matrix_free");
   EXPECT_EQ(parsed.implicit.krylov, "cg");
   EXPECT_EQ(parse_scene_json(jelly_drop().dump()).implicit.krylov, "auto");
+  EXPECT_EQ(parsed.implicit.jacobian_update, "converging");
+  EXPECT_EQ(parse_scene_json(jelly_drop().dump()).implicit.jacobian_update, "auto");
   EXPECT_FALSE(parsed.output.write_xdmf);
   EXPECT_EQ(parsed.output.png_size, 512);
 
@@ -675,6 +678,9 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   json gamma = scene;
   gamma["implicit"]["gamma"] = 0.4;
   EXPECT_EQ(error_of(gamma).key, "implicit.gamma");
+  json jacobian_update = scene;
+  jacobian_update["implicit"]["jacobian_update"] = "sometimes";
+  EXPECT_EQ(error_of(jacobian_update).key, "implicit.jacobian_update");
   json preconditioner = scene;
   preconditioner["implicit"]["preconditioner"] = "multigrid";
   EXPECT_EQ(error_of(preconditioner).key, "implicit.preconditioner");
