@@ -900,6 +900,57 @@ void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPa
       });
 }
 
+void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
+                          const DeviceView<const double*>& values, const ConstFreeVector& p, const FreeVector& y) {
+  if (pattern.layout != MatrixLayout::FreeDofs)
+    throw std::invalid_argument("apply_tangent_matrix: needs the free-DOF layout");
+  auto dof = ig.dof;
+  auto free_nodes = ig.free_nodes;
+  auto rows = pattern.row_offsets;
+  auto columns = pattern.columns;
+  Kokkos::parallel_for(
+      "ipg::apply_tangent_matrix", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
+      KOKKOS_LAMBDA(const int fi) {
+        const int node = free_nodes(fi);
+        int row[3], count = 0;
+        for (int a = 0; a < 3; ++a)
+          if (dof(node, a) >= 0) row[count++] = dof(node, a);
+        const std::size_t first = rows(row[0]), length = rows(row[0] + 1) - first;
+        if (count == 3) {
+          const std::size_t second = rows(row[1]), third = rows(row[2]);
+          // Two columns per pass: six independent sums.
+          double s0 = 0, s1 = 0, s2 = 0, t0 = 0, t1 = 0, t2 = 0;
+          std::size_t k = 0;
+          for (; k + 2 <= length; k += 2) {
+            const double pa = p(columns(first + k)), pb = p(columns(first + k + 1));
+            s0 += values(first + k) * pa;
+            s1 += values(second + k) * pa;
+            s2 += values(third + k) * pa;
+            t0 += values(first + k + 1) * pb;
+            t1 += values(second + k + 1) * pb;
+            t2 += values(third + k + 1) * pb;
+          }
+          if (k < length) {
+            const double pa = p(columns(first + k));
+            s0 += values(first + k) * pa;
+            s1 += values(second + k) * pa;
+            s2 += values(third + k) * pa;
+          }
+          y(row[0]) = s0 + t0;
+          y(row[1]) = s1 + t1;
+          y(row[2]) = s2 + t2;
+          return;
+        }
+        for (int a = 0; a < count; ++a) { // a node with fixed components (walls)
+          const std::size_t start = rows(row[a]);
+          double sum = 0;
+          for (std::size_t k = 0; k < length; ++k)
+            sum += values(start + k) * p(columns(first + k));
+          y(row[a]) = sum;
+        }
+      });
+}
+
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
                                      MatrixLayout layout) {
   TangentPattern pattern;

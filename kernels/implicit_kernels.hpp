@@ -249,6 +249,11 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
 // nodes instead of one over the particles.
 void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPattern& pattern,
                                          const DeviceView<const double*>& values);
+// y = H p for an assembled H in the free-DOF layout (one rank: columns are free DOFs).
+// A node's rows share one column list, so each node reads it and gathers p once for
+// all its rows (Tpetra's CSR product reads both per row).
+void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
+                          const DeviceView<const double*>& values, const ConstFreeVector& p, const FreeVector& y);
 
 // Free-DOF vector <-> node-block vector (3 per free node, zero on fixed components).
 void free_to_node_blocks(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& blocks);

@@ -228,6 +228,29 @@ struct AssembledTangent {
   void clear() { *this = AssembledTangent(); }
 };
 
+// The assembled product on one rank by our node-grouped kernel (apply_tangent_matrix)
+// instead of Tpetra's row-by-row CSR product: the same values, 30 % less time.
+class AssembledProduct : public TpetraOperator {
+public:
+  AssembledProduct(const NewmarkProblem& problem, const FreeDofExchange& exchange, const AssembledTangent& tangent)
+      : problem_(problem), exchange_(exchange), tangent_(tangent), work_(exchange.map()) {}
+  Teuchos::RCP<const TpetraMap> getDomainMap() const override { return exchange_.map(); }
+  Teuchos::RCP<const TpetraMap> getRangeMap() const override { return exchange_.map(); }
+  void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp, double alpha,
+             double beta) const override {
+    const DeviceView<const double*> values = tangent_.matrix->getLocalMatrixDevice().values;
+    apply_columns(exchange_, x, y, alpha, beta, work_, [&](const ConstFreeVector& in, const FreeVector& out) {
+      problem_.apply_tangent_matrix(tangent_.pattern, values, in, out);
+    });
+  }
+
+private:
+  const NewmarkProblem& problem_;
+  const FreeDofExchange& exchange_;
+  const AssembledTangent& tangent_;
+  mutable TpetraVector work_;
+};
+
 } // namespace
 
 struct ImplicitLinearSolver::Impl {
@@ -257,11 +280,14 @@ struct ImplicitLinearSolver::Impl {
   int iterations_of_build_solve = -1, iterations_this_solve = 0;
   // choose_product's cost model. First guesses measured here (2 threads, quadratic
   // B-splines, stiff_impulse at 2k to 125k particles on one grid): a matrix-free
-  // product 70 ns per product unit, an assembled one 0.27 ns per nonzero, an assembly
+  // product 70 ns per product unit, an assembled one 0.17 ns per nonzero (our
+  // node-grouped kernel on one rank; Tpetra's on several: 0.27 ns), an assembly
   // 0.5 us per assembly unit (about 8 products at 1 particle per cell, 7 at 64).
-  // A new layout's product pattern (and Tpetra matrix) costs 13 ns per nonzero, once
+  // A new layout's product pattern (and Tpetra matrix) costs 2.5 ns per nonzero (13 ns
+  // while Tpetra's product ran: its first application set up more), once
   // per step: shared by the step's Newton iterations, about two at the default rtol.
-  CostMeter matrix_free_cost{7e-8}, assembled_cost{2.7e-10}, assembly_cost{5e-7}, pattern_cost{1.3e-8};
+  CostMeter matrix_free_cost{7e-8}, assembled_cost{1.7e-10}, assembly_cost{5e-7}, pattern_cost{2.5e-9};
+  static constexpr double kDistributedAssembledCost = 2.7e-10;
   static constexpr double kNewtonPerStep = 2;
   // The units of work: a matrix-free product passes over the particles and the free
   // nodes; an assembly over the particles, then, at five times the cost, adds each
@@ -477,9 +503,11 @@ void ImplicitLinearSolver::choose_product() {
   // (On several ranks these are this rank's shares; the choice is made below for all.)
   const double products = m.gmres_per_solve + 2;
   const double matrix_free = products * m.product_units() * cost(m.matrix_free_cost);
+  const double assembled_cost =
+      !measured && m.exchange.distributed() ? Impl::kDistributedAssembledCost : cost(m.assembled_cost);
   const double pattern = m.product_matrix.matrix.is_null() ? nonzeros * cost(m.pattern_cost) : 0.0;
-  const double assembled = m.assembly_units() * cost(m.assembly_cost) +
-                           products * nonzeros * cost(m.assembled_cost) + pattern / Impl::kNewtonPerStep;
+  const double assembled = m.assembly_units() * cost(m.assembly_cost) + products * nonzeros * assembled_cost +
+                           pattern / Impl::kNewtonPerStep;
   const bool automatic = mode == "auto" || measured;
   m.use_assembled_product = m.settings.jvp == "exact" && m.problem.oblique_constraints() == 0 &&
                             (mode == "assembled" || (automatic && assembled < matrix_free));
@@ -500,8 +528,11 @@ void ImplicitLinearSolver::choose_product() {
                        static_cast<double>(m.product_matrix.pattern.nonzeros));
   }
   const double product_nonzeros = static_cast<double>(m.product_matrix.pattern.nonzeros);
+  Teuchos::RCP<TpetraOperator> assembled_operator = m.product_matrix.matrix;
+  if (!m.exchange.distributed()) // several ranks: Tpetra's product, with its halo exchange
+    assembled_operator = Teuchos::rcp(new AssembledProduct(m.problem, m.exchange, m.product_matrix));
   m.product = Teuchos::rcp(new TimedOperator(
-      m.product_matrix.matrix, "jacobian_products", m.timers, &m.assembled_cost,
+      assembled_operator, "jacobian_products", m.timers, &m.assembled_cost,
       [product_nonzeros] { return product_nonzeros; }, &m.products));
 }
 

@@ -322,6 +322,12 @@ std::vector<char> NewmarkProblem::fixed_components() const {
   return fixed;
 }
 
+void NewmarkProblem::apply_tangent_matrix(const TangentPattern& pattern, const DeviceView<const double*>& values,
+                                          const ConstFreeVector& p, const FreeVector& y) const {
+  ipg::apply_tangent_matrix(grid_, pattern, values, p, y);
+  Kokkos::fence();
+}
+
 double NewmarkProblem::grid_spacing() const {
   return state_.grid.h;
 }

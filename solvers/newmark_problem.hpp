@@ -52,6 +52,9 @@ public:
   // The block-Jacobi inverse read from an assembled exact H (free-DOF layout, one
   // rank, no oblique slip nodes) instead of setup_jacobian's particle pass.
   void block_diagonal_from_tangent(const TangentPattern& pattern, const DeviceView<const double*>& values);
+  // y = H p with an assembled H (free-DOF layout, one rank).
+  void apply_tangent_matrix(const TangentPattern& pattern, const DeviceView<const double*>& values,
+                            const ConstFreeVector& p, const FreeVector& y) const;
   // Free-DOF vectors <-> the node-block layout (3 per free node) multigrid works in.
   void to_node_blocks(const ConstFreeVector& x, const FreeVector& blocks) const;
   void from_node_blocks(const ConstFreeVector& blocks, const FreeVector& x) const;

@@ -646,6 +646,18 @@ std::pair<double, double> assembled_against_matrix_free(SceneDescription scene, 
   asym /= largest; // relative to the largest entry: round-off, not tiny cancelled entries
   std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max asymmetry / max entry %.2e\n",
               std::sqrt(err / ref), pattern.nonzeros, asym);
+  // The node-grouped kernel (the one-rank assembled product) is the CSR product.
+  FreeVector y_grouped("y_grouped", n);
+  problem.apply_tangent_matrix(pattern, values, p, y_grouped);
+  double grouped_err = 0;
+  for (int r = 0; r < n; ++r) {
+    double s = 0;
+    for (std::size_t k = pattern.row_offsets(r); k < pattern.row_offsets(r + 1); ++k)
+      s += values(k) * p(pattern.columns(k));
+    grouped_err += (y_grouped(r) - s) * (y_grouped(r) - s);
+  }
+  std::printf("node-grouped vs row-by-row CSR product: relative error %.3e\n", std::sqrt(grouped_err / ref));
+  EXPECT_LT(std::sqrt(grouped_err / ref), 1e-14);
   // The node-block layout (multigrid's) gives the same product on the free DOFs.
   const TangentPattern block_pattern = problem.tangent_pattern(MatrixLayout::NodeBlocks);
   DeviceView<double*> block_values("block_values", block_pattern.nonzeros);
