@@ -229,7 +229,7 @@ struct AssembledTangent {
 };
 
 // The assembled product on one rank by our node-grouped kernel (apply_tangent_matrix)
-// instead of Tpetra's row-by-row CSR product: the same values, 30 % less time.
+// instead of Tpetra's row-by-row CSR product: the same values, a third less time.
 class AssembledProduct : public TpetraOperator {
 public:
   AssembledProduct(const NewmarkProblem& problem, const FreeDofExchange& exchange, const AssembledTangent& tangent)

@@ -192,7 +192,7 @@ public:
     }
     // Except with "newton" updates, the preconditioner is built at a solve's first
     // Newton iteration at most (not at all while an earlier step's serves, "lagged");
-    // the Jacobian product is always the current one.
+    // the Jacobian product is the current iterate's but in chord steps.
     const bool rebuild = context_.settings->preconditioner_update == "newton" || !context_.preconditioner_ready;
     const bool from_product = context_.linear->block_diagonal_from_product();
     context_.problem->setup_jacobian(context_.linear->exchange().overlap(x_->tpetra()),
@@ -205,8 +205,8 @@ public:
     is_jacobian_ = true;
     return Ok;
   }
-  // A chord step (jacobian_update "converging"): the Newton matrix of an earlier iterate serves
-  // this one when the last iteration cut |G| kJacobianKeepCut-fold or more (G was
+  // A chord step (jacobian_update "converging"): an earlier iterate's Newton matrix
+  // serves this one when the last iteration cut |G| kJacobianKeepCut-fold or more (G was
   // nearly linear over it; a weaker cut, e.g. at a return map's kink, rebuilds). The
   // predictor's matrix is always replaced: the first update is the long one, and
   // keeping it was measured to cost more iterations than it saved (stiff_impulse at
