@@ -126,8 +126,7 @@ struct SolveContext {
   std::vector<double> residual_history; // |G| at each Newton iterate
   bool preconditioner_ready = false;    // built this solve, or an earlier one still serves (lagged updates)
   bool chord_steps = false;             // jacobian_update resolved: a Newton matrix may serve later iterates
-  int jacobian_builds = 0;
-  bool jacobian_past_predictor = false; // the Newton matrix was built at a later iterate than the first
+  int jacobian_builds = 0;              // the first at the predictor, so from 2 on the matrix is a later iterate's
   // The energy merit is used while E can resolve the predicted decrease; near
   // convergence at small dt, E's round-off exceeds it and 1/2 |G|^2 takes over.
   bool energy_resolves_decrease = true;
@@ -200,7 +199,6 @@ public:
     context_.linear->update_product();
     if (rebuild) context_.linear->update_preconditioner();
     context_.preconditioner_ready = true;
-    context_.jacobian_past_predictor = context_.jacobian_builds > 0;
     ++context_.jacobian_builds;
     is_jacobian_ = true;
     return Ok;
@@ -213,7 +211,7 @@ public:
   // 8 per cell and at k = 100). |G| decides convergence as before.
   bool keep_jacobian() const {
     const auto& history = context_.residual_history;
-    return context_.chord_steps && context_.jacobian_past_predictor && history.size() >= 2 &&
+    return context_.chord_steps && context_.jacobian_builds >= 2 && history.size() >= 2 &&
            history.back() <= kJacobianKeepCut * history[history.size() - 2];
   }
 
