@@ -28,6 +28,31 @@ template <class Function> void dispatch_shape(ShapeFunction shape, Function&& f)
     f(QuadraticBSpline{});
 }
 
+// Where the rows of one free node keep their values in an assembled H: the entry of
+// component a's row at column position m (within the node's column list) is
+// values(start[a] + stride * m); start[a] = -1 where component a has no row (fixed, in
+// the free-DOF layout). `count`: the node's rows.
+struct NodeRowEntries {
+  std::ptrdiff_t start[3];
+  int stride = 1, count = 0;
+};
+template <class Dof, class Rows>
+KOKKOS_INLINE_FUNCTION NodeRowEntries node_row_entries(const Dof& dof, const Rows& rows, bool blocks,
+                                                       bool interleaved, int node, int fi) {
+  NodeRowEntries e;
+  int row[3];
+  for (int a = 0; a < 3; ++a) {
+    row[a] = blocks ? 3 * fi + a : dof(node, a);
+    e.start[a] = row[a] < 0 ? -1 : e.count++;
+  }
+  const int first = blocks ? 3 * fi : row[0] >= 0 ? row[0] : row[1] >= 0 ? row[1] : row[2];
+  const std::ptrdiff_t group = static_cast<std::ptrdiff_t>(rows(first));
+  e.stride = interleaved ? e.count : 1;
+  for (int a = 0; a < 3; ++a)
+    if (e.start[a] >= 0) e.start[a] = interleaved ? group + e.start[a] : static_cast<std::ptrdiff_t>(rows(row[a]));
+  return e;
+}
+
 void scatter_free_to_nodes(const ImplicitGrid& ig, const ConstFreeVector& x,
                            const DeviceView<double* [3]>& field) {
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
@@ -879,10 +904,12 @@ void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPa
   auto rows = pattern.row_offsets;
   auto offsets = pattern.neighbour_offset;
   const int centre = pattern.centre_slot();
+  const bool interleaved = pattern.interleaved;
   Kokkos::parallel_for(
       "ipg::block_diagonal_from_tangent", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
       KOKKOS_LAMBDA(const int fi) {
         const int node = free_nodes(fi);
+        const NodeRowEntries e = node_row_entries(dof, rows, false, interleaved, node, fi);
         // The node's own columns start at its centre slot, one per free component.
         int position[3], rank = 0;
         for (int a = 0; a < 3; ++a)
@@ -894,7 +921,7 @@ void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPa
               b(a, cc) = a == cc ? 1.0 : 0.0;
               continue;
             }
-            b(a, cc) = values(rows(dof(node, a)) + offsets(fi, centre) + position[cc]);
+            b(a, cc) = values(e.start[a] + e.stride * (offsets(fi, centre) + position[cc]));
           }
         store_mat3(block, node, inverse(b));
       });
@@ -908,53 +935,70 @@ void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
   auto free_nodes = ig.free_nodes;
   auto rows = pattern.row_offsets;
   auto columns = pattern.columns;
+  auto triples = pattern.column_triples;
+  const bool interleaved = pattern.interleaved;
   Kokkos::parallel_for(
       "ipg::apply_tangent_matrix", Kokkos::RangePolicy<ExecSpace>(0, ig.free_node_count),
       KOKKOS_LAMBDA(const int fi) {
         const int node = free_nodes(fi);
-        int row[3], count = 0;
-        for (int a = 0; a < 3; ++a)
-          if (dof(node, a) >= 0) row[count++] = dof(node, a);
-        const std::size_t first = rows(row[0]), length = rows(row[0] + 1) - first;
-        if (count == 3) {
-          const std::size_t second = rows(row[1]), third = rows(row[2]);
-          // Two columns per pass: six independent sums.
+        const NodeRowEntries e = node_row_entries(dof, rows, false, interleaved, node, fi);
+        int row[3], first_row = -1;
+        for (int a = 0; a < 3; ++a) {
+          row[a] = dof(node, a);
+          if (first_row < 0) first_row = row[a];
+        }
+        const std::size_t first = rows(first_row), length = rows(first_row + 1) - first;
+        if (interleaved && e.count == 3) {
+          const double* v = &values(first);
+          const int* c = &columns(first);
           double s0 = 0, s1 = 0, s2 = 0, t0 = 0, t1 = 0, t2 = 0;
-          std::size_t k = 0;
-          for (; k + 2 <= length; k += 2) {
-            const double pa = p(columns(first + k)), pb = p(columns(first + k + 1));
-            s0 += values(first + k) * pa;
-            s1 += values(second + k) * pa;
-            s2 += values(third + k) * pa;
-            t0 += values(first + k + 1) * pb;
-            t1 += values(second + k + 1) * pb;
-            t2 += values(third + k + 1) * pb;
-          }
-          if (k < length) {
-            const double pa = p(columns(first + k));
-            s0 += values(first + k) * pa;
-            s1 += values(second + k) * pa;
-            s2 += values(third + k) * pa;
+          if (triples(fi)) {
+            // A neighbour's 3 x 3 block: 9 consecutive values, 3 consecutive DOFs.
+            for (std::size_t k = 0; k < length; k += 3) {
+              const double pa = p(c[k]), pb = p(c[k] + 1), pc = p(c[k] + 2);
+              const double* b = v + 3 * k;
+              s0 += b[0] * pa + b[3] * pb + b[6] * pc;
+              s1 += b[1] * pa + b[4] * pb + b[7] * pc;
+              s2 += b[2] * pa + b[5] * pb + b[8] * pc;
+            }
+          } else {
+            std::size_t k = 0; // two columns per pass: six independent sums
+            for (; k + 2 <= length; k += 2) {
+              const double pa = p(c[k]), pb = p(c[k + 1]);
+              s0 += v[3 * k] * pa;
+              s1 += v[3 * k + 1] * pa;
+              s2 += v[3 * k + 2] * pa;
+              t0 += v[3 * k + 3] * pb;
+              t1 += v[3 * k + 4] * pb;
+              t2 += v[3 * k + 5] * pb;
+            }
+            if (k < length) {
+              const double pa = p(c[k]);
+              s0 += v[3 * k] * pa;
+              s1 += v[3 * k + 1] * pa;
+              s2 += v[3 * k + 2] * pa;
+            }
           }
           y(row[0]) = s0 + t0;
           y(row[1]) = s1 + t1;
           y(row[2]) = s2 + t2;
           return;
         }
-        for (int a = 0; a < count; ++a) { // a node with fixed components (walls)
-          const std::size_t start = rows(row[a]);
+        for (int a = 0; a < 3; ++a) { // CSR, or a node with fixed components (walls)
+          if (e.start[a] < 0) continue;
           double sum = 0;
           for (std::size_t k = 0; k < length; ++k)
-            sum += values(start + k) * p(columns(first + k));
+            sum += values(e.start[a] + e.stride * k) * p(columns(first + k));
           y(row[a]) = sum;
         }
       });
 }
 
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
-                                     MatrixLayout layout) {
+                                     MatrixLayout layout, bool interleaved) {
   TangentPattern pattern;
   pattern.layout = layout;
+  pattern.interleaved = interleaved;
   const bool blocks = layout == MatrixLayout::NodeBlocks;
   pattern.reach = tangent_reach(shape);
   const int r = pattern.reach, width = 2 * r + 1, slots = width * width * width;
@@ -968,12 +1012,15 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
   auto rows = Kokkos::create_mirror_view(pattern.row_offsets);
   std::vector<int> columns;
   std::vector<int> row_columns;
+  if (interleaved) pattern.column_triples = DeviceView<char*>("implicit.column_triples", ig.free_node_count);
+  auto triples = Kokkos::create_mirror_view(pattern.column_triples);
   rows(0) = 0;
   for (int fi = 0; fi < ig.free_node_count; ++fi) {
     const int node = free_nodes(fi);
     int i, j, k;
     grid.node_ijk(node, i, j, k);
     row_columns.clear();
+    bool all_triples = true;
     for (int di = -r; di <= r; ++di)
       for (int dj = -r; dj <= r; ++dj)
         for (int dk = -r; dk <= r; ++dk) {
@@ -990,7 +1037,11 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
             else if (dof(other, c) >= 0)
               row_columns.push_back(dof(other, c));
           }
+          // (A node's free DOFs are numbered consecutively: classify_dofs.)
+          all_triples =
+              all_triples && (blocks || (dof(other, 0) >= 0 && dof(other, 1) >= 0 && dof(other, 2) >= 0));
         }
+    if (interleaved) triples(fi) = all_triples ? 1 : 0;
     for (int a = 0; a < 3; ++a) {
       const int row = blocks ? 3 * fi + a : dof(node, a);
       if (row < 0) continue;
@@ -1006,6 +1057,7 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
   Kokkos::deep_copy(pattern.columns, cols);
   Kokkos::deep_copy(pattern.row_offsets, rows);
   Kokkos::deep_copy(pattern.neighbour_offset, offsets);
+  Kokkos::deep_copy(pattern.column_triples, triples);
   return pattern;
 }
 
@@ -1024,6 +1076,7 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
   auto rows = pattern.row_offsets;
   auto offsets = pattern.neighbour_offset;
   const bool blocks = pattern.layout == MatrixLayout::NodeBlocks;
+  const bool interleaved = pattern.interleaved;
   const int r = pattern.reach, width = 2 * r + 1;
   const int centre = pattern.centre_slot();
   const double c = nm.deformation_scale();
@@ -1077,18 +1130,28 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
         const int row_node = sn.node_of[ni];
         const int fi = free_node_index(row_node);
         if (fi < 0) continue;
-        std::ptrdiff_t row_start[3]; // -1: a fixed component, no row
-        for (int a = 0; a < 3; ++a)
-          row_start[a] = dof(row_node, a) < 0 ? -1 : rows(blocks ? 3 * fi + a : dof(row_node, a));
+        const NodeRowEntries e = node_row_entries(dof, rows, blocks, interleaved, row_node, fi);
+        const int stride = e.stride;
         // Neighbour slot of column node nj seen from this row node: slot_of[nj] + shift.
         const int shift = centre - sn.slot_of[ni];
         if (sn.all_free) {
           // Every stencil component free (the common case): the pattern lists the
           // neighbours z fastest, 3 columns each, so the S nodes along z of one
-          // stencil line are 3 S consecutive entries of a row.
+          // stencil line are 3 S consecutive entries of a row (CSR), or 9 S
+          // consecutive values of the node's three rows (interleaved).
+          if (interleaved) {
+            for (int line = 0; line < S * S; ++line) {
+              double* out = &values(e.start[0] + 3 * offsets(fi, sn.slot_of[S * line] + shift));
+              for (int z = 0; z < S; ++z)
+                for (int cc = 0; cc < 3; ++cc)
+                  for (int a = 0; a < 3; ++a)
+                    scatter_add<kAtomic>(out[9 * z + 3 * cc + a], block(ni, a, S * line + z, cc));
+            }
+            continue;
+          }
           for (int a = 0; a < 3; ++a)
             for (int line = 0; line < S * S; ++line) {
-              double* out = &values(row_start[a] + offsets(fi, sn.slot_of[S * line] + shift));
+              double* out = &values(e.start[a] + offsets(fi, sn.slot_of[S * line] + shift));
               for (int z = 0; z < S; ++z)
                 for (int cc = 0; cc < 3; ++cc)
                   scatter_add<kAtomic>(out[3 * z + cc], block(ni, a, S * line + z, cc));
@@ -1101,8 +1164,9 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
           for (int cc = 0; cc < 3; ++cc) {
             if (sn.column_of[nj][cc] < 0) continue;
             for (int a = 0; a < 3; ++a)
-              if (row_start[a] >= 0)
-                scatter_add<kAtomic>(values(row_start[a] + base + sn.column_of[nj][cc]), block(ni, a, nj, cc));
+              if (dof(row_node, a) >= 0) // (node blocks: a fixed component's row has the mass term only)
+                scatter_add<kAtomic>(values(e.start[a] + stride * (base + sn.column_of[nj][cc])),
+                                     block(ni, a, nj, cc));
           }
         }
       }
@@ -1261,13 +1325,12 @@ void assemble_hessian(const Grid& grid, ShapeFunction shape, const Particles& pa
       KOKKOS_LAMBDA(const int t) {
         const int fi = all ? t : mass_nodes(t);
         const int node = free_nodes(fi);
+        const NodeRowEntries e = node_row_entries(dof, rows, blocks, interleaved, node, fi);
         int rank = 0;
         for (int a = 0; a < 3; ++a) {
-          const bool is_free = dof(node, a) >= 0;
-          if (!is_free && !blocks) continue;
-          const int row = blocks ? 3 * fi + a : dof(node, a);
+          if (e.start[a] < 0) continue;
           const int position = blocks ? a : rank++;
-          values(rows(row) + offsets(fi, centre) + position) += mass(node) * ms;
+          values(e.start[a] + e.stride * (offsets(fi, centre) + position)) += mass(node) * ms;
         }
       });
 }

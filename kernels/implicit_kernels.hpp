@@ -209,7 +209,8 @@ void apply_block_diagonal_inverse(const ImplicitGrid& ig, const ConstFreeVector&
 enum class MatrixLayout { FreeDofs, NodeBlocks };
 
 // Sparse pattern of H (CSR, columns sorted); neighbours are the nodes within
-// support - 1 cells, the nodes two stencils can share.
+// support - 1 cells, the nodes two stencils can share. A node's rows are consecutive
+// and share one column list.
 struct TangentPattern {
   MatrixLayout layout = MatrixLayout::FreeDofs;
   DeviceView<std::size_t*> row_offsets;
@@ -218,6 +219,15 @@ struct TangentPattern {
   int reach = 2;
   int rows = 0;
   std::size_t nonzeros = 0;
+  // The order of the values. CSR (false; what Tpetra and Ifpack2 read): a node's rows
+  // one after the other. Interleaved (true; our kernels only): a node's rows column by
+  // column, the entry of its r-th row and m-th column at row_offsets(first row) +
+  // m * rows of the node + r, so that a neighbour's 3 x 3 block is 9 consecutive
+  // values as in block CSR (the one-rank product then reads one stream, not three).
+  bool interleaved = false;
+  // Interleaved only, per free node: every column node has three free components, so
+  // the node's columns come in triples of consecutive DOFs (one gather per triple).
+  DeviceView<char*> column_triples;
   // The neighbour slot of the row node itself (slots run z fastest over the
   // (2 reach + 1)^3 box).
   int centre_slot() const {
@@ -230,8 +240,8 @@ inline int tangent_reach(ShapeFunction shape) {
   return shape == ShapeFunction::CubicBSpline ? 3 : 2;
 }
 TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, const ImplicitGrid& ig,
-                                     MatrixLayout layout = MatrixLayout::FreeDofs);
-// Fills `values` (CSR order of the pattern) with H built from `tangent` (`bins` as for
+                                     MatrixLayout layout = MatrixLayout::FreeDofs, bool interleaved = false);
+// Fills `values` (in the pattern's order) with H built from `tangent` (`bins` as for
 // p2g_apic): this rank's particles' share of every row, and the mass term on the rows
 // of the free nodes in `mass_nodes` (free-node indices; null: all), so that on
 // several ranks the rows' sums over ranks count each node's mass once.
@@ -251,7 +261,8 @@ void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPa
                                          const DeviceView<const double*>& values);
 // y = H p for an assembled H in the free-DOF layout (one rank: columns are free DOFs).
 // A node's rows share one column list, so each node reads it and gathers p once for
-// all its rows (Tpetra's CSR product reads both per row).
+// all its rows (Tpetra's CSR product reads both per row); fastest on an interleaved
+// pattern, whose values it reads as one stream.
 void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
                           const DeviceView<const double*>& values, const ConstFreeVector& p, const FreeVector& y);
 

@@ -8,6 +8,7 @@
 #include <Tpetra_CrsMatrix.hpp>
 #include <Tpetra_Export.hpp>
 #include <Tpetra_Operator.hpp>
+#include <algorithm>
 #include <chrono>
 #include <functional>
 #include <optional>
@@ -179,13 +180,30 @@ Teuchos::ParameterList ifpack2_defaults(const std::string& kind, int ilu_level) 
 // A tangent matrix with its pattern, filled in place by the kernels. On several ranks
 // the kernels fill this rank's share of the rows of all its nodes (`overlapping`, rows
 // on the overlap map), and an Export sums the shares into the owned rows (`matrix`).
+// For our kernels alone (`kernels_only`, one rank) the values are kept in the
+// pattern's interleaved order, and there is no Tpetra matrix.
 struct AssembledTangent {
   TangentPattern pattern;
+  DeviceView<double*> kernel_values; // kernels_only
   Teuchos::RCP<TpetraCrsMatrix> matrix, overlapping;
   Teuchos::RCP<const TpetraExport> exporter;
   const DeviceView<const int*>* mass_nodes = nullptr; // the free nodes whose rows carry the mass term here
 
-  void build(const NewmarkProblem& problem, MatrixLayout layout, const FreeDofExchange& exchange) {
+  bool built() const { return !matrix.is_null() || kernel_values.data() != nullptr; }
+  DeviceView<const double*> values() const {
+    if (kernel_values.data() != nullptr) return kernel_values;
+    return matrix->getLocalMatrixDevice().values;
+  }
+  void build(const NewmarkProblem& problem, MatrixLayout layout, const FreeDofExchange& exchange,
+             bool kernels_only = false) {
+    mass_nodes = exchange.owned_nodes();
+    if (kernels_only) {
+      if (exchange.distributed()) throw std::logic_error("AssembledTangent: kernels_only needs one rank");
+      pattern = problem.tangent_pattern(layout, true);
+      // At least one entry, so that built() holds also for an empty layout.
+      kernel_values = DeviceView<double*>("implicit.tangent_values", std::max<std::size_t>(pattern.nonzeros, 1));
+      return;
+    }
     pattern = problem.tangent_pattern(layout);
     using local_graph = TpetraCrsMatrix::local_graph_device_type;
     typename local_graph::row_map_type rows = pattern.row_offsets;
@@ -194,7 +212,6 @@ struct AssembledTangent {
     const auto map = exchange.map(), overlap = exchange.overlap_map();
     auto local = Teuchos::rcp(new TpetraCrsMatrix(overlap, overlap, rows, columns, values));
     local->fillComplete(map, map);
-    mass_nodes = exchange.owned_nodes();
     if (!exchange.distributed()) {
       matrix = local;
       return;
@@ -210,6 +227,10 @@ struct AssembledTangent {
   // Returns the seconds it took (choose_product's assembly cost).
   double fill(const NewmarkProblem& problem, bool projected) {
     const auto start = std::chrono::steady_clock::now();
+    if (kernel_values.data() != nullptr) {
+      problem.assemble(pattern, kernel_values, projected, mass_nodes);
+      return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    }
     TpetraCrsMatrix& target = overlapping.is_null() ? *matrix : *overlapping;
     target.resumeFill();
     // Assemble straight into the matrix's own value array (Tpetra may have copied
@@ -228,8 +249,9 @@ struct AssembledTangent {
   void clear() { *this = AssembledTangent(); }
 };
 
-// The assembled product on one rank by our node-grouped kernel (apply_tangent_matrix)
-// instead of Tpetra's row-by-row CSR product: the same values, a third less time.
+// The assembled product on one rank by our kernel (apply_tangent_matrix) on the
+// interleaved values instead of Tpetra's row-by-row CSR product: the same sums, about
+// half the time.
 class AssembledProduct : public TpetraOperator {
 public:
   AssembledProduct(const NewmarkProblem& problem, const FreeDofExchange& exchange, const AssembledTangent& tangent)
@@ -238,7 +260,7 @@ public:
   Teuchos::RCP<const TpetraMap> getRangeMap() const override { return exchange_.map(); }
   void apply(const TpetraMultiVector& x, TpetraMultiVector& y, Teuchos::ETransp, double alpha,
              double beta) const override {
-    const DeviceView<const double*> values = tangent_.matrix->getLocalMatrixDevice().values;
+    const DeviceView<const double*> values = tangent_.values();
     apply_columns(exchange_, x, y, alpha, beta, work_, [&](const ConstFreeVector& in, const FreeVector& out) {
       problem_.apply_tangent_matrix(tangent_.pattern, values, in, out);
     });
@@ -281,7 +303,9 @@ struct ImplicitLinearSolver::Impl {
   // choose_product's cost model. First guesses measured here (2 threads, quadratic
   // B-splines, stiff_impulse at 2k to 125k particles on one grid): a matrix-free
   // product 70 ns per product unit, an assembled one 0.17 ns per nonzero (our
-  // node-grouped kernel on one rank; Tpetra's on several: 0.27 ns), an assembly
+  // kernel on one rank; Tpetra's on several: 0.27 ns; with the interleaved values our
+  // kernel takes about a quarter less, but 0.17 keeps auto's choices where the measured
+  // crossovers are: at 1 per cell matrix-free stays 5-25 % faster), an assembly
   // 0.5 us per assembly unit (about 8 products at 1 particle per cell, 7 at 64).
   // A new layout's product pattern (and Tpetra matrix) costs 2.5 ns per nonzero (13 ns
   // while Tpetra's product ran: its first application set up more), once
@@ -497,7 +521,7 @@ void ImplicitLinearSolver::choose_product() {
   const bool measured = mode == "auto_measured";
   auto cost = [measured](const CostMeter& meter) { return measured ? meter.estimate() : meter.guess; };
   const double reach = 2 * m.problem.stencil_reach() + 1;
-  const double nonzeros = !measured || m.product_matrix.matrix.is_null()
+  const double nonzeros = !measured || !m.product_matrix.built()
                               ? m.problem.free_dofs() * 3.0 * reach * reach * reach * 0.75
                               : static_cast<double>(m.product_matrix.pattern.nonzeros);
   // (On several ranks these are this rank's shares; the choice is made below for all.)
@@ -505,7 +529,7 @@ void ImplicitLinearSolver::choose_product() {
   const double matrix_free = products * m.product_units() * cost(m.matrix_free_cost);
   const double assembled_cost =
       !measured && m.exchange.distributed() ? Impl::kDistributedAssembledCost : cost(m.assembled_cost);
-  const double pattern = m.product_matrix.matrix.is_null() ? nonzeros * cost(m.pattern_cost) : 0.0;
+  const double pattern = !m.product_matrix.built() ? nonzeros * cost(m.pattern_cost) : 0.0;
   const double assembled = m.assembly_units() * cost(m.assembly_cost) + products * nonzeros * assembled_cost +
                            pattern / Impl::kNewtonPerStep;
   const bool automatic = mode == "auto" || measured;
@@ -520,16 +544,17 @@ void ImplicitLinearSolver::choose_product() {
     m.product = m.matrix_free;
     return;
   }
-  if (m.product_matrix.matrix.is_null()) {
+  if (!m.product_matrix.built()) {
     auto timer = m.timers.scope("layout_rebuild");
     const auto start = std::chrono::steady_clock::now();
-    m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.exchange);
+    // One rank: our kernel's interleaved values; several: Tpetra's product, with its halo exchange.
+    m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.exchange, !m.exchange.distributed());
     m.pattern_cost.add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
                        static_cast<double>(m.product_matrix.pattern.nonzeros));
   }
   const double product_nonzeros = static_cast<double>(m.product_matrix.pattern.nonzeros);
   Teuchos::RCP<TpetraOperator> assembled_operator = m.product_matrix.matrix;
-  if (!m.exchange.distributed()) // several ranks: Tpetra's product, with its halo exchange
+  if (!m.exchange.distributed())
     assembled_operator = Teuchos::rcp(new AssembledProduct(m.problem, m.exchange, m.product_matrix));
   m.product = Teuchos::rcp(new TimedOperator(
       assembled_operator, "jacobian_products", m.timers, &m.assembled_cost,
@@ -549,8 +574,7 @@ void ImplicitLinearSolver::update_preconditioner() {
   Impl& m = *impl_;
   if (block_diagonal_from_product()) {
     auto timer = m.timers.scope("preconditioner_setup");
-    m.problem.block_diagonal_from_tangent(m.product_matrix.pattern,
-                                          m.product_matrix.matrix->getLocalMatrixDevice().values);
+    m.problem.block_diagonal_from_tangent(m.product_matrix.pattern, m.product_matrix.values());
     return;
   }
   if (!m.info.assembled) return;

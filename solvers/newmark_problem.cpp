@@ -282,8 +282,8 @@ void NewmarkProblem::apply_diagonal_preconditioner(const std::string& kind, cons
     apply_block_diagonal_inverse(grid_, x, y);
 }
 
-TangentPattern NewmarkProblem::tangent_pattern(MatrixLayout layout) const {
-  return build_tangent_pattern(state_.grid, state_.scene.shape_function, grid_, layout);
+TangentPattern NewmarkProblem::tangent_pattern(MatrixLayout layout, bool interleaved) const {
+  return build_tangent_pattern(state_.grid, state_.scene.shape_function, grid_, layout, interleaved);
 }
 
 void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<double*>& values, bool projected,

@@ -43,7 +43,8 @@ public:
   void setup_jacobian(const ConstFreeVector& x, const std::string& preconditioner);
   void apply_jacobian(const ConstFreeVector& p, const FreeVector& y);
   void apply_diagonal_preconditioner(const std::string& kind, const ConstFreeVector& x, const FreeVector& y) const;
-  TangentPattern tangent_pattern(MatrixLayout layout = MatrixLayout::FreeDofs) const;
+  // `interleaved`: values in the order our kernels read fastest, not CSR (see TangentPattern).
+  TangentPattern tangent_pattern(MatrixLayout layout = MatrixLayout::FreeDofs, bool interleaved = false) const;
   // H assembled from the tangents at the last setup_jacobian: the SPD-projected
   // ones (for preconditioners) or the exact ones (for the assembled product).
   // `mass_nodes`: the free nodes whose rows get the mass term (see assemble_hessian).

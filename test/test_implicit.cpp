@@ -646,18 +646,35 @@ std::pair<double, double> assembled_against_matrix_free(SceneDescription scene, 
   asym /= largest; // relative to the largest entry: round-off, not tiny cancelled entries
   std::printf("assembled vs matrix-free: relative error %.3e, %zu nonzeros, max asymmetry / max entry %.2e\n",
               std::sqrt(err / ref), pattern.nonzeros, asym);
-  // The node-grouped kernel (the one-rank assembled product) is the CSR product.
-  FreeVector y_grouped("y_grouped", n);
-  problem.apply_tangent_matrix(pattern, values, p, y_grouped);
-  double grouped_err = 0;
+  // Our kernel (the one-rank assembled product) on the CSR values and on the
+  // interleaved ones (assembled in that order; its 3 x 3 block path where a node's
+  // column nodes are all free, the general one elsewhere) is the row-by-row CSR product.
+  const TangentPattern interleaved = problem.tangent_pattern(MatrixLayout::FreeDofs, true);
+  EXPECT_EQ(interleaved.nonzeros, pattern.nonzeros);
+  DeviceView<double*> interleaved_values("interleaved_values", interleaved.nonzeros);
+  problem.assemble(interleaved, interleaved_values, projected);
+  int with_triples = 0;
+  for (int fi = 0; fi < problem.free_nodes(); ++fi)
+    with_triples += interleaved.column_triples(fi);
+  EXPECT_GT(with_triples, 0);
+  EXPECT_LT(with_triples, problem.free_nodes()); // the wall's nodes and their neighbours
+  FreeVector y_csr_kernel("y_csr_kernel", n), y_interleaved("y_interleaved", n);
+  problem.apply_tangent_matrix(pattern, values, p, y_csr_kernel);
+  problem.apply_tangent_matrix(interleaved, interleaved_values, p, y_interleaved);
+  double csr_kernel_err = 0, interleaved_err = 0;
   for (int r = 0; r < n; ++r) {
     double s = 0;
     for (std::size_t k = pattern.row_offsets(r); k < pattern.row_offsets(r + 1); ++k)
       s += values(k) * p(pattern.columns(k));
-    grouped_err += (y_grouped(r) - s) * (y_grouped(r) - s);
+    csr_kernel_err += (y_csr_kernel(r) - s) * (y_csr_kernel(r) - s);
+    interleaved_err += (y_interleaved(r) - s) * (y_interleaved(r) - s);
   }
-  std::printf("node-grouped vs row-by-row CSR product: relative error %.3e\n", std::sqrt(grouped_err / ref));
-  EXPECT_LT(std::sqrt(grouped_err / ref), 1e-14);
+  std::printf("kernel vs row-by-row CSR product: relative error %.3e (CSR values), %.3e (interleaved, %d of %d "
+              "nodes by 3 x 3 blocks)\n",
+              std::sqrt(csr_kernel_err / ref), std::sqrt(interleaved_err / ref), with_triples,
+              problem.free_nodes());
+  EXPECT_LT(std::sqrt(csr_kernel_err / ref), 1e-14);
+  EXPECT_LT(std::sqrt(interleaved_err / ref), 1e-14);
   // The node-block layout (multigrid's) gives the same product on the free DOFs.
   const TangentPattern block_pattern = problem.tangent_pattern(MatrixLayout::NodeBlocks);
   DeviceView<double*> block_values("block_values", block_pattern.nonzeros);
@@ -685,17 +702,22 @@ std::pair<double, double> assembled_against_matrix_free(SceneDescription scene, 
   problem.apply_diagonal_preconditioner("block_jacobi", p, from_particles);
   DeviceView<double*> exact_values("exact_values", pattern.nonzeros);
   problem.assemble(pattern, exact_values, false);
-  problem.block_diagonal_from_tangent(pattern, exact_values);
-  problem.apply_diagonal_preconditioner("block_jacobi", p, from_matrix);
-  double diagonal_err = 0, diagonal_ref = 0;
-  for (int r = 0; r < n; ++r) {
-    diagonal_err += (from_matrix(r) - from_particles(r)) * (from_matrix(r) - from_particles(r));
-    diagonal_ref += from_particles(r) * from_particles(r);
+  DeviceView<double*> exact_interleaved("exact_interleaved", interleaved.nonzeros);
+  problem.assemble(interleaved, exact_interleaved, false);
+  for (const auto& [matrix_pattern, matrix_values] :
+       {std::pair{&pattern, exact_values}, std::pair{&interleaved, exact_interleaved}}) {
+    problem.block_diagonal_from_tangent(*matrix_pattern, matrix_values);
+    problem.apply_diagonal_preconditioner("block_jacobi", p, from_matrix);
+    double diagonal_err = 0, diagonal_ref = 0;
+    for (int r = 0; r < n; ++r) {
+      diagonal_err += (from_matrix(r) - from_particles(r)) * (from_matrix(r) - from_particles(r));
+      diagonal_ref += from_particles(r) * from_particles(r);
+    }
+    std::printf("block Jacobi from the %s matrix vs from the particles: relative error %.3e\n",
+                matrix_pattern->interleaved ? "interleaved" : "CSR", std::sqrt(diagonal_err / diagonal_ref));
+    EXPECT_GT(diagonal_ref, 0.0);
+    EXPECT_LT(std::sqrt(diagonal_err / diagonal_ref), 1e-12);
   }
-  std::printf("block Jacobi from the matrix vs from the particles: relative error %.3e\n",
-              std::sqrt(diagonal_err / diagonal_ref));
-  EXPECT_GT(diagonal_ref, 0.0);
-  EXPECT_LT(std::sqrt(diagonal_err / diagonal_ref), 1e-12);
   return {std::sqrt(err / ref), asym};
 }
 } // namespace
