@@ -83,6 +83,8 @@ void apply_method(SceneDescription& scene, const Method& method) {
     else if (key == "forcing_initial_tolerance")
       s.forcing_initial_tolerance =
           parse_list(value, "method '" + method.label + "': forcing_initial_tolerance").front();
+    else if (key == "forcing_safeguard")
+      s.forcing_safeguard = parse_list(value, "method '" + method.label + "': forcing_safeguard").front();
     else if (key == "parameter_file")
       s.parameter_file = value;
     else if (key == "gmres_orthogonalization")

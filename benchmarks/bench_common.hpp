@@ -14,7 +14,7 @@ namespace ipg::bench {
 // An integrator and its options: "explicit", "implicit", or
 // "implicit:jvp=fd,preconditioner=chebyshev,forcing=constant" (keys: jvp,
 // preconditioner, forcing, linear_tolerance, kinematics, merit, acceleration,
-// jacobian_product, krylov, gmres_restart, gmres_orthogonalization, forcing_initial_tolerance,
+// jacobian_product, krylov, gmres_restart, gmres_orthogonalization, forcing_initial_tolerance, forcing_safeguard,
 // project_spd, preconditioner_update, jacobian_update, parameter_file). The spec is also the method's label.
 struct Method {
   std::string label;

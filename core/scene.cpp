@@ -312,6 +312,9 @@ void validate_implicit(const ImplicitSettings& implicit) {
   require_finite(implicit.linear_tolerance, "implicit.linear_tolerance");
   require(implicit.linear_tolerance > 0.0 && implicit.linear_tolerance < 1.0, "implicit.linear_tolerance",
           "must be in (0, 1), got " + format_number(implicit.linear_tolerance));
+  require_finite(implicit.forcing_safeguard, "implicit.forcing_safeguard");
+  require(implicit.forcing_safeguard >= 0.0 && implicit.forcing_safeguard < 1.0, "implicit.forcing_safeguard",
+          "must be in [0, 1), got " + format_number(implicit.forcing_safeguard));
   require_finite(implicit.forcing_initial_tolerance, "implicit.forcing_initial_tolerance");
   require(implicit.forcing_initial_tolerance > 0.0 && implicit.forcing_initial_tolerance < 1.0,
           "implicit.forcing_initial_tolerance",

@@ -49,7 +49,7 @@
 //                       the top-level material); missing fields are copied from it.
 //   "implicit"        {beta, gamma, kinematics, jvp, fd_scale, acceleration, predictor, project_spd,
 //                      preconditioner, ilu_level, jacobian_product,
-//                      forcing, linear_tolerance, forcing_initial_tolerance, atol, rtol,
+//                      forcing, linear_tolerance, forcing_initial_tolerance, forcing_safeguard, atol, rtol,
 //                      max_newton, krylov, gmres_restart, gmres_max_iters, gmres_orthogonalization,
 //                      merit, preconditioner_update, jacobian_update, parameter_file, max_step_halvings,
 //                      easy_steps_to_grow}: the fields of ImplicitSettings
@@ -583,6 +583,7 @@ void read_implicit(const json& value, ImplicitSettings& implicit, const UnknownK
   reader.read("forcing", implicit.forcing);
   reader.read("linear_tolerance", implicit.linear_tolerance);
   reader.read("forcing_initial_tolerance", implicit.forcing_initial_tolerance);
+  reader.read("forcing_safeguard", implicit.forcing_safeguard);
   reader.read("atol", implicit.atol);
   reader.read("rtol", implicit.rtol);
   reader.read("max_newton", implicit.max_newton);

@@ -224,7 +224,14 @@ public:
     return Ok;
   }
   ReturnType computeNewton(Teuchos::ParameterList& params) override {
-    const double tolerance = params.get("Tolerance", context_.settings->linear_tolerance);
+    double tolerance = params.get("Tolerance", context_.settings->linear_tolerance);
+    const ImplicitSettings& settings = *context_.settings;
+    if (settings.forcing == "eisenstat_walker" && !context_.residual_history.empty() && norm_f_ > 0) {
+      // The safeguard (ImplicitSettings::forcing_safeguard); residual_history.front()
+      // is |G0|, the relative convergence test's reference.
+      const double newton_tolerance = std::max(settings.atol, settings.rtol * context_.residual_history.front());
+      tolerance = std::max(tolerance, std::min(0.5, settings.forcing_safeguard * newton_tolerance / norm_f_));
+    }
     TpetraVector rhs(f_->tpetra(), Teuchos::Copy);
     rhs.scale(-1.0);
     newton_->init(0.0);

@@ -521,7 +521,7 @@ TEST(Implicit, StiffSceneAtTwentyTimesBaseStepConvergesEveryStep) {
   EXPECT_EQ(summary.rejected_steps, 0);
   EXPECT_EQ(summary.steps, 30);
   for (const StepRecord& r : summary.records)
-    EXPECT_LT(r.residual_ratio, 1e-5);
+    EXPECT_LT(r.residual_ratio, scene.implicit.rtol); // Newton's relative test
   std::printf("stiff scene: %d steps, %lld Newton, %lld GMRES iterations\n", summary.steps, summary.total_newton,
               summary.total_linear);
 }
@@ -975,4 +975,32 @@ TEST(Implicit, ChordStepsReachTheNewtonSolution) {
     ASSERT_TRUE(out.converged) << out.failure;
     EXPECT_EQ(out.jacobian_builds, out.newton_iterations);
   }
+}
+
+// Eisenstat-Walker's safeguard: near convergence a linear solve stops at the residual
+// that leaves |G| at a fraction of the Newton tolerance, so the same Newton iterations
+// take fewer Krylov iterations and end within that tolerance of the unsafeguarded
+// solution.
+TEST(Implicit, ForcingSafeguardSavesKrylovIterationsOnly) {
+  std::map<double, CubeRun> runs;
+  for (double safeguard : {0.0, 0.5})
+    runs[safeguard] = scaled_cube_run(1e6, 1.05, 3, [&](SceneDescription& s) {
+      s.implicit.rtol = 1e-6;
+      s.implicit.forcing_safeguard = safeguard;
+    });
+  int newton[2] = {0, 0}, krylov[2] = {0, 0};
+  for (int i = 0; i < 2; ++i)
+    for (const StepOutcome& out : runs[i == 0 ? 0.0 : 0.5].steps) {
+      ASSERT_TRUE(out.converged) << out.failure;
+      EXPECT_LT(out.residual_ratio, 1e-6);
+      newton[i] += out.newton_iterations;
+      krylov[i] += out.linear_iterations;
+    }
+  std::printf("safeguard off: %d Newton, %d Krylov; 0.5: %d Newton, %d Krylov\n", newton[0], krylov[0], newton[1],
+              krylov[1]);
+  EXPECT_EQ(newton[1], newton[0]);
+  EXPECT_LT(krylov[1], krylov[0]);
+  const double difference = max_difference(runs[0.0].x, runs[0.5].x);
+  std::printf("max |x_safeguard - x_off| after 3 steps = %.2e m\n", difference);
+  EXPECT_LT(difference, 1e-6);
 }

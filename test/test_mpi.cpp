@@ -391,8 +391,13 @@ TEST(Mpi, ImplicitWithTheAssembledTangentMatchesOneRank) {
   // GMRES reproduces one rank to round-off. CG's iterates depend more on the order of
   // the reductions: a solve that stops one iteration apart moves the state by up to
   // its forcing tolerance (measured on 4 ranks: x 2.0e-10, v 8.9e-9, F 5.6e-8).
+  // With block Jacobi it does so while the last solves run to Eisenstat-Walker's own
+  // tolerance: the safeguard stops them as early as the Newton tolerance allows, and
+  // the iterates' round-off then shows (measured on 4 ranks: v 1.7e-10, F 7.7e-10).
   scene.implicit.krylov = "gmres";
+  scene.implicit.forcing_safeguard = 0;
   expect_same_implicit_run(scene, 2, "assembled product, block_jacobi, GMRES");
+  scene.implicit.forcing_safeguard = 0.5;
   scene.implicit.preconditioner = "jacobi";
   expect_same_implicit_run(scene, 2, "assembled product, Ifpack2 Jacobi, GMRES");
   scene.implicit.krylov = "cg";

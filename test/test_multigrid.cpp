@@ -379,12 +379,16 @@ TEST(Multigrid, IterationsStayLowOnStiffProblem) {
     // The counts below were measured at this tolerance (the default until 1e-4 took
     // the tight last Newton solve away: block Jacobi then averages 88.8).
     scene.implicit.rtol = 1e-6;
+    // And with full last solves (the forcing safeguard's early stops take block
+    // Jacobi to 76.8, multigrid to 6.8-6.9: they measure the tolerance, not the
+    // preconditioner).
+    scene.implicit.forcing_safeguard = 0;
     counts[kind] = run_steps(scene, steps);
     std::printf("%-12s %d steps, %lld Newton, %lld GMRES, %.1f GMRES per Newton\n", kind, counts[kind].steps,
                 counts[kind].newton, counts[kind].gmres, counts[kind].per_newton());
     EXPECT_EQ(counts[kind].steps, steps) << kind;
   }
-  // Measured: block Jacobi 94.3 per Newton, amg 10.0, gmg 11.3 (post-smoothing only;
+  // Measured: block Jacobi 96.3 per Newton, amg 10.0, gmg 11.9 (post-smoothing only;
   // 8.0 smoothing before and after), 6 Newton iterations each (with Ifpack2's default
   // 10 power iterations for the Chebyshev smoothers' lambda_max and degree 2: amg 19,
   // gmg 16.6; block Jacobi needed 102 while nodes with round-off mass were free DOFs,

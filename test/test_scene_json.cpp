@@ -641,7 +641,8 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
                        {"acceleration", "carried"},
                        {"jacobian_product", "matrix_free"},
                        {"krylov", "cg"},
-                       {"jacobian_update", "converging"}};
+                       {"jacobian_update", "converging"},
+                       {"forcing_safeguard", 0.25}};
   scene["output"] = {{"write_xdmf", false}, {"png_size", 512}};
   const SceneDescription parsed = parse_scene_json(scene.dump());
   EXPECT_EQ(parsed.integrator, Integrator::Implicit);
@@ -658,6 +659,8 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   EXPECT_EQ(parse_scene_json(jelly_drop().dump()).implicit.krylov, "auto");
   EXPECT_EQ(parsed.implicit.jacobian_update, "converging");
   EXPECT_EQ(parse_scene_json(jelly_drop().dump()).implicit.jacobian_update, "auto");
+  EXPECT_DOUBLE_EQ(parsed.implicit.forcing_safeguard, 0.25);
+  EXPECT_DOUBLE_EQ(parse_scene_json(jelly_drop().dump()).implicit.forcing_safeguard, 0.5);
   EXPECT_FALSE(parsed.output.write_xdmf);
   EXPECT_EQ(parsed.output.png_size, 512);
 
@@ -681,6 +684,11 @@ TEST(SceneJson, ImplicitAndOutputSettings) {
   json jacobian_update = scene;
   jacobian_update["implicit"]["jacobian_update"] = "sometimes";
   EXPECT_EQ(error_of(jacobian_update).key, "implicit.jacobian_update");
+  for (double invalid : {-0.1, 1.0}) {
+    json safeguard = scene;
+    safeguard["implicit"]["forcing_safeguard"] = invalid;
+    EXPECT_EQ(error_of(safeguard).key, "implicit.forcing_safeguard");
+  }
   json preconditioner = scene;
   preconditioner["implicit"]["preconditioner"] = "multigrid";
   EXPECT_EQ(error_of(preconditioner).key, "implicit.preconditioner");
