@@ -31,10 +31,10 @@ template <class Function> void dispatch_shape(ShapeFunction shape, Function&& f)
 // Where the rows of one free node keep their values in an assembled H: the entry of
 // component a's row at column position m (within the node's column list) is
 // values(start[a] + stride * m); start[a] = -1 where component a has no row (fixed, in
-// the free-DOF layout). `count`: the node's rows.
+// the free-DOF layout). `count`: the node's rows, `first_row` the first of them.
 struct NodeRowEntries {
   std::ptrdiff_t start[3];
-  int stride = 1, count = 0;
+  int stride = 1, count = 0, first_row = -1;
 };
 template <class Dof, class Rows>
 KOKKOS_INLINE_FUNCTION NodeRowEntries node_row_entries(const Dof& dof, const Rows& rows, bool blocks,
@@ -45,8 +45,8 @@ KOKKOS_INLINE_FUNCTION NodeRowEntries node_row_entries(const Dof& dof, const Row
     row[a] = blocks ? 3 * fi + a : dof(node, a);
     e.start[a] = row[a] < 0 ? -1 : e.count++;
   }
-  const int first = blocks ? 3 * fi : row[0] >= 0 ? row[0] : row[1] >= 0 ? row[1] : row[2];
-  const std::ptrdiff_t group = static_cast<std::ptrdiff_t>(rows(first));
+  e.first_row = blocks ? 3 * fi : row[0] >= 0 ? row[0] : row[1] >= 0 ? row[1] : row[2];
+  const std::ptrdiff_t group = static_cast<std::ptrdiff_t>(rows(e.first_row));
   e.stride = interleaved ? e.count : 1;
   for (int a = 0; a < 3; ++a)
     if (e.start[a] >= 0) e.start[a] = interleaved ? group + e.start[a] : static_cast<std::ptrdiff_t>(rows(row[a]));
@@ -942,12 +942,7 @@ void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
       KOKKOS_LAMBDA(const int fi) {
         const int node = free_nodes(fi);
         const NodeRowEntries e = node_row_entries(dof, rows, false, interleaved, node, fi);
-        int row[3], first_row = -1;
-        for (int a = 0; a < 3; ++a) {
-          row[a] = dof(node, a);
-          if (first_row < 0) first_row = row[a];
-        }
-        const std::size_t first = rows(first_row), length = rows(first_row + 1) - first;
+        const std::size_t first = rows(e.first_row), length = rows(e.first_row + 1) - first;
         if (interleaved && e.count == 3) {
           const double* v = &values(first);
           const int* c = &columns(first);
@@ -979,9 +974,9 @@ void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
               s2 += v[3 * k + 2] * pa;
             }
           }
-          y(row[0]) = s0 + t0;
-          y(row[1]) = s1 + t1;
-          y(row[2]) = s2 + t2;
+          y(dof(node, 0)) = s0 + t0;
+          y(dof(node, 1)) = s1 + t1;
+          y(dof(node, 2)) = s2 + t2;
           return;
         }
         for (int a = 0; a < 3; ++a) { // CSR, or a node with fixed components (walls)
@@ -989,7 +984,7 @@ void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
           double sum = 0;
           for (std::size_t k = 0; k < length; ++k)
             sum += values(e.start[a] + e.stride * k) * p(columns(first + k));
-          y(row[a]) = sum;
+          y(dof(node, a)) = sum;
         }
       });
 }

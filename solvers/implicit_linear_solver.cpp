@@ -184,24 +184,25 @@ Teuchos::ParameterList ifpack2_defaults(const std::string& kind, int ilu_level) 
 // pattern's interleaved order, and there is no Tpetra matrix.
 struct AssembledTangent {
   TangentPattern pattern;
+  bool kernels_only = false;
   DeviceView<double*> kernel_values; // kernels_only
   Teuchos::RCP<TpetraCrsMatrix> matrix, overlapping;
   Teuchos::RCP<const TpetraExport> exporter;
   const DeviceView<const int*>* mass_nodes = nullptr; // the free nodes whose rows carry the mass term here
 
-  bool built() const { return !matrix.is_null() || kernel_values.data() != nullptr; }
+  bool built() const { return kernels_only || !matrix.is_null(); }
   DeviceView<const double*> values() const {
-    if (kernel_values.data() != nullptr) return kernel_values;
+    if (kernels_only) return kernel_values;
     return matrix->getLocalMatrixDevice().values;
   }
   void build(const NewmarkProblem& problem, MatrixLayout layout, const FreeDofExchange& exchange,
-             bool kernels_only = false) {
+             bool for_kernels_only = false) {
     mass_nodes = exchange.owned_nodes();
+    kernels_only = for_kernels_only;
     if (kernels_only) {
       if (exchange.distributed()) throw std::logic_error("AssembledTangent: kernels_only needs one rank");
       pattern = problem.tangent_pattern(layout, true);
-      // At least one entry, so that built() holds also for an empty layout.
-      kernel_values = DeviceView<double*>("implicit.tangent_values", std::max<std::size_t>(pattern.nonzeros, 1));
+      kernel_values = DeviceView<double*>("implicit.tangent_values", pattern.nonzeros);
       return;
     }
     pattern = problem.tangent_pattern(layout);
@@ -227,7 +228,7 @@ struct AssembledTangent {
   // Returns the seconds it took (choose_product's assembly cost).
   double fill(const NewmarkProblem& problem, bool projected) {
     const auto start = std::chrono::steady_clock::now();
-    if (kernel_values.data() != nullptr) {
+    if (kernels_only) {
       problem.assemble(pattern, kernel_values, projected, mass_nodes);
       return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }

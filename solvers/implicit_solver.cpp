@@ -29,6 +29,9 @@ namespace {
 // A converged Newton solve whose relative linear residual is below this needs no
 // product to show that its direction descends (NewtonWithDescentFallback).
 constexpr double kDescentResidual = 0.5;
+// The loosest linear tolerance a Newton iteration asks for (NOX's forcing maximum, and
+// the cap on the forcing safeguard).
+constexpr double kMaxForcing = 0.5;
 // Chord steps (jacobian_update, NewmarkGroup::keep_jacobian): an iterate keeps a
 // Newton matrix built past the predictor while each iteration cuts |G| this many-fold.
 constexpr double kJacobianKeepCut = 0.1;
@@ -230,7 +233,8 @@ public:
       // The safeguard (ImplicitSettings::forcing_safeguard); residual_history.front()
       // is |G0|, the relative convergence test's reference.
       const double newton_tolerance = std::max(settings.atol, settings.rtol * context_.residual_history.front());
-      tolerance = std::max(tolerance, std::min(0.5, settings.forcing_safeguard * newton_tolerance / norm_f_));
+      tolerance =
+          std::max(tolerance, std::min(kMaxForcing, settings.forcing_safeguard * newton_tolerance / norm_f_));
     }
     TpetraVector rhs(f_->tpetra(), Teuchos::Copy);
     rhs.scale(-1.0);
@@ -557,7 +561,7 @@ private:
     newton.set("Forcing Term Method", settings_.forcing == "constant" ? "Constant" : "Type 2");
     newton.set("Forcing Term Initial Tolerance", settings_.forcing_initial_tolerance);
     newton.set("Forcing Term Minimum Tolerance", 1e-8);
-    newton.set("Forcing Term Maximum Tolerance", 0.5);
+    newton.set("Forcing Term Maximum Tolerance", kMaxForcing);
     newton.set("Rescue Bad Newton Solve", true);
     newton.sublist("Linear Solver").set("Tolerance", settings_.linear_tolerance);
     Teuchos::ParameterList& ls = p->sublist("Line Search");
