@@ -307,7 +307,7 @@ if density_rows:
               "implicit k >= 20 with error ratio <= 1.5 and time ratio <= 1/3. Wall time: the median of the "
               "runs listed; unknowns: mean free DOFs per step. `ref`: the explicit reference at 5e-5 s (the "
               "stability protocol's); `fine ref`: the same runs' errors against an explicit reference at "
-              "6.25e-6 s (`density_fine_*`, one run each). Krylov: CG with block Jacobi (`krylov: auto`), "
+              "6.25e-6 s (`density_fine_*`, one run each). Krylov: CG with block Jacobi and patch Jacobi (`krylov: auto`), "
               "GMRES with gmg.\n\n")
     md.append(table(["particles/cell/axis", "particles", "unknowns", "method", "k", "wall s", "runs s",
                      "mwRMSD vs ref", "error / explicit", "mwRMSD vs fine ref", "error / explicit (fine ref)",

@@ -90,7 +90,7 @@ multigrid() {
 }
 
 density() {
-  # Explicit against implicit (gmg and the default block Jacobi) at 1, 2, 3 and 4
+  # Explicit against implicit (gmg, the default block Jacobi, patch Jacobi) at 1, 2, 3 and 4
   # particles per cell per axis (2k, 16k, 53k, 126k particles; 2 frames). Wall times
   # are medians of $REPEATS runs (finished runs only).
   # Explicit diverges beyond k = 1 here (stability sweep). The timeout must let
@@ -105,7 +105,7 @@ density() {
     "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_$ppc" \
       --explicit-ks "$explicit_ks" --implicit-ks "$implicit_ks" --timeout "$timeout" --repeats "$repeats" \
       --method explicit --method implicit:preconditioner=gmg --method implicit:preconditioner=block_jacobi \
-      --frames 2 "${K[@]}"
+      --method implicit:preconditioner=patch_jacobi --frames 2 "${K[@]}"
   done
   # The same runs' errors (one run each: errors only) against an explicit reference at
   # 1/16 of the base step instead of 1/2: the transfers' dissipation grows with the
@@ -120,7 +120,7 @@ density() {
     "$BIN/stability_sweep" --scene stiff_impulse --ppc "$ppc" --out "$OUT/multigrid/density_fine_$ppc" \
       --reference-dt 6.25e-6 --explicit-ks "$fine_explicit_ks" --implicit-ks "$implicit_ks" --timeout "$timeout" \
       --method explicit --method implicit:preconditioner=gmg --method implicit:preconditioner=block_jacobi \
-      --frames 2 "${K[@]}"
+      --method implicit:preconditioner=patch_jacobi --frames 2 "${K[@]}"
   done
 }
 

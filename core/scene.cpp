@@ -436,6 +436,7 @@ const std::vector<PreconditionerInfo>& preconditioner_names() {
        "MueLu smoothed aggregation (3 DOFs per node, rigid-body near-null space, Chebyshev smoothing)"},
       {"gmg", true, true, false, "MueLu on the grid's own 2h hierarchy (trilinear prolongation, Galerkin PtAP)"},
       {"block_jacobi", false, false, true, "exact 3x3 node-block diagonal"},
+      {"patch_jacobi", false, false, true, "exact inverses of 2x2x2-node patches of the assembled tangent"},
       {"paper_diagonal", false, false, true, "the paper's diagonal m/(beta dt^2) + (lambda + 2 mu) term"},
       {"jacobi", true, false, true, "Ifpack2 point Jacobi on the assembled tangent"},
       {"ilu", true, false, false, "Ifpack2 RILUK (ilu_level) on the assembled tangent"},

@@ -3,6 +3,7 @@
 #include "kernels/bspline.hpp"
 #include "kernels/material_point.hpp"
 #include "kernels/view_access.hpp"
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 
@@ -985,6 +986,203 @@ void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
           for (std::size_t k = 0; k < length; ++k)
             sum += values(e.start[a] + e.stride * k) * p(columns(first + k));
           y(dof(node, a)) = sum;
+        }
+      });
+}
+
+NodePatches build_node_patches(const ImplicitGrid& ig, const std::vector<std::array<int, 3>>& free_node_ijk,
+                               int shift) {
+  auto dof = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.dof);
+  auto free_nodes = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.free_nodes);
+  // Group the free nodes by patch (a counting sort over patch keys keeps members ascending).
+  std::vector<std::array<int, 3>> key(free_node_ijk.size());
+  for (std::size_t fi = 0; fi < key.size(); ++fi)
+    for (int d = 0; d < 3; ++d)
+      key[fi][d] = (free_node_ijk[fi][d] + shift) / 2;
+  std::vector<int> order(key.size());
+  for (std::size_t fi = 0; fi < order.size(); ++fi)
+    order[fi] = static_cast<int>(fi);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return key[a] < key[b]; });
+  std::vector<int> member_offsets = {0}, members, dof_offsets = {0}, dofs;
+  std::vector<std::array<int, 3>> corner;
+  std::vector<std::size_t> inverse_offsets = {0};
+  for (std::size_t q = 0; q < order.size(); ++q) {
+    const int fi = order[q];
+    members.push_back(fi);
+    corner.push_back({(free_node_ijk[fi][0] + shift) % 2, (free_node_ijk[fi][1] + shift) % 2,
+                      (free_node_ijk[fi][2] + shift) % 2});
+    for (int a = 0; a < 3; ++a)
+      if (dof(free_nodes(fi), a) >= 0) dofs.push_back(dof(free_nodes(fi), a));
+    if (q + 1 == order.size() || key[order[q + 1]] != key[fi]) {
+      member_offsets.push_back(static_cast<int>(members.size()));
+      const std::size_t size = dofs.size() - static_cast<std::size_t>(dof_offsets.back());
+      dof_offsets.push_back(static_cast<int>(dofs.size()));
+      inverse_offsets.push_back(inverse_offsets.back() + size * size);
+    }
+  }
+  NodePatches patches;
+  patches.count = static_cast<int>(member_offsets.size()) - 1;
+  auto to_device = [](const auto& host, const char* label) {
+    using T = typename std::decay_t<decltype(host)>::value_type;
+    DeviceView<T*> view(std::string(label), host.size());
+    auto mirror = Kokkos::create_mirror_view(view);
+    for (std::size_t i = 0; i < host.size(); ++i)
+      mirror(i) = host[i];
+    Kokkos::deep_copy(view, mirror);
+    return view;
+  };
+  patches.member_offsets = to_device(member_offsets, "implicit.patch_member_offsets");
+  patches.members = to_device(members, "implicit.patch_members");
+  patches.dof_offsets = to_device(dof_offsets, "implicit.patch_dof_offsets");
+  patches.dofs = to_device(dofs, "implicit.patch_dofs");
+  patches.inverse_offsets = to_device(inverse_offsets, "implicit.patch_inverse_offsets");
+  patches.corner = DeviceView<int* [3]>("implicit.patch_corner", corner.size());
+  auto corner_h = Kokkos::create_mirror_view(patches.corner);
+  for (std::size_t i = 0; i < corner.size(); ++i)
+    for (int d = 0; d < 3; ++d)
+      corner_h(i, d) = corner[i][d];
+  Kokkos::deep_copy(patches.corner, corner_h);
+  patches.inverses = DeviceView<double*>("implicit.patch_inverses", inverse_offsets.back());
+  return patches;
+}
+
+void patch_inverses_from_tangent(const ImplicitGrid& ig, const TangentPattern& pattern,
+                                 const DeviceView<const double*>& values, const NodePatches& patches) {
+  if (pattern.layout != MatrixLayout::FreeDofs)
+    throw std::invalid_argument("patch_inverses_from_tangent: needs the free-DOF layout");
+  constexpr int kMaxSize = 24; // 8 nodes x 3 components
+  auto dof = ig.dof;
+  auto free_nodes = ig.free_nodes;
+  auto rows = pattern.row_offsets;
+  auto offsets = pattern.neighbour_offset;
+  const int centre = pattern.centre_slot(), width = 2 * pattern.reach + 1;
+  const bool interleaved = pattern.interleaved;
+  auto member_offsets = patches.member_offsets;
+  auto members = patches.members;
+  auto corner = patches.corner;
+  auto dof_offsets = patches.dof_offsets;
+  auto inverse_offsets = patches.inverse_offsets;
+  auto inverses = patches.inverses;
+  Kokkos::parallel_for(
+      "ipg::patch_inverses_from_tangent", Kokkos::RangePolicy<ExecSpace>(0, patches.count),
+      KOKKOS_LAMBDA(const int p) {
+        const int first = member_offsets(p), count = member_offsets(p + 1) - first;
+        const int size = dof_offsets(p + 1) - dof_offsets(p);
+        // Each member's first row in the patch, and its free components' ranks.
+        int start[8], rank[8][3];
+        for (int m = 0, s = 0; m < count; ++m) {
+          start[m] = s;
+          const int node = free_nodes(members(first + m));
+          for (int a = 0; a < 3; ++a)
+            rank[m][a] = dof(node, a) < 0 ? -1 : s++ - start[m];
+        }
+        double block[kMaxSize][kMaxSize];
+        for (int mi = 0; mi < count; ++mi) {
+          const int fi = members(first + mi), node = free_nodes(fi);
+          const NodeRowEntries e = node_row_entries(dof, rows, false, interleaved, node, fi);
+          for (int mj = 0; mj < count; ++mj) {
+            // Members are at most one node apart per axis: within H's stencil.
+            const int slot = centre +
+                             ((corner(first + mj, 0) - corner(first + mi, 0)) * width +
+                              (corner(first + mj, 1) - corner(first + mi, 1))) *
+                                 width +
+                             (corner(first + mj, 2) - corner(first + mi, 2));
+            const int base = offsets(fi, slot);
+            for (int a = 0; a < 3; ++a) {
+              if (rank[mi][a] < 0) continue;
+              for (int c = 0; c < 3; ++c)
+                if (rank[mj][c] >= 0)
+                  block[start[mi] + rank[mi][a]][start[mj] + rank[mj][c]] =
+                      values(e.start[a] + e.stride * (base + rank[mj][c]));
+            }
+          }
+        }
+        // Where the patch block is not positive definite (an exact tangent may be
+        // indefinite), its node blocks alone: the preconditioner then stays as
+        // definite as block Jacobi's, which conjugate gradients need.
+        double cholesky[kMaxSize][kMaxSize];
+        bool definite = true;
+        for (int j = 0; j < size && definite; ++j) { // Cholesky, as a test
+          for (int i = j; i < size; ++i) {
+            double sum = block[i][j];
+            for (int k = 0; k < j; ++k)
+              sum -= cholesky[i][k] * cholesky[j][k];
+            if (i == j) {
+              definite = sum > 0.0;
+              cholesky[j][j] = definite ? kmath::sqrt(sum) : 0.0;
+            } else {
+              cholesky[i][j] = sum / cholesky[j][j];
+            }
+            if (!definite) break;
+          }
+        }
+        if (!definite)
+          for (int mi = 0; mi < count; ++mi)
+            for (int mj = 0; mj < count; ++mj)
+              if (mi != mj)
+                for (int a = 0; a < 3; ++a)
+                  for (int c = 0; c < 3; ++c)
+                    if (rank[mi][a] >= 0 && rank[mj][c] >= 0)
+                      block[start[mi] + rank[mi][a]][start[mj] + rank[mj][c]] = 0.0;
+        // Gauss-Jordan with partial pivoting: block <- block^-1.
+        int pivot_row[kMaxSize];
+        for (int k = 0; k < size; ++k) {
+          int best = k;
+          for (int r = k + 1; r < size; ++r)
+            if (kmath::fabs(block[r][k]) > kmath::fabs(block[best][k])) best = r;
+          pivot_row[k] = best;
+          if (best != k)
+            for (int c = 0; c < size; ++c) {
+              const double t = block[k][c];
+              block[k][c] = block[best][c];
+              block[best][c] = t;
+            }
+          const double inverse_pivot = 1.0 / block[k][k];
+          block[k][k] = 1.0;
+          for (int c = 0; c < size; ++c)
+            block[k][c] *= inverse_pivot;
+          for (int r = 0; r < size; ++r) {
+            if (r == k) continue;
+            const double factor = block[r][k];
+            block[r][k] = 0.0;
+            for (int c = 0; c < size; ++c)
+              block[r][c] -= factor * block[k][c];
+          }
+        }
+        for (int k = size - 1; k >= 0; --k) // undo the row swaps as column swaps
+          if (pivot_row[k] != k)
+            for (int r = 0; r < size; ++r) {
+              const double t = block[r][k];
+              block[r][k] = block[r][pivot_row[k]];
+              block[r][pivot_row[k]] = t;
+            }
+        double* out = &inverses(inverse_offsets(p));
+        for (int r = 0; r < size; ++r)
+          for (int c = 0; c < size; ++c)
+            out[r * size + c] = block[r][c];
+      });
+}
+
+void apply_patch_inverses(const NodePatches& patches, const ConstFreeVector& x, const FreeVector& y, double scale,
+                          bool add) {
+  constexpr int kMaxSize = 24;
+  auto dof_offsets = patches.dof_offsets;
+  auto dofs = patches.dofs;
+  auto inverse_offsets = patches.inverse_offsets;
+  auto inverses = patches.inverses;
+  Kokkos::parallel_for(
+      "ipg::apply_patch_inverses", Kokkos::RangePolicy<ExecSpace>(0, patches.count), KOKKOS_LAMBDA(const int p) {
+        const int first = dof_offsets(p), size = dof_offsets(p + 1) - first;
+        double local[kMaxSize];
+        for (int i = 0; i < size; ++i)
+          local[i] = x(dofs(first + i));
+        const double* inverse = &inverses(inverse_offsets(p));
+        for (int r = 0; r < size; ++r) {
+          double sum = 0;
+          for (int c = 0; c < size; ++c)
+            sum += inverse[r * size + c] * local[c];
+          double& out = y(dofs(first + r));
+          out = add ? out + scale * sum : scale * sum;
         }
       });
 }

@@ -9,6 +9,7 @@
 #include "core/particles.hpp"
 #include "core/scene.hpp"
 #include "kernels/transfers.hpp"
+#include <array>
 #include <functional>
 #include <vector>
 
@@ -265,6 +266,31 @@ void block_diagonal_inverse_from_tangent(const ImplicitGrid& ig, const TangentPa
 // pattern, whose values it reads as one stream.
 void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
                           const DeviceView<const double*>& values, const ConstFreeVector& p, const FreeVector& y);
+
+// Block Jacobi over patches of 2 x 2 x 2 grid nodes (patch_jacobi): the free DOFs of
+// up to 8 neighbouring nodes inverted together, so that the couplings between them,
+// which node blocks leave to the Krylov method, are solved exactly. A partition groups
+// the free nodes by (i + shift, j + shift, k + shift) / 2; built once per DOF layout,
+// the inverses (dense, row-major, up to 24 x 24) from an assembled H per Newton matrix.
+struct NodePatches {
+  int count = 0;
+  DeviceView<int*> member_offsets; // patch p's members: members(member_offsets(p) ...)
+  DeviceView<int*> members;        // free-node indices, ascending within a patch
+  DeviceView<int* [3]> corner;     // per member: its position in the patch (0 or 1 per axis)
+  DeviceView<int*> dof_offsets;    // patch p's DOFs: dofs(dof_offsets(p) ...), members' in order
+  DeviceView<int*> dofs;
+  DeviceView<std::size_t*> inverse_offsets;
+  DeviceView<double*> inverses;
+};
+// `free_node_ijk`: each free node's grid index (free-node order, host).
+NodePatches build_node_patches(const ImplicitGrid& ig, const std::vector<std::array<int, 3>>& free_node_ijk,
+                               int shift);
+// Inverts each patch's block of an assembled H (free-DOF layout, one rank).
+void patch_inverses_from_tangent(const ImplicitGrid& ig, const TangentPattern& pattern,
+                                 const DeviceView<const double*>& values, const NodePatches& patches);
+// y = scale (patch-block diagonal of H)^-1 x, or y += that when `add`.
+void apply_patch_inverses(const NodePatches& patches, const ConstFreeVector& x, const FreeVector& y, double scale,
+                          bool add);
 
 // Free-DOF vector <-> node-block vector (3 per free node, zero on fixed components).
 void free_to_node_blocks(const ImplicitGrid& ig, const ConstFreeVector& x, const FreeVector& blocks);

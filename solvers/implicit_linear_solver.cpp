@@ -290,6 +290,8 @@ struct ImplicitLinearSolver::Impl {
   AssembledTangent preconditioner_matrix; // SPD-projected: free DOFs (Ifpack2) or node blocks (multigrid)
   AssembledTangent product_matrix;        // exact tangent on the free DOFs, built on first use per layout
   bool use_assembled_product = false;
+  bool costly_builds = false;  // choose_product's: assembled, and an assembly costs about a Newton solve
+  bool new_patterns = false;   // the product's pattern was rebuilt since the last patch_jacobi set-up
   double gmres_per_solve = 20; // running mean, for choose_product
   // Lagged preconditioner updates (reuse_preconditioner): whether one was built on
   // the current layout, when, and for which step size.
@@ -314,6 +316,11 @@ struct ImplicitLinearSolver::Impl {
   CostMeter matrix_free_cost{7e-8}, assembled_cost{1.7e-10}, assembly_cost{5e-7}, pattern_cost{2.5e-9};
   static constexpr double kDistributedAssembledCost = 2.7e-10;
   static constexpr double kNewtonPerStep = 2;
+  // An assembly at least this share of a Newton iteration's assembled products makes a
+  // build costly (costly_builds). stiff_impulse: 0.2 at 1 particle per cell (keeping
+  // the predictor's matrix there took 1875 -> 4103 CG at k = 100), 0.5-1.3 at 8 per
+  // cell (k = 20-200), 2-4 at 27 and 64.
+  static constexpr double kCostlyBuildShare = 0.4;
   // The units of work: a matrix-free product passes over the particles and the free
   // nodes; an assembly over the particles, then, at five times the cost, adds each
   // stencil base's summed blocks to the matrix (at most one base per particle or per
@@ -392,6 +399,14 @@ ImplicitLinearSolver::ImplicitLinearSolver(NewmarkProblem& problem, const Implic
   if (comm->getSize() > 1 && settings.preconditioner == "gmg")
     throw std::invalid_argument("implicit.preconditioner: 'gmg' (the grid's own hierarchy) runs on one MPI rank "
                                 "only for now; on several use amg, block_jacobi or an Ifpack2 preconditioner");
+  if (comm->getSize() > 1 && settings.preconditioner == "patch_jacobi")
+    throw std::invalid_argument(
+        "implicit.preconditioner: 'patch_jacobi' runs on one MPI rank only for now (its "
+        "patches read our kernel's assembled product); on several use block_jacobi or amg");
+  if (settings.preconditioner == "patch_jacobi" && settings.jvp != "exact")
+    throw std::invalid_argument("implicit.preconditioner: 'patch_jacobi' needs jvp 'exact' (it reads the "
+                                "assembled exact tangent), got jvp '" +
+                                settings.jvp + "'");
   if (overrides.isSublist("Belos")) m.belos_overrides = overrides.sublist("Belos");
   if (overrides.isSublist("Ifpack2")) m.ifpack2_overrides = overrides.sublist("Ifpack2");
   if (m.info.multigrid) {
@@ -471,7 +486,7 @@ void ImplicitLinearSolver::rebuild_layout() {
   m.ifpack2 = Teuchos::null;
   m.preconditioner_matrix.clear();
   const std::string& kind = m.settings.preconditioner;
-  if (kind == "paper_diagonal" || kind == "block_jacobi") {
+  if (kind == "paper_diagonal" || kind == "block_jacobi" || kind == "patch_jacobi") {
     m.preconditioner = Teuchos::rcp(new DiagonalPreconditioner(m.problem, m.exchange, kind));
   } else if (m.info.multigrid) {
     m.block_exchange.rebuild(m.problem);
@@ -531,11 +546,19 @@ void ImplicitLinearSolver::choose_product() {
   const double assembled_cost =
       !measured && m.exchange.distributed() ? Impl::kDistributedAssembledCost : cost(m.assembled_cost);
   const double pattern = !m.product_matrix.built() ? nonzeros * cost(m.pattern_cost) : 0.0;
-  const double assembled = m.assembly_units() * cost(m.assembly_cost) + products * nonzeros * assembled_cost +
-                           pattern / Impl::kNewtonPerStep;
+  const double assembly = m.assembly_units() * cost(m.assembly_cost);
+  const double assembled = assembly + products * nonzeros * assembled_cost + pattern / Impl::kNewtonPerStep;
+  // Chord steps may keep the predictor's matrix where an assembly costs about as much
+  // as a Newton iteration's products (NewmarkGroup::keep_jacobian).
+  m.costly_builds = assembly >= Impl::kCostlyBuildShare * products * nonzeros * assembled_cost;
   const bool automatic = mode == "auto" || measured;
+  const bool patches = m.settings.preconditioner == "patch_jacobi";
+  if (patches && m.problem.oblique_constraints() > 0) // (jvp 'exact': checked at construction)
+    throw std::runtime_error("implicit.preconditioner: 'patch_jacobi' reads the assembled exact tangent, which "
+                             "has no slip wall at an oblique normal yet (this step has " +
+                             std::to_string(m.problem.oblique_constraints()) + " oblique slip nodes)");
   m.use_assembled_product = m.settings.jvp == "exact" && m.problem.oblique_constraints() == 0 &&
-                            (mode == "assembled" || (automatic && assembled < matrix_free));
+                            (patches || mode == "assembled" || (automatic && assembled < matrix_free));
   if (m.exchange.distributed()) { // one product for all ranks: assembled when every rank would choose it
     int assembled_everywhere = m.use_assembled_product ? 1 : 0;
     Teuchos::reduceAll(*m.comm, Teuchos::REDUCE_MIN, 1, &assembled_everywhere, &assembled_everywhere);
@@ -550,6 +573,7 @@ void ImplicitLinearSolver::choose_product() {
     const auto start = std::chrono::steady_clock::now();
     // One rank: our kernel's interleaved values; several: Tpetra's product, with its halo exchange.
     m.product_matrix.build(m.problem, MatrixLayout::FreeDofs, m.exchange, !m.exchange.distributed());
+    m.new_patterns = true;
     m.pattern_cost.add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
                        static_cast<double>(m.product_matrix.pattern.nonzeros));
   }
@@ -566,16 +590,26 @@ bool ImplicitLinearSolver::assembled_product() const {
   return impl_->use_assembled_product;
 }
 
-bool ImplicitLinearSolver::block_diagonal_from_product() const {
+bool ImplicitLinearSolver::costly_builds() const {
+  return impl_->use_assembled_product && impl_->costly_builds;
+}
+
+bool ImplicitLinearSolver::preconditioner_from_product() const {
   const Impl& m = *impl_;
-  return m.settings.preconditioner == "block_jacobi" && m.use_assembled_product && !m.exchange.distributed();
+  return m.settings.preconditioner == "patch_jacobi" ||
+         (m.settings.preconditioner == "block_jacobi" && m.use_assembled_product && !m.exchange.distributed());
 }
 
 void ImplicitLinearSolver::update_preconditioner() {
   Impl& m = *impl_;
-  if (block_diagonal_from_product()) {
+  if (preconditioner_from_product()) {
     auto timer = m.timers.scope("preconditioner_setup");
-    m.problem.block_diagonal_from_tangent(m.product_matrix.pattern, m.product_matrix.values());
+    if (m.settings.preconditioner == "patch_jacobi") {
+      m.problem.patch_inverses_from_tangent(m.product_matrix.pattern, m.product_matrix.values(), m.new_patterns);
+      m.new_patterns = false;
+    } else {
+      m.problem.block_diagonal_from_tangent(m.product_matrix.pattern, m.product_matrix.values());
+    }
     return;
   }
   if (!m.info.assembled) return;

@@ -38,14 +38,18 @@ public:
   // Once per step, after NewmarkProblem::begin_step: matrix-free or assembled product.
   void choose_product();
   bool assembled_product() const;
+  // The assembled product, where (by choose_product's calibrated costs) an assembly
+  // costs at least kCostlyBuildShare of a Newton iteration's products.
+  bool costly_builds() const;
   // After NewmarkProblem::setup_jacobian: refresh the preconditioner (matrix values,
   // numeric set-up) and, with the assembled product, the product matrix.
   void update_preconditioner();
   void update_product();
-  // Block Jacobi with the assembled product on one rank: update_preconditioner reads
-  // the diagonal blocks from the product matrix (call it after update_product), and
-  // NewmarkProblem::setup_jacobian need not compute them from the particles.
-  bool block_diagonal_from_product() const;
+  // Block Jacobi with the assembled product on one rank, and patch Jacobi (always on
+  // the assembled product): update_preconditioner reads the blocks from the product
+  // matrix (call it after update_product), and NewmarkProblem::setup_jacobian need not
+  // compute them from the particles.
+  bool preconditioner_from_product() const;
   // Whether the preconditioner built at an earlier step may serve this one
   // (`preconditioner_update: lagged`): an assembled preconditioner on an unchanged
   // layout and step size, younger than kMaxLagSolves Newton solves, whose last Newton

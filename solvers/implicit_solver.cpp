@@ -32,8 +32,9 @@ constexpr double kDescentResidual = 0.5;
 // The loosest linear tolerance a Newton iteration asks for (NOX's forcing maximum, and
 // the cap on the forcing safeguard).
 constexpr double kMaxForcing = 0.5;
-// Chord steps (jacobian_update, NewmarkGroup::keep_jacobian): an iterate keeps a
-// Newton matrix built past the predictor while each iteration cuts |G| this many-fold.
+// Chord steps (jacobian_update, NewmarkGroup::keep_jacobian): an iterate keeps an
+// earlier Newton matrix while each iteration cuts |G| this many-fold, or once |G| is
+// within its inverse of the Newton tolerance.
 constexpr double kJacobianKeepCut = 0.1;
 
 // ---------------------------------------------------------------- NOX vector
@@ -196,7 +197,7 @@ public:
     // Newton iteration at most (not at all while an earlier step's serves, "lagged");
     // the Jacobian product is the current iterate's but in chord steps.
     const bool rebuild = context_.settings->preconditioner_update == "newton" || !context_.preconditioner_ready;
-    const bool from_product = context_.linear->block_diagonal_from_product();
+    const bool from_product = context_.linear->preconditioner_from_product();
     context_.problem->setup_jacobian(context_.linear->exchange().overlap(x_->tpetra()),
                                      rebuild && !from_product ? context_.settings->preconditioner : "none");
     context_.linear->update_product();
@@ -208,14 +209,23 @@ public:
   }
   // A chord step (jacobian_update "converging"): an earlier iterate's Newton matrix
   // serves this one when the last iteration cut |G| kJacobianKeepCut-fold or more (G was
-  // nearly linear over it; a weaker cut, e.g. at a return map's kink, rebuilds). The
-  // predictor's matrix is always replaced: the first update is the long one, and
-  // keeping it was measured to cost more iterations than it saved (stiff_impulse at
-  // 8 per cell and at k = 100). |G| decides convergence as before.
+  // nearly linear over it; a weaker cut, e.g. at a return map's kink, rebuilds), or
+  // when |G| is within 1/kJacobianKeepCut of the Newton tolerance (one or two cheap
+  // iterations remain: a new matrix would cost more than they do). The predictor's
+  // matrix is kept only where builds are costly (ImplicitLinearSolver::costly_builds:
+  // an assembly costs about a Newton iteration's products; stiff_impulse, k = 20, 8 to
+  // 64 per cell: 21-26 % faster, k = 50 at 8 and 27 per cell 7 and 16 %); where a build
+  // is cheap, keeping it cost more Krylov iterations than it saved (1 per cell,
+  // k = 100: 1875 -> 4103 CG). |G| decides convergence as before.
   bool keep_jacobian() const {
     const auto& history = context_.residual_history;
-    return context_.chord_steps && context_.jacobian_builds >= 2 && history.size() >= 2 &&
-           history.back() <= kJacobianKeepCut * history[history.size() - 2];
+    if (!context_.chord_steps || history.size() < 2) return false;
+    const int first_kept = context_.linear->costly_builds() ? 1 : 2;
+    if (context_.jacobian_builds < first_kept) return false;
+    const ImplicitSettings& settings = *context_.settings;
+    const double tolerance = std::max(settings.atol, settings.rtol * history.front());
+    return history.back() <= kJacobianKeepCut * history[history.size() - 2] ||
+           kJacobianKeepCut * history.back() <= tolerance;
   }
 
   // Gradient of 1/2 |G|^2: H^T G = H G (H symmetric).

@@ -278,6 +278,9 @@ void NewmarkProblem::apply_diagonal_preconditioner(const std::string& kind, cons
                                                    const FreeVector& y) const {
   if (kind == "paper_diagonal")
     apply_paper_diagonal_inverse(grid_, x, y);
+  else if (kind == "patch_jacobi")
+    for (int shift = 0; shift < 2; ++shift)
+      apply_patch_inverses(patches_[shift], x, y, 0.5, shift > 0);
   else
     apply_block_diagonal_inverse(grid_, x, y);
 }
@@ -297,6 +300,18 @@ void NewmarkProblem::assemble(const TangentPattern& pattern, const DeviceView<do
 void NewmarkProblem::block_diagonal_from_tangent(const TangentPattern& pattern,
                                                  const DeviceView<const double*>& values) {
   block_diagonal_inverse_from_tangent(grid_, pattern, values);
+  Kokkos::fence();
+}
+
+void NewmarkProblem::patch_inverses_from_tangent(const TangentPattern& pattern,
+                                                 const DeviceView<const double*>& values, bool new_layout) {
+  if (new_layout || patches_[0].count == 0) {
+    const std::vector<NodeIndex3> nodes = free_node_coordinates();
+    for (int shift = 0; shift < 2; ++shift)
+      patches_[shift] = build_node_patches(grid_, nodes, shift);
+  }
+  for (const NodePatches& patches : patches_)
+    ipg::patch_inverses_from_tangent(grid_, pattern, values, patches);
   Kokkos::fence();
 }
 

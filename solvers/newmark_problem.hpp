@@ -53,6 +53,11 @@ public:
   // The block-Jacobi inverse read from an assembled exact H (free-DOF layout, one
   // rank, no oblique slip nodes) instead of setup_jacobian's particle pass.
   void block_diagonal_from_tangent(const TangentPattern& pattern, const DeviceView<const double*>& values);
+  // patch_jacobi: the inverses of two partitions into 2 x 2 x 2 node patches, staggered
+  // by one node, read from an assembled exact H (free-DOF layout, one rank); applied
+  // as their mean. `new_layout` regroups the patches first.
+  void patch_inverses_from_tangent(const TangentPattern& pattern, const DeviceView<const double*>& values,
+                                   bool new_layout);
   // y = H p with an assembled H (free-DOF layout, one rank).
   void apply_tangent_matrix(const TangentPattern& pattern, const DeviceView<const double*>& values,
                             const ConstFreeVector& p, const FreeVector& y) const;
@@ -90,6 +95,7 @@ private:
   NewmarkParameters newmark_;
   ImplicitGrid grid_;
   ImplicitParticles particles_;
+  NodePatches patches_[2]; // patch_jacobi: the two staggered partitions
   FreeVector fd_base_, fd_plus_, fd_minus_, scratch_;
   FreeVector trial_x_; // the x that the particles' F_trial belongs to
   bool trial_valid_ = false;

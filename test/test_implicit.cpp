@@ -3,6 +3,7 @@
 #include "solvers/newmark_problem.hpp"
 #include "solvers/simulation.hpp"
 #include "test/test_helpers.hpp"
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <functional>
@@ -718,6 +719,68 @@ std::pair<double, double> assembled_against_matrix_free(SceneDescription scene, 
     EXPECT_GT(diagonal_ref, 0.0);
     EXPECT_LT(std::sqrt(diagonal_err / diagonal_ref), 1e-12);
   }
+  // Patch Jacobi from the interleaved exact matrix: the mean of two partitions' patch
+  // solves (2 x 2 x 2 nodes grouped by (ijk + shift) / 2, shift 0 and 1), against
+  // dense solves of the same blocks of the row-by-row CSR matrix.
+  problem.patch_inverses_from_tangent(interleaved, exact_interleaved, true);
+  FreeVector from_patches("from_patches", n);
+  problem.apply_diagonal_preconditioner("patch_jacobi", p, from_patches);
+  const auto ijk = problem.free_node_coordinates();
+  const auto fixed = problem.fixed_components();
+  std::vector<std::vector<int>> node_dofs(ijk.size());
+  for (std::size_t fi = 0, d = 0; fi < ijk.size(); ++fi)
+    for (int a = 0; a < 3; ++a)
+      if (!fixed[3 * fi + a]) node_dofs[fi].push_back(static_cast<int>(d++));
+  std::vector<double> expected(n, 0.0);
+  int largest_patch = 0;
+  for (int shift = 0; shift < 2; ++shift) {
+    std::map<std::array<int, 3>, std::vector<int>> patches;
+    for (std::size_t fi = 0; fi < ijk.size(); ++fi) {
+      std::vector<int>& dofs =
+          patches[{(ijk[fi][0] + shift) / 2, (ijk[fi][1] + shift) / 2, (ijk[fi][2] + shift) / 2}];
+      dofs.insert(dofs.end(), node_dofs[fi].begin(), node_dofs[fi].end());
+    }
+    for (const auto& [key, dofs] : patches) {
+      const int size = static_cast<int>(dofs.size());
+      largest_patch = std::max(largest_patch, size);
+      // Gaussian elimination with partial pivoting on [block | p].
+      std::vector<std::vector<double>> m(size, std::vector<double>(size + 1, 0.0));
+      for (int i = 0; i < size; ++i) {
+        for (std::size_t k = pattern.row_offsets(dofs[i]); k < pattern.row_offsets(dofs[i] + 1); ++k)
+          for (int j = 0; j < size; ++j)
+            if (pattern.columns(k) == dofs[j]) m[i][j] = exact_values(k);
+        m[i][size] = p(dofs[i]);
+      }
+      for (int c = 0; c < size; ++c) {
+        int best = c;
+        for (int r = c + 1; r < size; ++r)
+          if (std::abs(m[r][c]) > std::abs(m[best][c])) best = r;
+        std::swap(m[c], m[best]);
+        for (int r = c + 1; r < size; ++r) {
+          const double f = m[r][c] / m[c][c];
+          for (int j = c; j <= size; ++j)
+            m[r][j] -= f * m[c][j];
+        }
+      }
+      for (int r = size - 1; r >= 0; --r) {
+        double v = m[r][size];
+        for (int j = r + 1; j < size; ++j)
+          v -= m[r][j] * m[j][size];
+        m[r][size] = v / m[r][r];
+        expected[dofs[r]] += 0.5 * m[r][size];
+      }
+    }
+  }
+  double patch_err = 0, patch_ref = 0;
+  for (int r = 0; r < n; ++r) {
+    patch_err += (from_patches(r) - expected[r]) * (from_patches(r) - expected[r]);
+    patch_ref += expected[r] * expected[r];
+  }
+  std::printf("patch Jacobi vs dense patch solves: relative error %.3e (largest patch %d DOFs)\n",
+              std::sqrt(patch_err / patch_ref), largest_patch);
+  EXPECT_EQ(largest_patch, 24);
+  EXPECT_GT(patch_ref, 0.0);
+  EXPECT_LT(std::sqrt(patch_err / patch_ref), 1e-10);
   return {std::sqrt(err / ref), asym};
 }
 } // namespace
@@ -939,42 +1002,87 @@ TEST(Implicit, ConjugateGradientBreakdownFallsBackToGmres) {
 }
 
 // Chord steps (`jacobian_update: converging`): once Newton converges fast, later
-// iterates keep the matrix built at the second; the predictor's matrix is always
-// replaced. The steps converge to the state that rebuilding at every iterate reaches,
+// iterates keep an earlier matrix; with the matrix-free product the predictor's is
+// always replaced, with the assembled one (a build is an assembly) the predictor's may
+// serve too. The steps converge to the state that rebuilding at every iterate reaches,
 // with fewer builds. `auto` takes them where the step has a potential (elastic), and
 // rebuilds at every iterate for a plastic material.
 TEST(Implicit, ChordStepsReachTheNewtonSolution) {
-  std::map<std::string, CubeRun> runs;
-  for (const char* update : {"newton", "converging", "auto"})
-    runs[update] =
-        scaled_cube_run(1e5, 1.05, 3, [&](SceneDescription& s) { s.implicit.jacobian_update = update; });
-  int kept = 0;
-  for (const auto& [update, run] : runs)
-    for (const StepOutcome& out : run.steps) {
-      ASSERT_TRUE(out.converged) << update << ": " << out.failure;
-      EXPECT_LT(out.residual_ratio, 1e-8) << update;
-      if (update == "newton") {
-        EXPECT_EQ(out.jacobian_builds, out.newton_iterations);
-        continue;
+  for (const char* product : {"matrix_free", "assembled"}) {
+    const bool assembled = std::string(product) == "assembled";
+    std::map<std::string, CubeRun> runs;
+    for (const char* update : {"newton", "converging", "auto"})
+      runs[update] = scaled_cube_run(1e5, 1.05, 3, [&](SceneDescription& s) {
+        s.implicit.jacobian_update = update;
+        s.implicit.jacobian_product = product;
+      });
+    int kept = 0, predictor_kept = 0;
+    for (const auto& [update, run] : runs)
+      for (const StepOutcome& out : run.steps) {
+        ASSERT_TRUE(out.converged) << product << ", " << update << ": " << out.failure;
+        EXPECT_LT(out.residual_ratio, 1e-8) << update;
+        if (update == "newton") {
+          EXPECT_EQ(out.jacobian_builds, out.newton_iterations);
+          continue;
+        }
+        EXPECT_GE(out.jacobian_builds, std::min(assembled ? 1 : 2, out.newton_iterations)) << update;
+        EXPECT_LE(out.jacobian_builds, out.newton_iterations) << update;
+        kept += out.newton_iterations - out.jacobian_builds;
+        predictor_kept += out.newton_iterations >= 2 && out.jacobian_builds == 1;
+        std::printf("%s, %s: %d Newton iterations, %d matrices built\n", product, update.c_str(),
+                    out.newton_iterations, out.jacobian_builds);
       }
-      EXPECT_GE(out.jacobian_builds, std::min(2, out.newton_iterations)) << update;
-      EXPECT_LE(out.jacobian_builds, out.newton_iterations) << update;
-      kept += out.newton_iterations - out.jacobian_builds;
-      std::printf("%s: %d Newton iterations, %d matrices built\n", update.c_str(), out.newton_iterations,
-                  out.jacobian_builds);
+    EXPECT_GT(kept, 0) << product; // the test sees chord steps
+    if (assembled) {
+      EXPECT_GT(predictor_kept, 0); // and, assembled, the predictor's matrix kept
     }
-  EXPECT_GT(kept, 0); // the test sees chord steps
-  for (int n = 0; n < 3; ++n)
-    EXPECT_EQ(runs["auto"].steps[n].jacobian_builds, runs["converging"].steps[n].jacobian_builds);
-  const double difference = max_difference(runs["newton"].x, runs["converging"].x);
-  std::printf("max |x_chord - x_newton| after 3 steps = %.2e m\n", difference);
-  EXPECT_LT(difference, 1e-8);
+    for (int n = 0; n < 3; ++n)
+      EXPECT_EQ(runs["auto"].steps[n].jacobian_builds, runs["converging"].steps[n].jacobian_builds);
+    const double difference = max_difference(runs["newton"].x, runs["converging"].x);
+    std::printf("%s: max |x_chord - x_newton| after 3 steps = %.2e m\n", product, difference);
+    EXPECT_LT(difference, 1e-8) << product;
+  }
 
   const CubeRun sand = scaled_cube_run(1e5, 1.05, 2, [](SceneDescription& s) { s.materials[0].name = "sand"; });
   for (const StepOutcome& out : sand.steps) {
     ASSERT_TRUE(out.converged) << out.failure;
     EXPECT_EQ(out.jacobian_builds, out.newton_iterations);
   }
+}
+
+// Patch Jacobi (2 x 2 x 2 node patches, two staggered partitions) solves the couplings
+// between neighbouring nodes that block Jacobi leaves to CG: the same steps to the same
+// state in fewer iterations. It reads the assembled exact tangent, so the
+// finite-difference product is refused.
+TEST(Implicit, PatchJacobiTakesFewerIterationsThanBlockJacobi) {
+  std::map<std::string, CubeRun> runs;
+  std::map<std::string, int> krylov;
+  for (const char* preconditioner : {"block_jacobi", "patch_jacobi"}) {
+    runs[preconditioner] = scaled_cube_run(1e6, 1.05, 3, [&](SceneDescription& s) {
+      s.implicit.preconditioner = preconditioner;
+      s.implicit.jacobian_product = "assembled";
+      // A stretched cube's exact tangent is indefinite along some directions (CG would
+      // meet them with either preconditioner): the SPD-projected one compares the two.
+      s.implicit.project_spd = true;
+    });
+    for (const StepOutcome& out : runs[preconditioner].steps) {
+      ASSERT_TRUE(out.converged) << preconditioner << ": " << out.failure;
+      EXPECT_EQ(out.krylov_fallbacks, 0) << preconditioner; // CG throughout
+      krylov[preconditioner] += out.linear_iterations;
+    }
+  }
+  const double difference = max_difference(runs["block_jacobi"].x, runs["patch_jacobi"].x);
+  std::printf("CG iterations in 3 steps: block Jacobi %d, patch Jacobi %d; max |x difference| = %.2e m\n",
+              krylov["block_jacobi"], krylov["patch_jacobi"], difference);
+  EXPECT_LT(krylov["patch_jacobi"], 0.85 * krylov["block_jacobi"]);
+  EXPECT_LT(difference, 1e-8);
+
+  SceneDescription scene = test_support::cube_scene(1e5, 1e-2);
+  scene.integrator = Integrator::Implicit;
+  scene.implicit.preconditioner = "patch_jacobi";
+  scene.implicit.jvp = "fd";
+  SimulationState state(scene);
+  EXPECT_THROW(make_implicit_solver(state), std::invalid_argument);
 }
 
 // Eisenstat-Walker's safeguard: near convergence a linear solve stops at the residual

@@ -338,6 +338,9 @@ TEST(AssembledProduct, SameStepAsMatrixFree) {
     scene.implicit.jacobian_product = modes[m];
     scene.implicit.preconditioner = "block_jacobi";
     scene.implicit.rtol = 1e-10;
+    // A matrix per Newton iterate: chord steps keep the predictor's matrix only where
+    // builds are assemblies (keep_jacobian), which would make the iterates differ.
+    scene.implicit.jacobian_update = "newton";
     SimulationState state(scene);
     auto solver = make_implicit_solver(state);
     for (int n = 0; n < 3; ++n) {
@@ -383,6 +386,9 @@ TEST(Multigrid, IterationsStayLowOnStiffProblem) {
     // Jacobi to 76.8, multigrid to 6.8-6.9: they measure the tolerance, not the
     // preconditioner).
     scene.implicit.forcing_safeguard = 0;
+    // And a matrix per Newton iterate (chord steps, which keep the predictor's matrix
+    // where builds are assemblies, take block Jacobi to 79.2: more, shorter solves).
+    scene.implicit.jacobian_update = "newton";
     counts[kind] = run_steps(scene, steps);
     std::printf("%-12s %d steps, %lld Newton, %lld GMRES, %.1f GMRES per Newton\n", kind, counts[kind].steps,
                 counts[kind].newton, counts[kind].gmres, counts[kind].per_newton());
