@@ -994,7 +994,7 @@ NodePatches build_node_patches(const ImplicitGrid& ig, const std::vector<std::ar
                                int shift) {
   auto dof = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.dof);
   auto free_nodes = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.free_nodes);
-  // Group the free nodes by patch (a counting sort over patch keys keeps members ascending).
+  // Group the free nodes by patch (a stable sort by patch key keeps members ascending).
   std::vector<std::array<int, 3>> key(free_node_ijk.size());
   for (std::size_t fi = 0; fi < key.size(); ++fi)
     for (int d = 0; d < 3; ++d)
