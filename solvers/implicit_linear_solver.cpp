@@ -560,9 +560,10 @@ void ImplicitLinearSolver::choose_product() {
   m.use_assembled_product = m.settings.jvp == "exact" && m.problem.oblique_constraints() == 0 &&
                             (patches || mode == "assembled" || (automatic && assembled < matrix_free));
   if (m.exchange.distributed()) { // one product for all ranks: assembled when every rank would choose it
-    int assembled_everywhere = m.use_assembled_product ? 1 : 0;
-    Teuchos::reduceAll(*m.comm, Teuchos::REDUCE_MIN, 1, &assembled_everywhere, &assembled_everywhere);
-    m.use_assembled_product = assembled_everywhere != 0;
+    int everywhere[2] = {m.use_assembled_product ? 1 : 0, m.costly_builds ? 1 : 0};
+    Teuchos::reduceAll(*m.comm, Teuchos::REDUCE_MIN, 2, everywhere, everywhere);
+    m.use_assembled_product = everywhere[0] != 0;
+    m.costly_builds = everywhere[1] != 0; // the chord decisions (a build is collective) alike on every rank
   }
   if (!m.use_assembled_product) {
     m.product = m.matrix_free;

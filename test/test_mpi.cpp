@@ -394,9 +394,18 @@ TEST(Mpi, ImplicitWithTheAssembledTangentMatchesOneRank) {
   // With block Jacobi it does so while the last solves run to Eisenstat-Walker's own
   // tolerance: the safeguard stops them as early as the Newton tolerance allows, and
   // the iterates' round-off then shows (measured on 4 ranks: v 1.7e-10, F 7.7e-10).
+  // And with a matrix per Newton iterate: chord steps (which keep the predictor's
+  // matrix where builds are costly, as here) converge linearly, so the reductions'
+  // order shows at about the Newton tolerance (measured on 2 ranks: v 4.0e-9, F 1.5e-8);
+  // they run below with that tolerance, and must take the same Newton iterations on
+  // every rank (a build is collective).
   scene.implicit.krylov = "gmres";
   scene.implicit.forcing_safeguard = 0;
+  scene.implicit.jacobian_update = "newton";
   expect_same_implicit_run(scene, 2, "assembled product, block_jacobi, GMRES");
+  scene.implicit.jacobian_update = "auto";
+  expect_same_implicit_run(scene, 2, "assembled product, block_jacobi, GMRES, chord steps", 1e-6);
+  scene.implicit.jacobian_update = "newton";
   scene.implicit.forcing_safeguard = 0.5;
   scene.implicit.preconditioner = "jacobi";
   expect_same_implicit_run(scene, 2, "assembled product, Ifpack2 Jacobi, GMRES");
