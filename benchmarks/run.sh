@@ -76,8 +76,9 @@ multigrid() {
   # Preconditioners against dt and E (GMRES per Newton and where the time goes).
   local ks="1,5,20,100,200" E="1e4,1e6,1e8" frames=(--frames 1) mg_timeout="${MG_TIMEOUT:-90}"
   local both="implicit:preconditioner=gmg,parameter_file=$ROOT/benchmarks/gmg_both_smoothing.xml"
+  local strong="implicit:preconditioner=gmg,parameter_file=$ROOT/benchmarks/gmg_strong_smoothing.xml"
   local pcs=(--method implicit:preconditioner=block_jacobi --method implicit:preconditioner=amg
-    --method implicit:preconditioner=gmg --method "$both")
+    --method implicit:preconditioner=gmg --method "$both" --method "$strong")
   quick && ks="1,20" && E="1e4,1e7"
   log "multigrid: Krylov iterations per Newton against k on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/k" --ks "$ks" --timeout "$mg_timeout" \
@@ -86,7 +87,17 @@ multigrid() {
   log "multigrid: Krylov iterations per Newton against E at k = 10 on stiff_impulse"
   "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E" --ks 10 --E "$E" --timeout "$mg_timeout" \
     --method implicit:preconditioner=block_jacobi --method implicit:preconditioner=gmg --method "$both" \
-    "${frames[@]}" "${K[@]}"
+    --method "$strong" "${frames[@]}" "${K[@]}"
+  # E = 1e8 (the stiffness sweep's 3 frames): explicit at its own stable step (the CFL
+  # estimate) against the default implicit at k = 10 to 100, errors against explicit
+  # at half that step.
+  local stable_k e8_ks="10,20,50,100"
+  quick && e8_ks="10"
+  stable_k=$("$BIN/stability_sweep" --scene stiff_impulse --print-cfl-k --E 1e8 --out "$OUT/multigrid/E1e8")
+  log "multigrid: E = 1e8, explicit at k = $stable_k (its stable step) against implicit"
+  "$BIN/stability_sweep" --scene stiff_impulse --out "$OUT/multigrid/E1e8" --E 1e8 --timeout "$mg_timeout" \
+    --explicit-ks "$stable_k" --implicit-ks "$e8_ks" --method explicit --method implicit --frames 3 \
+    --repeats "$REPEATS" "${K[@]}"
 }
 
 density() {
