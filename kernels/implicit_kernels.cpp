@@ -1022,15 +1022,6 @@ NodePatches build_node_patches(const ImplicitGrid& ig, const std::vector<std::ar
   }
   NodePatches patches;
   patches.count = static_cast<int>(member_offsets.size()) - 1;
-  auto to_device = [](const auto& host, const char* label) {
-    using T = typename std::decay_t<decltype(host)>::value_type;
-    DeviceView<T*> view(std::string(label), host.size());
-    auto mirror = Kokkos::create_mirror_view(view);
-    for (std::size_t i = 0; i < host.size(); ++i)
-      mirror(i) = host[i];
-    Kokkos::deep_copy(view, mirror);
-    return view;
-  };
   patches.member_offsets = to_device(member_offsets, "implicit.patch_member_offsets");
   patches.members = to_device(members, "implicit.patch_members");
   patches.dof_offsets = to_device(dof_offsets, "implicit.patch_dof_offsets");

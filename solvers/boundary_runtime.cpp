@@ -18,15 +18,6 @@ std::vector<int> select_in_box(const Particles& particles, const BoundaryConditi
   return chosen;
 }
 
-template <class T> DeviceView<T*> to_device(const std::vector<T>& values, const std::string& label) {
-  DeviceView<T*> list(label, values.size());
-  auto host = Kokkos::create_mirror_view(list);
-  for (std::size_t i = 0; i < values.size(); ++i)
-    host(i) = values[i];
-  Kokkos::deep_copy(list, host);
-  return list;
-}
-
 // The ids of particles `chosen` (indices), ascending.
 std::vector<int> ids_of(const Particles& particles, const std::vector<int>& chosen) {
   const auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), particles.id);

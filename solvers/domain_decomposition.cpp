@@ -186,17 +186,9 @@ void DomainDecomposition::bisect(const Grid& grid, const Particles& particles, c
   bisect(grid, particles, high, first_rank + left, ranks - left, boxes);
 }
 
-DeviceView<CellBox*> DomainDecomposition::device_boxes(const std::vector<CellBox>& boxes) const {
-  DeviceView<CellBox*> view("domain.boxes", boxes.size());
-  auto host = Kokkos::create_mirror_view(view);
-  std::copy(boxes.begin(), boxes.end(), host.data());
-  Kokkos::deep_copy(view, host);
-  return view;
-}
-
 void DomainDecomposition::set_boxes(const std::vector<CellBox>& boxes) {
   boxes_ = boxes;
-  boxes_device_ = device_boxes(boxes);
+  boxes_device_ = to_device(boxes, "domain.boxes");
 }
 
 std::vector<long long> DomainDecomposition::per_rank_counts(int local_count) const {
@@ -223,7 +215,7 @@ bool DomainDecomposition::migrate(const Grid& grid, Particles& particles, std::v
     steps_since_balance_attempt_ = 0;
     const std::vector<CellBox> boxes = cut(grid, particles);
     DeviceView<int*> would_go;
-    std::vector<int> per_rank = particle_destinations(grid, particles, device_boxes(boxes), would_go);
+    std::vector<int> per_rank = particle_destinations(grid, particles, to_device(boxes, "domain.boxes"), would_go);
     MPI_Allreduce(MPI_IN_PLACE, per_rank.data(), size_, MPI_INT, MPI_SUM, comm_);
     if (imbalance_of(std::vector<long long>(per_rank.begin(), per_rank.end())) < imbalance_) {
       set_boxes(boxes);

@@ -98,7 +98,6 @@ private:
   std::vector<long long> global_layers(const Grid& grid, const Particles& particles, int axis,
                                        const CellBox* within) const;
   void set_boxes(const std::vector<CellBox>& boxes);
-  DeviceView<CellBox*> device_boxes(const std::vector<CellBox>& boxes) const;
   double imbalance_of(const std::vector<long long>& per_rank) const;
   std::vector<long long> per_rank_counts(int local_count) const;
 };

@@ -23,14 +23,6 @@ public:
   }
 };
 
-DeviceView<int*> to_device(const std::vector<int>& values, const char* label) {
-  DeviceView<int*> view(std::string(label), values.size());
-  auto host = Kokkos::create_mirror_view(view);
-  std::copy(values.begin(), values.end(), host.data());
-  Kokkos::deep_copy(view, host);
-  return view;
-}
-
 } // namespace
 
 ConstFreeVector local_view(const TpetraVector& v) {
