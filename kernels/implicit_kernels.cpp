@@ -29,6 +29,47 @@ template <class Function> void dispatch_shape(ShapeFunction shape, Function&& f)
     f(QuadraticBSpline{});
 }
 
+// The sum over a node's 3 x 3 neighbour blocks (9 consecutive values each, column
+// after column: block k at v + 9 k) times the three consecutive entries of p they
+// multiply (at p + column[3 k]): y = sum_k B_k p_k. Four-wide vectors hold a block's
+// column (the fourth lane is ignored), and six sums (two blocks per pass) keep the
+// adds' latency off the critical path: the scalar loop was bound by its loads and by
+// one chain of adds per row.
+typedef double Lane4 __attribute__((vector_size(32)));
+KOKKOS_INLINE_FUNCTION Lane4 load4(const double* x) {
+  Lane4 r;
+  __builtin_memcpy(&r, x, sizeof(r));
+  return r;
+}
+KOKKOS_INLINE_FUNCTION void block_row_sums(const double* v, const int* column, const double* p, std::size_t blocks,
+                                           double y[3]) {
+  Lane4 a0 = {0, 0, 0, 0}, a1 = a0, a2 = a0, b0 = a0, b1 = a0, b2 = a0;
+  std::size_t k = 0;
+  for (; k + 2 <= blocks; k += 2) {
+    const double* u = v + 9 * k;
+    const double* pu = p + column[3 * k];
+    const double* pw = p + column[3 * k + 3];
+    a0 += load4(u) * pu[0];
+    a1 += load4(u + 3) * pu[1];
+    a2 += load4(u + 6) * pu[2];
+    b0 += load4(u + 9) * pw[0];
+    b1 += load4(u + 12) * pw[1];
+    // The last column via values 14..17, shifted: value 18 may lie past the array.
+    b2 += __builtin_shufflevector(load4(u + 14), load4(u + 14), 1, 2, 3, 3) * pw[2];
+  }
+  if (k < blocks) {
+    const double* u = v + 9 * k;
+    const double* pu = p + column[3 * k];
+    a0 += load4(u) * pu[0];
+    a1 += load4(u + 3) * pu[1];
+    a2 += __builtin_shufflevector(load4(u + 5), load4(u + 5), 1, 2, 3, 3) * pu[2];
+  }
+  const Lane4 sum = (a0 + b0) + (a1 + b1) + (a2 + b2);
+  y[0] = sum[0];
+  y[1] = sum[1];
+  y[2] = sum[2];
+}
+
 // Where the rows of one free node keep their values in an assembled H: the entry of
 // component a's row at column position m (within the node's column list) is
 // values(start[a] + stride * m); start[a] = -1 where component a has no row (fixed, in
@@ -950,13 +991,11 @@ void apply_tangent_matrix(const ImplicitGrid& ig, const TangentPattern& pattern,
           double s0 = 0, s1 = 0, s2 = 0, t0 = 0, t1 = 0, t2 = 0;
           if (triples(fi)) {
             // A neighbour's 3 x 3 block: 9 consecutive values, 3 consecutive DOFs.
-            for (std::size_t k = 0; k < length; k += 3) {
-              const double pa = p(c[k]), pb = p(c[k] + 1), pc = p(c[k] + 2);
-              const double* b = v + 3 * k;
-              s0 += b[0] * pa + b[3] * pb + b[6] * pc;
-              s1 += b[1] * pa + b[4] * pb + b[7] * pc;
-              s2 += b[2] * pa + b[5] * pb + b[8] * pc;
-            }
+            double sums[3];
+            block_row_sums(v, c, p.data(), length / 3, sums);
+            s0 = sums[0];
+            s1 = sums[1];
+            s2 = sums[2];
           } else {
             std::size_t k = 0; // two columns per pass: six independent sums
             for (; k + 2 <= length; k += 2) {
@@ -1186,62 +1225,100 @@ TangentPattern build_tangent_pattern(const Grid& grid, ShapeFunction shape, cons
   const bool blocks = layout == MatrixLayout::NodeBlocks;
   pattern.reach = tangent_reach(shape);
   const int r = pattern.reach, width = 2 * r + 1, slots = width * width * width;
-  auto dof = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.dof);
-  auto free_nodes = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.free_nodes);
-  auto free_node_index = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), ig.free_node_index);
-  pattern.rows = blocks ? 3 * ig.free_node_count : ig.free_dofs;
-  pattern.neighbour_offset = DeviceView<int**>("implicit.neighbour_offset", ig.free_node_count, slots);
-  auto offsets = Kokkos::create_mirror_view(pattern.neighbour_offset);
+  const int nodes = ig.free_node_count;
+  auto dof = ig.dof;
+  auto free_nodes = ig.free_nodes;
+  auto free_node_index = ig.free_node_index;
+  pattern.rows = blocks ? 3 * nodes : ig.free_dofs;
+  // (Every entry is written below.)
+  pattern.neighbour_offset = DeviceView<int**>(
+      Kokkos::view_alloc(Kokkos::WithoutInitializing, "implicit.neighbour_offset"), nodes, slots);
   pattern.row_offsets = DeviceView<std::size_t*>("implicit.row_offsets", pattern.rows + 1);
-  auto rows = Kokkos::create_mirror_view(pattern.row_offsets);
-  std::vector<int> columns;
-  std::vector<int> row_columns;
-  if (interleaved) pattern.column_triples = DeviceView<char*>("implicit.column_triples", ig.free_node_count);
-  auto triples = Kokkos::create_mirror_view(pattern.column_triples);
-  rows(0) = 0;
-  for (int fi = 0; fi < ig.free_node_count; ++fi) {
-    const int node = free_nodes(fi);
-    int i, j, k;
-    grid.node_ijk(node, i, j, k);
-    row_columns.clear();
-    bool all_triples = true;
-    for (int di = -r; di <= r; ++di)
-      for (int dj = -r; dj <= r; ++dj)
-        for (int dk = -r; dk <= r; ++dk) {
-          const int slot = ((di + r) * width + (dj + r)) * width + (dk + r);
-          offsets(fi, slot) = -1;
-          const int other = grid.find_node(i + di, j + dj, k + dk);
-          if (other < 0) continue;
-          const int other_fi = free_node_index(other);
-          if (other_fi < 0) continue; // no free DOF there
-          offsets(fi, slot) = static_cast<int>(row_columns.size());
-          for (int c = 0; c < 3; ++c) {
-            if (blocks)
-              row_columns.push_back(3 * other_fi + c);
-            else if (dof(other, c) >= 0)
-              row_columns.push_back(dof(other, c));
-          }
-          // (A node's free DOFs are numbered consecutively: classify_dofs.)
-          all_triples =
-              all_triples && (blocks || (dof(other, 0) >= 0 && dof(other, 1) >= 0 && dof(other, 2) >= 0));
+  pattern.column_triples = DeviceView<char*>("implicit.column_triples", interleaved ? nodes : 0);
+  auto offsets = pattern.neighbour_offset;
+  auto rows = pattern.row_offsets;
+  auto triples = pattern.column_triples;
+  // Columns a neighbour contributes (its free components; 3 for node blocks), and the
+  // rows of a node: a node's rows share its column list.
+  auto components = KOKKOS_LAMBDA(const int node) {
+    if (blocks) return 3;
+    return (dof(node, 0) >= 0 ? 1 : 0) + (dof(node, 1) >= 0 ? 1 : 0) + (dof(node, 2) >= 0 ? 1 : 0);
+  };
+  // First pass, per free node: its column list (neighbour slots' positions), the
+  // list's length and whether it is whole triples.
+  DeviceView<int*> list_length("implicit.list_length", nodes);
+  Kokkos::parallel_for(
+      "ipg::tangent_pattern_lists", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int fi) {
+        int i, j, k;
+        grid.node_ijk(free_nodes(fi), i, j, k);
+        int length = 0;
+        bool all_triples = true;
+        for (int di = -r; di <= r; ++di)
+          for (int dj = -r; dj <= r; ++dj)
+            for (int dk = -r; dk <= r; ++dk) {
+              const int slot = ((di + r) * width + (dj + r)) * width + (dk + r);
+              const int other = grid.find_node(i + di, j + dj, k + dk);
+              if (other < 0 || free_node_index(other) < 0) { // no free DOF there
+                offsets(fi, slot) = -1;
+                continue;
+              }
+              offsets(fi, slot) = length;
+              const int count = components(other);
+              length += count;
+              all_triples = all_triples && count == 3;
+            }
+        list_length(fi) = length;
+        if (interleaved) triples(fi) = all_triples ? 1 : 0;
+      });
+  // Each node's first value: its rows times its list, summed over the nodes before it
+  // (the free DOFs are numbered consecutively in free-node order: classify_dofs).
+  DeviceView<std::size_t*> node_first("implicit.node_first", nodes + 1);
+  Kokkos::parallel_scan(
+      "ipg::tangent_pattern_scan", Kokkos::RangePolicy<ExecSpace>(0, nodes),
+      KOKKOS_LAMBDA(const int fi, std::size_t& sum, const bool final) {
+        if (final) node_first(fi) = sum;
+        sum += static_cast<std::size_t>(components(free_nodes(fi))) * list_length(fi);
+        if (final && fi + 1 == nodes) node_first(nodes) = sum;
+      });
+  std::size_t nonzeros = 0;
+  Kokkos::deep_copy(nonzeros, Kokkos::subview(node_first, nodes));
+  pattern.nonzeros = nonzeros;
+  pattern.columns =
+      DeviceView<int*>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "implicit.columns"), nonzeros);
+  auto columns = pattern.columns;
+  // Second pass: the row offsets and each row's copy of its node's column list.
+  Kokkos::parallel_for(
+      "ipg::tangent_pattern_columns", Kokkos::RangePolicy<ExecSpace>(0, nodes), KOKKOS_LAMBDA(const int fi) {
+        const int node = free_nodes(fi);
+        int i, j, k;
+        grid.node_ijk(node, i, j, k);
+        const std::size_t first = node_first(fi), length = list_length(fi);
+        std::size_t at = first;
+        for (int di = -r; di <= r; ++di)
+          for (int dj = -r; dj <= r; ++dj)
+            for (int dk = -r; dk <= r; ++dk) {
+              const int slot = ((di + r) * width + (dj + r)) * width + (dk + r);
+              if (offsets(fi, slot) < 0) continue;
+              const int other = grid.find_node(i + di, j + dj, k + dk);
+              for (int c = 0; c < 3; ++c) {
+                if (blocks)
+                  columns(at++) = 3 * free_node_index(other) + c;
+                else if (dof(other, c) >= 0)
+                  columns(at++) = dof(other, c);
+              }
+            }
+        int n = 0;
+        for (int a = 0; a < 3; ++a) {
+          const int row = blocks ? 3 * fi + a : dof(node, a);
+          if (row < 0) continue;
+          if (n > 0)
+            for (std::size_t m = 0; m < length; ++m)
+              columns(first + n * length + m) = columns(first + m);
+          rows(row) = first + n * length;
+          ++n;
         }
-    if (interleaved) triples(fi) = all_triples ? 1 : 0;
-    for (int a = 0; a < 3; ++a) {
-      const int row = blocks ? 3 * fi + a : dof(node, a);
-      if (row < 0) continue;
-      columns.insert(columns.end(), row_columns.begin(), row_columns.end());
-      rows(row + 1) = rows(row) + row_columns.size();
-    }
-  }
-  pattern.nonzeros = columns.size();
-  pattern.columns = DeviceView<int*>("implicit.columns", columns.size());
-  auto cols = Kokkos::create_mirror_view(pattern.columns);
-  for (std::size_t n = 0; n < columns.size(); ++n)
-    cols(n) = columns[n];
-  Kokkos::deep_copy(pattern.columns, cols);
-  Kokkos::deep_copy(pattern.row_offsets, rows);
-  Kokkos::deep_copy(pattern.neighbour_offset, offsets);
-  Kokkos::deep_copy(pattern.column_triples, triples);
+      });
+  Kokkos::deep_copy(Kokkos::subview(rows, pattern.rows), nonzeros);
   return pattern;
 }
 

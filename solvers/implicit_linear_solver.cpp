@@ -202,7 +202,9 @@ struct AssembledTangent {
     if (kernels_only) {
       if (exchange.distributed()) throw std::logic_error("AssembledTangent: kernels_only needs one rank");
       pattern = problem.tangent_pattern(layout, true);
-      kernel_values = DeviceView<double*>("implicit.tangent_values", pattern.nonzeros);
+      // (fill zeroes them.)
+      kernel_values = DeviceView<double*>(
+          Kokkos::view_alloc(Kokkos::WithoutInitializing, "implicit.tangent_values"), pattern.nonzeros);
       return;
     }
     pattern = problem.tangent_pattern(layout);
