@@ -307,15 +307,17 @@ struct ImplicitLinearSolver::Impl {
   int iterations_of_build_solve = -1, iterations_this_solve = 0;
   // choose_product's cost model. First guesses measured here (2 threads, quadratic
   // B-splines, stiff_impulse at 2k to 125k particles on one grid): a matrix-free
-  // product 70 ns per product unit, an assembled one 0.17 ns per nonzero (our
-  // kernel on one rank; Tpetra's on several: 0.27 ns; with the interleaved values our
-  // kernel takes about a quarter less, but 0.17 keeps auto's choices where the measured
-  // crossovers are: at 1 per cell matrix-free stays 5-25 % faster), an assembly
-  // 0.5 us per assembly unit (about 8 products at 1 particle per cell, 7 at 64).
-  // A new layout's product pattern (and Tpetra matrix) costs 2.5 ns per nonzero (13 ns
-  // while Tpetra's product ran: its first application set up more), once
-  // per step: shared by the step's Newton iterations, about two at the default rtol.
-  CostMeter matrix_free_cost{7e-8}, assembled_cost{1.7e-10}, assembly_cost{5e-7}, pattern_cost{2.5e-9};
+  // product 70 ns per product unit, an assembled one 0.12 ns per nonzero (our
+  // vectorised kernel on one rank, 0.08-0.12 ns measured at 27 to 1 per cell; Tpetra's
+  // on several: 0.27 ns), an assembly 0.5 us per assembly unit (about 8 products at 1
+  // particle per cell, 7 at 64). A new layout's product pattern costs 1 ns per nonzero
+  // (our parallel build; 13 ns while Tpetra's product ran: its first application set
+  // up more), once per step: shared by the step's Newton iterations, about two at the
+  // default rtol. With these, k = 50 (block Jacobi, 2 frames) keeps the matrix-free
+  // product at 1 per cell (0.84 s; assembled 1.32 s) and takes the assembled one at
+  // every step at 8 per cell (1.55 s; 0.17 ns and 2.5 ns took matrix-free on the first
+  // steps: 1.72 s).
+  CostMeter matrix_free_cost{7e-8}, assembled_cost{1.2e-10}, assembly_cost{5e-7}, pattern_cost{1.0e-9};
   static constexpr double kDistributedAssembledCost = 2.7e-10;
   static constexpr double kNewtonPerStep = 2;
   // An assembly at least this share of a Newton iteration's assembled products makes a
