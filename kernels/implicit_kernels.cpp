@@ -794,23 +794,32 @@ void apply_hessian(const Grid& grid, ShapeFunction shape, const Particles& parti
           KOKKOS_LAMBDA(const int p) { product(std::true_type{}, p, dir, force, grid); });
       return;
     }
-    // Block by block through tiles of the direction and the force, colour by colour.
-    auto order = bins->order;
-    for (std::size_t r = 0; r < materials.size(); ++r)
-      for (int colour = 0; colour < 8; ++colour) {
-        const BlockColour blocks(*bins, static_cast<int>(r), colour);
-        for_each_tile(
-            "ipg::apply_hessian_particles", grid, *bins, blocks.key(0), blocks.count(),
-            KOKKOS_LAMBDA(const BlockTile& tile, int q_begin, int q_end, int) {
-              double dir_tile[3 * BlockTile::nodes], force_tile[3 * BlockTile::nodes];
-              for (int n = 0; n < 3 * BlockTile::nodes; ++n)
-                dir_tile[n] = force_tile[n] = 0;
-              tile.load(grid, dir, dir_tile, 3, 0);
-              for (int q = q_begin; q < q_end; ++q)
+    // Block by block through tiles of the direction and the force, colour by colour;
+    // a block's tile serves the particles of every material (the tangents carry the
+    // material), so one pass per colour.
+    auto order = bins->order, offsets = bins->offsets, rank_slot = bins->rank_slot;
+    const int active = bins->active_blocks, ranges = static_cast<int>(materials.size());
+    for (int colour = 0; colour < 8; ++colour) {
+      const int first = bins->colour_begin[colour];
+      Kokkos::parallel_for(
+          "ipg::apply_hessian_particles", ColourPolicy(0, bins->colour_begin[colour + 1] - first),
+          KOKKOS_LAMBDA(const int w) {
+            const int rank = first + w;
+            bool any = false;
+            for (int r = 0; r < ranges && !any; ++r)
+              any = offsets(r * active + rank) != offsets(r * active + rank + 1);
+            if (!any) return;
+            const BlockTile tile(grid, rank_slot(rank));
+            double dir_tile[3 * BlockTile::nodes], force_tile[3 * BlockTile::nodes];
+            for (int n = 0; n < 3 * BlockTile::nodes; ++n)
+              dir_tile[n] = force_tile[n] = 0;
+            tile.load(grid, dir, dir_tile, 3, 0);
+            for (int r = 0; r < ranges; ++r)
+              for (int q = offsets(r * active + rank); q < offsets(r * active + rank + 1); ++q)
                 product(std::false_type{}, order(q), TileVectors{dir_tile}, TileVectors{force_tile}, tile);
-              tile.add_into(grid, force_tile, 3, 0, force);
-            });
-      }
+            tile.add_into(grid, force_tile, 3, 0, force);
+          });
+    }
   });
   if (ig.shared.vectors) ig.shared.vectors(ig.force);
   auto node = ig.free_dof_node, comp = ig.free_dof_component;
